@@ -1,0 +1,342 @@
+//! Atoms in a periodic cell, and the one-pass energy / force / virial kernel.
+//!
+//! The kernel walks the half neighbour list once and yields whichever of energy, forces
+//! and virial the [`Request`] asks for. The virial returned is `W = Σ_pairs V'(r)/r · d⊗d`
+//! (reduced energy), so the Cauchy stress is `σ = W / V`, tension positive, potential part
+//! only. LAMMPS's pressure tensor is `p = −σ`.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::cell::Cell;
+use super::neighbour::NeighbourList;
+use super::potential::PairPotential;
+use crate::error::AtomisticError;
+
+/// Default Verlet skin (reduced length).
+pub const DEFAULT_SKIN: f64 = 0.3;
+
+/// Atoms of a periodic system: cell, types (0-based) and Cartesian positions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct System {
+    pub cell: Cell,
+    pub types: Vec<u8>,
+    pub positions: Vec<[f64; 3]>,
+}
+
+impl System {
+    /// A system; checks that types and positions have the same length and are finite.
+    pub fn new(
+        cell: Cell,
+        types: Vec<u8>,
+        positions: Vec<[f64; 3]>,
+    ) -> Result<Self, AtomisticError> {
+        if types.len() != positions.len() {
+            return Err(AtomisticError::NonFinite {
+                what: format!(
+                    "system: {} types for {} positions",
+                    types.len(),
+                    positions.len()
+                ),
+            });
+        }
+        if positions.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(AtomisticError::NonFinite {
+                what: "atom positions".into(),
+            });
+        }
+        Ok(Self {
+            cell,
+            types,
+            positions,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Number density N/V.
+    pub fn density(&self) -> f64 {
+        self.len() as f64 / self.cell.volume()
+    }
+
+    /// Map cell and atoms affinely: `h → F·h`, `r → F·r`.
+    pub fn deform(&mut self, f: &Matrix3<f64>) -> Result<(), AtomisticError> {
+        self.cell = self.cell.deformed(f)?;
+        for r in &mut self.positions {
+            let v = f * Vector3::new(r[0], r[1], r[2]);
+            *r = [v.x, v.y, v.z];
+        }
+        Ok(())
+    }
+
+    /// Wrap every atom into the cell.
+    pub fn wrap(&mut self) {
+        for r in &mut self.positions {
+            let w = self.cell.wrap(&Vector3::new(r[0], r[1], r[2]));
+            *r = [w.x, w.y, w.z];
+        }
+    }
+
+    /// Scaled coordinates of every atom (not wrapped).
+    pub fn scaled_positions(&self) -> Vec<[f64; 3]> {
+        self.positions
+            .iter()
+            .map(|r| {
+                let s = self.cell.to_scaled(&Vector3::new(r[0], r[1], r[2]));
+                [s.x, s.y, s.z]
+            })
+            .collect()
+    }
+}
+
+/// Which quantities one kernel pass computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Request {
+    pub energy: bool,
+    pub forces: bool,
+    pub virial: bool,
+}
+
+impl Request {
+    pub const ALL: Self = Self {
+        energy: true,
+        forces: true,
+        virial: true,
+    };
+    pub const ENERGY_FORCES: Self = Self {
+        energy: true,
+        forces: true,
+        virial: false,
+    };
+}
+
+/// Result of one kernel pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// Total potential energy (reduced energy); 0 unless requested.
+    pub energy: f64,
+    /// `Σ V'(r)/r d⊗d`, i.e. Cauchy stress times volume; zero unless requested.
+    pub virial: Matrix3<f64>,
+    /// Number of pairs inside the cutoff (each pair once).
+    pub pairs_in_range: u64,
+}
+
+impl Evaluation {
+    /// Cauchy stress (tension positive) of this evaluation in `cell`.
+    pub fn cauchy_stress(&self, cell: &Cell) -> Matrix3<f64> {
+        self.virial / cell.volume()
+    }
+}
+
+/// Reusable buffers for repeated evaluations of one system: neighbour list and shifts.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    pub list: NeighbourList,
+    shifts: Vec<[f64; 3]>,
+    pub evaluations: u64,
+}
+
+impl Workspace {
+    /// A workspace for a potential with cutoff `cutoff`.
+    pub fn new(cutoff: f64, skin: f64) -> Self {
+        Self {
+            list: NeighbourList::new(cutoff, skin),
+            shifts: Vec::new(),
+            evaluations: 0,
+        }
+    }
+
+    /// Evaluate the requested quantities for atoms at `positions` in `cell`, rebuilding the
+    /// neighbour list when needed. `forces` (length N) is overwritten when requested.
+    pub fn evaluate<P: PairPotential>(
+        &mut self,
+        potential: &P,
+        cell: &Cell,
+        types: &[u8],
+        positions: &[[f64; 3]],
+        forces: &mut [[f64; 3]],
+        request: Request,
+    ) -> Evaluation {
+        self.list.ensure(cell, positions);
+        self.list.populate_shifts(cell, &mut self.shifts);
+        self.evaluations += 1;
+        compute_with_list(
+            potential,
+            &self.list,
+            &self.shifts,
+            types,
+            positions,
+            forces,
+            request,
+        )
+    }
+
+    /// Convenience: evaluate a [`System`].
+    pub fn evaluate_system<P: PairPotential>(
+        &mut self,
+        potential: &P,
+        system: &System,
+        forces: &mut [[f64; 3]],
+        request: Request,
+    ) -> Evaluation {
+        self.evaluate(
+            potential,
+            &system.cell,
+            &system.types,
+            &system.positions,
+            forces,
+            request,
+        )
+    }
+}
+
+/// The pair loop. `shifts[k]` is the Cartesian vector of image `k` of `list`.
+pub fn compute_with_list<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+    forces: &mut [[f64; 3]],
+    request: Request,
+) -> Evaluation {
+    match (request.forces, request.virial) {
+        (true, true) => {
+            pair_loop::<P, true, true>(potential, list, shifts, types, positions, forces)
+        }
+        (true, false) => {
+            pair_loop::<P, true, false>(potential, list, shifts, types, positions, forces)
+        }
+        (false, true) => {
+            pair_loop::<P, false, true>(potential, list, shifts, types, positions, forces)
+        }
+        (false, false) => {
+            pair_loop::<P, false, false>(potential, list, shifts, types, positions, forces)
+        }
+    }
+}
+
+/// Pairs of one atom gathered inside the cutoff, processed in a second, branch-free pass.
+const CHUNK: usize = 64;
+
+fn pair_loop<P: PairPotential, const FORCES: bool, const VIRIAL: bool>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+    forces: &mut [[f64; 3]],
+) -> Evaluation {
+    let n = positions.len();
+    if FORCES {
+        forces[..n].iter_mut().for_each(|f| *f = [0.0; 3]);
+    }
+    let cutoff_sq = potential.cutoff() * potential.cutoff();
+    let mut energy = 0.0;
+    let mut w = [0.0f64; 6]; // xx yy zz yz xz xy
+    let mut in_range = 0u64;
+    // Compacted in-range pairs of the current atom.
+    let mut cj = [0u32; CHUNK];
+    let mut cd = [[0.0f64; 3]; CHUNK];
+    let mut cr = [0.0f64; CHUNK];
+    let mut cp = [0u8; CHUNK];
+    for i in 0..n {
+        let (js, imgs) = list.neighbours_of(i);
+        let ri = positions[i];
+        let ti = types[i] as usize;
+        let mut fi = [0.0f64; 3];
+        for (jc, ic) in js.chunks(CHUNK).zip(imgs.chunks(CHUNK)) {
+            // pass 1: distances, branch-free compaction of the pairs inside the cutoff
+            let mut m = 0usize;
+            for (&j, &img) in jc.iter().zip(ic) {
+                let s = shifts[img as usize];
+                let rj = positions[j as usize];
+                let d = [
+                    rj[0] - ri[0] + s[0],
+                    rj[1] - ri[1] + s[1],
+                    rj[2] - ri[2] + s[2],
+                ];
+                let r_sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                cj[m] = j;
+                cd[m] = d;
+                cr[m] = r_sq;
+                cp[m] = potential.pair_index(ti, types[j as usize] as usize) as u8;
+                m += usize::from(r_sq < cutoff_sq);
+            }
+            in_range += m as u64;
+            // pass 2: the potential on in-range pairs only
+            for k in 0..m {
+                let j = cj[k] as usize;
+                let d = cd[k];
+                let (e, fpair) = potential.energy_fpair(cp[k] as usize, cr[k]);
+                energy += e;
+                // force on i is −fpair·d (d points from i to j); on j, +fpair·d
+                let fd = [fpair * d[0], fpair * d[1], fpair * d[2]];
+                if FORCES && j != i {
+                    fi[0] -= fd[0];
+                    fi[1] -= fd[1];
+                    fi[2] -= fd[2];
+                    let fj = &mut forces[j];
+                    fj[0] += fd[0];
+                    fj[1] += fd[1];
+                    fj[2] += fd[2];
+                }
+                if VIRIAL {
+                    // V'(r)/r d⊗d = −fpair d⊗d
+                    w[0] -= fd[0] * d[0];
+                    w[1] -= fd[1] * d[1];
+                    w[2] -= fd[2] * d[2];
+                    w[3] -= fd[1] * d[2];
+                    w[4] -= fd[0] * d[2];
+                    w[5] -= fd[0] * d[1];
+                }
+            }
+        }
+        if FORCES {
+            let f = &mut forces[i];
+            f[0] += fi[0];
+            f[1] += fi[1];
+            f[2] += fi[2];
+        }
+    }
+    let virial = Matrix3::new(w[0], w[5], w[4], w[5], w[1], w[3], w[4], w[3], w[2]);
+    Evaluation {
+        energy,
+        virial,
+        pairs_in_range: in_range,
+    }
+}
+
+/// Largest per-atom force magnitude.
+pub fn max_atom_force(forces: &[[f64; 3]]) -> f64 {
+    forces
+        .iter()
+        .map(|f| f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        .fold(0.0, f64::max)
+        .sqrt()
+}
+
+/// Stress tensor as Voigt `[xx, yy, zz, yz, xz, xy]`.
+pub fn voigt(m: &Matrix3<f64>) -> [f64; 6] {
+    [
+        m[(0, 0)],
+        m[(1, 1)],
+        m[(2, 2)],
+        m[(1, 2)],
+        m[(0, 2)],
+        m[(0, 1)],
+    ]
+}
+
+/// First Piola-Kirchhoff stress `P = J·σ·F^−T` from Cauchy stress and F.
+pub fn first_piola_kirchhoff(sigma: &Matrix3<f64>, f: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let j = f.determinant();
+    let f_inv_t = f.try_inverse()?.transpose();
+    Some(j * sigma * f_inv_t)
+}

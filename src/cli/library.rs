@@ -1,0 +1,244 @@
+//! `mstz library build | list | export`, and the default job.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Subcommand;
+
+use super::library_path;
+use mstz::atomistic::{CutoffKind, Mixture};
+use mstz::io::lammps_data::write_data_file;
+use mstz::rs_cell::{Library, LibrarySpec};
+
+#[derive(Debug, Subcommand)]
+pub enum LibraryCommand {
+    /// Quench a library of glasses in parallel and store it (default cache/library.mstzlib).
+    Build {
+        /// TOML file with library settings (cells, seed, mixture, cutoff, [protocol]).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Number of glasses.
+        #[arg(long)]
+        cells: Option<usize>,
+        /// Master seed; cell K's stream is derived from (seed, K).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Cooling rate dT/dt per tau (the paper's is 1.96e-4).
+        #[arg(long)]
+        quench_rate: Option<f64>,
+        /// MD time step (tau).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Mixture: kob-andersen, paper-literal, or a TOML file.
+        #[arg(long)]
+        mixture: Option<String>,
+        /// Cutoff treatment: smooth, shifted, truncated.
+        #[arg(long)]
+        cutoff: Option<String>,
+        /// Output file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Print each cell's energy per atom, residual stress and density.
+    List {
+        #[arg(long)]
+        library: Option<PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write cell K as a LAMMPS data file (atomic style, triclinic).
+    Export {
+        #[arg(long)]
+        id: usize,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        library: Option<PathBuf>,
+    },
+}
+
+fn read_spec(path: &Path) -> Result<LibrarySpec> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let spec: LibrarySpec =
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(spec)
+}
+
+pub fn run(cmd: LibraryCommand) -> Result<()> {
+    match cmd {
+        LibraryCommand::Build {
+            config,
+            cells,
+            seed,
+            quench_rate,
+            dt,
+            mixture,
+            cutoff,
+            out,
+            threads,
+        } => {
+            let mut spec = match &config {
+                Some(p) => read_spec(p)?,
+                None => LibrarySpec::default(),
+            };
+            if let Some(c) = cells {
+                spec.cells = c;
+            }
+            if let Some(s) = seed {
+                spec.seed = s;
+            }
+            if let Some(r) = quench_rate {
+                spec.protocol.quench_rate = r;
+            }
+            if let Some(d) = dt {
+                spec.protocol.dt = d;
+            }
+            if let Some(m) = mixture {
+                spec.mixture = Mixture::from_name_or_file(&m)?;
+            }
+            if let Some(c) = cutoff {
+                spec.cutoff = CutoffKind::parse(&c)?;
+            }
+            if let Err(message) = spec.validate() {
+                let origin = config
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_else(|| "command line".into());
+                bail!("{origin}: {message}");
+            }
+            let out = out.unwrap_or_else(mstz::rs_cell::default_library_path);
+            build_and_save(&spec, &out, threads)?;
+            Ok(())
+        }
+        LibraryCommand::List { library, json } => {
+            let path = library_path(&library);
+            let lib = Library::load(&path)?;
+            print_listing(&lib, &path, json)
+        }
+        LibraryCommand::Export { id, out, library } => {
+            let path = library_path(&library);
+            let lib = Library::load(&path)?;
+            let cell = lib.cell(id)?;
+            let title = format!(
+                "mstz library cell {id} ({} {}, seed {}) — LJ units",
+                lib.spec.mixture.name,
+                lib.spec.cutoff.name(),
+                cell.seed
+            );
+            write_data_file(&cell.system(), &out, &title, 2)?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+    }
+}
+
+fn build_and_save(spec: &LibrarySpec, out: &Path, threads: Option<usize>) -> Result<Library> {
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(t) = threads {
+            b = b.num_threads(t);
+        }
+        b.build()?
+    };
+    eprintln!(
+        "building {} glasses ({} {}, quench rate {:.3e}/tau, {} MD steps each) on {} threads",
+        spec.cells,
+        spec.mixture.name,
+        spec.cutoff.name(),
+        spec.protocol.quench_rate,
+        spec.protocol.md_steps(),
+        pool.current_num_threads()
+    );
+    let lib = pool.install(|| Library::build(spec, true))?;
+    lib.save(out)?;
+    let unconverged = lib
+        .cells
+        .iter()
+        .filter(|c| !c.zero_stress.converged)
+        .count();
+    eprintln!(
+        "wrote {} ({} cells in {:.1} s){}",
+        out.display(),
+        lib.cells.len(),
+        lib.build_seconds,
+        if unconverged > 0 {
+            format!("; warning: {unconverged} cells missed the zero-stress tolerance")
+        } else {
+            String::new()
+        }
+    );
+    Ok(lib)
+}
+
+fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {
+    if json {
+        let cells: Vec<_> = lib
+            .cells
+            .iter()
+            .map(|c| {
+                serde_json::json!({
+                    "id": c.id,
+                    "natoms": c.types.len(),
+                    "energy_per_atom": c.energy_per_atom,
+                    "residual_stress": c.residual_stress,
+                    "density": c.density,
+                    "max_force": c.max_force,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({"library": path.display().to_string(), "cells": cells})
+        );
+        return Ok(());
+    }
+    println!(
+        "{}: {} cells, {} {}, quench rate {:.3e}/tau, built in {:.1} s",
+        path.display(),
+        lib.cells.len(),
+        lib.spec.mixture.name,
+        lib.spec.cutoff.name(),
+        lib.spec.protocol.quench_rate,
+        lib.build_seconds
+    );
+    println!(
+        "{:>4} {:>6} {:>14} {:>10} {:>14} {:>11}",
+        "id", "atoms", "energy/atom", "density", "max|stress|", "max force"
+    );
+    for c in &lib.cells {
+        let s = c.residual_stress.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        println!(
+            "{:>4} {:>6} {:>14.8} {:>10.6} {:>14.3e} {:>11.3e}",
+            c.id,
+            c.types.len(),
+            c.energy_per_atom,
+            c.density,
+            s,
+            c.max_force
+        );
+    }
+    Ok(())
+}
+
+/// The default job: build the default library if missing, then list it.
+pub fn default_job() -> Result<()> {
+    let path = mstz::rs_cell::default_library_path();
+    let lib = match Library::load(&path) {
+        Ok(lib) => {
+            eprintln!("using the library at {}", path.display());
+            lib
+        }
+        Err(e) => {
+            if path.exists() {
+                eprintln!("warning: {e}; rebuilding");
+            }
+            build_and_save(&LibrarySpec::default(), &path, None)?
+        }
+    };
+    print_listing(&lib, &path, false)
+}

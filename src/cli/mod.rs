@@ -1,0 +1,126 @@
+//! Command-line definitions and their handlers.
+
+mod library;
+mod point;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+
+use mstz::atomistic::minimise::MinimiserKind;
+use mstz::atomistic::{CutoffKind, LennardJones, Mixture, System};
+use mstz::io::lammps_data::read_data_file;
+use mstz::rs_cell::{Library, default_library_path};
+
+/// mstz: FE² multiscale simulation of plastic flow in Lennard-Jones glasses.
+///
+/// With no command, runs the default job: builds the default RS-cell library under cache/
+/// if it is missing, then lists it.
+#[derive(Debug, Parser)]
+#[command(name = "mstz", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Build, list and export the RS-cell glass library.
+    Library {
+        #[command(subcommand)]
+        action: library::LibraryCommand,
+    },
+    /// Energy, stress and max force of one cell, optionally deformed and relaxed.
+    Point(point::PointArgs),
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        None => library::default_job(),
+        Some(Command::Library { action }) => library::run(action),
+        Some(Command::Point(args)) => point::run(args),
+    }
+}
+
+/// Options choosing the potential.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PotentialArgs {
+    /// Mixture: kob-andersen (default), paper-literal, or a TOML file of parameters.
+    #[arg(long)]
+    pub mixture: Option<String>,
+    /// Cutoff treatment: smooth (lj/smooth/linear), shifted (lj/cut + shift), truncated (lj/cut).
+    #[arg(long)]
+    pub cutoff: Option<String>,
+}
+
+impl PotentialArgs {
+    /// The potential, defaulting to the library's (if any) or Kob–Andersen smooth.
+    pub fn potential(&self, library: Option<&Library>) -> Result<LennardJones> {
+        let mixture = match (&self.mixture, library) {
+            (Some(spec), _) => Mixture::from_name_or_file(spec)?,
+            (None, Some(lib)) => lib.spec.mixture.clone(),
+            (None, None) => Mixture::kob_andersen(),
+        };
+        let cutoff = match (&self.cutoff, library) {
+            (Some(name), _) => CutoffKind::parse(name)?,
+            (None, Some(lib)) => lib.spec.cutoff,
+            (None, None) => CutoffKind::Smooth,
+        };
+        Ok(LennardJones::new(mixture, cutoff))
+    }
+}
+
+/// Options of a relaxation.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MinimiserArgs {
+    /// Minimiser: cg, fire or lbfgs.
+    #[arg(long, alias = "minimiser", default_value = "lbfgs")]
+    pub minimizer: String,
+    /// Convergence tolerance on the largest atomic force (reduced units).
+    #[arg(long, default_value_t = 1e-10)]
+    pub ftol: f64,
+    /// Iteration budget of one relaxation.
+    #[arg(long, default_value_t = 20_000)]
+    pub max_iterations: usize,
+}
+
+impl MinimiserArgs {
+    pub fn kind(&self) -> Result<MinimiserKind> {
+        Ok(MinimiserKind::parse(&self.minimizer)?)
+    }
+
+    pub fn settings(&self) -> Result<mstz::atomistic::minimise::MinimiseSettings> {
+        if !(self.ftol.is_finite() && self.ftol > 0.0) {
+            bail!("--ftol must be finite and > 0, found {}", self.ftol);
+        }
+        Ok(mstz::atomistic::minimise::MinimiseSettings {
+            ftol: self.ftol,
+            max_iterations: self.max_iterations,
+            max_evaluations: 2 * self.max_iterations + 100,
+            ..Default::default()
+        })
+    }
+}
+
+/// `FILE` (a LAMMPS data file) or `library:K` (cell K of the library at `library`).
+pub fn load_cell(spec: &str, library: &std::path::Path) -> Result<(System, Option<Library>)> {
+    if let Some(id) = spec.strip_prefix("library:") {
+        let id: usize = id
+            .parse()
+            .with_context(|| format!("'{spec}': expected library:K with K a cell index"))?;
+        let lib = Library::load(library).with_context(|| {
+            format!("cannot load the library for '{spec}' (build it with `mstz library build`)")
+        })?;
+        let system = lib.cell(id)?.system();
+        Ok((system, Some(lib)))
+    } else {
+        let system = read_data_file(std::path::Path::new(spec), 2)?;
+        Ok((system, None))
+    }
+}
+
+/// Default library location option.
+pub fn library_path(opt: &Option<PathBuf>) -> PathBuf {
+    opt.clone().unwrap_or_else(default_library_path)
+}

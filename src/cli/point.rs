@@ -1,0 +1,121 @@
+//! `mstz point`: one cell's energy, stress and forces, optionally deformed and relaxed.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use nalgebra::Matrix3;
+use serde_json::json;
+
+use super::{MinimiserArgs, PotentialArgs, library_path, load_cell};
+use mstz::atomistic::relax::relax_fixed_cell;
+use mstz::atomistic::system::{DEFAULT_SKIN, max_atom_force, voigt};
+use mstz::atomistic::{Request, Workspace};
+
+#[derive(Debug, clap::Args)]
+pub struct PointArgs {
+    /// A LAMMPS data file (atomic style) or library:K.
+    #[arg(long)]
+    pub cell: String,
+    #[command(flatten)]
+    pub potential: PotentialArgs,
+    /// Deformation gradient, row-major F11,F12,F13,F21,F22,F23,F31,F32,F33: h = F·h0, r = F·r0.
+    #[arg(long, allow_hyphen_values = true)]
+    pub deform: Option<String>,
+    /// Relax the atoms at fixed cell before reporting.
+    #[arg(long)]
+    pub relax: bool,
+    #[command(flatten)]
+    pub minimiser: MinimiserArgs,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Library file for library:K.
+    #[arg(long)]
+    pub library: Option<PathBuf>,
+}
+
+/// Parse nine comma-separated numbers as a row-major 3×3 matrix.
+pub fn parse_matrix(text: &str, what: &str) -> Result<Matrix3<f64>> {
+    let values: Vec<&str> = text.split(',').map(str::trim).collect();
+    if values.len() != 9 {
+        bail!(
+            "{what}: expected 9 comma-separated numbers F11,...,F33, found {}",
+            values.len()
+        );
+    }
+    let mut m = [0.0; 9];
+    for (k, v) in values.iter().enumerate() {
+        m[k] = v
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| {
+                anyhow::anyhow!("{what}: entry {} ('{v}') is not a finite number", k + 1)
+            })?;
+    }
+    Ok(Matrix3::from_row_slice(&m))
+}
+
+pub fn run(args: PointArgs) -> Result<()> {
+    let (mut system, lib) = load_cell(&args.cell, &library_path(&args.library))?;
+    let potential = args.potential.potential(lib.as_ref())?;
+    if let Some(text) = &args.deform {
+        let f = parse_matrix(text, "--deform")?;
+        let det = f.determinant();
+        if !(det > 0.0) {
+            bail!("--deform: det F = {det:e} <= 0 (an inverted or singular deformation)");
+        }
+        system.deform(&f)?;
+    }
+    let mut ws = Workspace::new(
+        mstz::atomistic::PairPotential::cutoff(&potential),
+        DEFAULT_SKIN,
+    );
+    let mut report = None;
+    if args.relax {
+        let mut m = args.minimiser.kind()?.build();
+        let settings = args.minimiser.settings()?;
+        let r = relax_fixed_cell(&potential, &mut system, &mut ws, m.as_mut(), &settings);
+        if !r.stop.is_converged() {
+            eprintln!(
+                "warning: relaxation stopped without converging ({:?}, max force {:.3e} > ftol {:.1e})",
+                r.stop, r.max_force, settings.ftol
+            );
+        }
+        report = Some(r);
+    }
+    let mut forces = vec![[0.0; 3]; system.len()];
+    let ev = ws.evaluate_system(&potential, &system, &mut forces, Request::ALL);
+    let n = system.len();
+    let stress = voigt(&ev.cauchy_stress(&system.cell));
+    let max_force = max_atom_force(&forces);
+    if args.json {
+        let mut obj = json!({
+            "natoms": n,
+            "energy_per_atom": ev.energy / n as f64,
+            "stress": stress,
+            "max_force": max_force,
+        });
+        if let Some(r) = report {
+            obj["force_evals"] = json!(r.evaluations);
+            obj["converged"] = json!(r.stop.is_converged());
+            obj["stop"] = json!(r.stop);
+        }
+        println!("{obj}");
+    } else {
+        println!("atoms            {n}");
+        println!("energy per atom  {:.12}", ev.energy / n as f64);
+        println!(
+            "stress (xx yy zz yz xz xy, LJ units, tension +)\n                 {}",
+            stress.map(|s| format!("{s:.6e}")).join(" ")
+        );
+        println!("max atomic force {max_force:.3e}");
+        if let Some(r) = report {
+            println!(
+                "relaxation       {:?} after {} iterations, {} force evaluations",
+                r.stop, r.iterations, r.evaluations
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! Crate errors: one enum per module, gathered in [`Error`].
+//!
+//! Messages are lowercase, name the file and the line or field where there is one, and say
+//! what was expected and what was found.
+
+use thiserror::Error;
+
+/// Errors in configuration values and names.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("unknown {what} '{found}' (expected one of: {expected})")]
+    UnknownName {
+        what: &'static str,
+        found: String,
+        expected: &'static str,
+    },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+    #[error("{field}: {message}")]
+    Value { field: String, message: String },
+}
+
+/// Errors of the atomistic core: cells, neighbour search, data files.
+#[derive(Debug, Error)]
+pub enum AtomisticError {
+    #[error("cell matrix is singular or inverted (det h = {det:e}); volume must be > 0")]
+    BadCell { det: f64 },
+    #[error("deformation gradient has det F = {det:e} <= 0{context}")]
+    InvertedDeformation { det: f64, context: String },
+    #[error("non-finite value in {what}")]
+    NonFinite { what: String },
+    #[error("{path}:{line}: {message}")]
+    DataFile {
+        path: String,
+        line: usize,
+        message: String,
+    },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Errors reading or writing the RS-cell library.
+#[derive(Debug, Error)]
+pub enum LibraryError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not an mstz library file (bad magic bytes)")]
+    BadMagic { path: String },
+    #[error(
+        "{path}: library format version {found}, this mstz reads version {expected}; rebuild it with `mstz library build`"
+    )]
+    Version {
+        path: String,
+        found: u32,
+        expected: u32,
+    },
+    #[error(
+        "{path}: checksum mismatch (stored {stored:08x}, computed {computed:08x}): file is corrupt or truncated"
+    )]
+    Checksum {
+        path: String,
+        stored: u32,
+        computed: u32,
+    },
+    #[error("{path}: file is truncated ({len} bytes)")]
+    Truncated { path: String, len: usize },
+    #[error("{path}: cannot decode library: {message}")]
+    Decode { path: String, message: String },
+    #[error("{path}: library is inconsistent: {message}")]
+    Inconsistent { path: String, message: String },
+    #[error("library has {len} cells, no cell {id}")]
+    NoSuchCell { id: usize, len: usize },
+    #[error("cannot encode library: {0}")]
+    Encode(String),
+}
+
+/// Any mstz error.
+#[derive(Debug, Error)]
+pub enum Error {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Atomistic(#[from] AtomisticError),
+    #[error(transparent)]
+    Library(#[from] LibraryError),
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,430 @@
+//! LAMMPS data files, `atom_style atomic`, orthogonal or triclinic.
+//!
+//! Reading maps LAMMPS types 1..T to mstz types 0..T−1 and applies image flags, so the
+//! positions are unwrapped Cartesian coordinates relative to the box origin. Writing turns a
+//! general cell `h` into LAMMPS's restricted triclinic form by `h = Q·R` (Q a rotation, R upper
+//! triangular with a positive diagonal) and, by default, reduces the tilt factors to
+//! LAMMPS's limits with lattice-preserving basis changes; the rotation Q is returned so that
+//! a caller can rotate LAMMPS's stress back (`σ = Q·σ_lammps·Qᵀ`).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::atomistic::{Cell, System};
+use crate::error::AtomisticError;
+
+fn err(path: &Path, line: usize, message: impl Into<String>) -> AtomisticError {
+    AtomisticError::DataFile {
+        path: path.display().to_string(),
+        line,
+        message: message.into(),
+    }
+}
+
+/// Read a LAMMPS data file (atomic style) with at most `max_types` atom types.
+pub fn read_data_file(path: &Path, max_types: usize) -> Result<System, AtomisticError> {
+    let text = std::fs::read(path).map_err(|e| AtomisticError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    let text = String::from_utf8(text).map_err(|e| err(path, 0, format!("not UTF-8 text: {e}")))?;
+    parse_data(&text, path, max_types)
+}
+
+fn parse_f64(s: Option<&str>, path: &Path, line: usize, what: &str) -> Result<f64, AtomisticError> {
+    let s = s.ok_or_else(|| err(path, line, format!("missing {what}")))?;
+    let v: f64 = s
+        .parse()
+        .map_err(|_| err(path, line, format!("{what}: '{s}' is not a number")))?;
+    if !v.is_finite() {
+        return Err(err(path, line, format!("{what} is not finite ({s})")));
+    }
+    Ok(v)
+}
+
+fn parse_int(s: Option<&str>, path: &Path, line: usize, what: &str) -> Result<i64, AtomisticError> {
+    let s = s.ok_or_else(|| err(path, line, format!("missing {what}")))?;
+    s.parse()
+        .map_err(|_| err(path, line, format!("{what}: '{s}' is not an integer")))
+}
+
+/// Parse data-file text; `path` is only used in messages.
+pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, AtomisticError> {
+    let lines: Vec<&str> = text.lines().collect();
+    if lines.is_empty() {
+        return Err(err(path, 1, "empty file"));
+    }
+    let mut natoms: Option<usize> = None;
+    let mut ntypes: Option<usize> = None;
+    let mut bounds: [Option<(f64, f64)>; 3] = [None, None, None];
+    let mut tilt = (0.0, 0.0, 0.0);
+    let strip = |l: &str| l.split('#').next().unwrap_or("").trim().to_string();
+    // Header: from line 2 until the first section keyword.
+    let mut k = 1;
+    while k < lines.len() {
+        let l = strip(lines[k]);
+        let lineno = k + 1;
+        if l.is_empty() {
+            k += 1;
+            continue;
+        }
+        let words: Vec<&str> = l.split_whitespace().collect();
+        if words.len() == 1 && words[0].chars().next().is_some_and(|c| c.is_alphabetic()) {
+            break; // a section keyword such as "Atoms" or "Masses"
+        }
+        match words.as_slice() {
+            [n, "atoms"] => {
+                let v = parse_int(Some(n), path, lineno, "atom count")?;
+                if v <= 0 {
+                    return Err(err(
+                        path,
+                        lineno,
+                        format!("atom count must be > 0, found {v}"),
+                    ));
+                }
+                natoms = Some(v as usize);
+            }
+            [n, "atom", "types"] => {
+                let v = parse_int(Some(n), path, lineno, "atom type count")?;
+                if v <= 0 || v as usize > max_types {
+                    return Err(err(
+                        path,
+                        lineno,
+                        format!("{v} atom types; the potential has 1..={max_types}"),
+                    ));
+                }
+                ntypes = Some(v as usize);
+            }
+            [lo, hi, dir_lo, dir_hi] if dir_lo.ends_with("lo") && dir_hi.ends_with("hi") => {
+                let axis = match *dir_lo {
+                    "xlo" => 0,
+                    "ylo" => 1,
+                    "zlo" => 2,
+                    other => return Err(err(path, lineno, format!("unknown bound '{other}'"))),
+                };
+                let lo = parse_f64(Some(lo), path, lineno, dir_lo)?;
+                let hi = parse_f64(Some(hi), path, lineno, dir_hi)?;
+                if hi <= lo {
+                    return Err(err(
+                        path,
+                        lineno,
+                        format!(
+                            "{dir_hi} ({hi}) must exceed {dir_lo} ({lo}): zero or negative box length"
+                        ),
+                    ));
+                }
+                bounds[axis] = Some((lo, hi));
+            }
+            [xy, xz, yz, "xy", "xz", "yz"] => {
+                tilt = (
+                    parse_f64(Some(xy), path, lineno, "xy")?,
+                    parse_f64(Some(xz), path, lineno, "xz")?,
+                    parse_f64(Some(yz), path, lineno, "yz")?,
+                );
+            }
+            [n, kind] | [n, _, kind]
+                if ["bonds", "angles", "dihedrals", "impropers", "types"].contains(kind) =>
+            {
+                if parse_int(Some(n), path, lineno, kind)? != 0 {
+                    return Err(err(
+                        path,
+                        lineno,
+                        format!("'{l}': only atom_style atomic is supported"),
+                    ));
+                }
+            }
+            _ => return Err(err(path, lineno, format!("unrecognised header line '{l}'"))),
+        }
+        k += 1;
+    }
+    let natoms = natoms.ok_or_else(|| err(path, k, "header has no 'N atoms' line"))?;
+    let ntypes = ntypes.ok_or_else(|| err(path, k, "header has no 'N atom types' line"))?;
+    let mut lohi = [(0.0, 0.0); 3];
+    for (axis, b) in bounds.iter().enumerate() {
+        lohi[axis] = b.ok_or_else(|| {
+            err(
+                path,
+                k,
+                format!("header has no {0}lo {0}hi line", ["x", "y", "z"][axis]),
+            )
+        })?;
+    }
+    let (lx, ly, lz) = (
+        lohi[0].1 - lohi[0].0,
+        lohi[1].1 - lohi[1].0,
+        lohi[2].1 - lohi[2].0,
+    );
+    let h = Matrix3::new(lx, tilt.0, tilt.1, 0.0, ly, tilt.2, 0.0, 0.0, lz);
+    let cell = Cell::new(h).map_err(|e| err(path, k, e.to_string()))?;
+    let origin = Vector3::new(lohi[0].0, lohi[1].0, lohi[2].0);
+
+    let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; natoms];
+    let mut seen_atoms = false;
+    while k < lines.len() {
+        let l = strip(lines[k]);
+        let lineno = k + 1;
+        k += 1;
+        if l.is_empty() {
+            continue;
+        }
+        let section = l.split_whitespace().next().unwrap_or("");
+        match section {
+            "Atoms" => {
+                seen_atoms = true;
+                let mut count = 0;
+                while k < lines.len() && count < natoms {
+                    let l = strip(lines[k]);
+                    let lineno = k + 1;
+                    k += 1;
+                    if l.is_empty() {
+                        if count == 0 {
+                            continue;
+                        }
+                        break;
+                    }
+                    let w: Vec<&str> = l.split_whitespace().collect();
+                    if w.len() != 5 && w.len() != 8 {
+                        return Err(err(
+                            path,
+                            lineno,
+                            format!(
+                                "atomic style needs 'id type x y z [ix iy iz]', found {} fields",
+                                w.len()
+                            ),
+                        ));
+                    }
+                    let id = parse_int(Some(w[0]), path, lineno, "atom id")?;
+                    if id < 1 || id as usize > natoms {
+                        return Err(err(
+                            path,
+                            lineno,
+                            format!("atom id {id} outside 1..={natoms}"),
+                        ));
+                    }
+                    let t = parse_int(Some(w[1]), path, lineno, "atom type")?;
+                    if t < 1 || t as usize > ntypes {
+                        return Err(err(
+                            path,
+                            lineno,
+                            format!("unknown atom type {t} (file declares {ntypes})"),
+                        ));
+                    }
+                    let mut r = Vector3::new(
+                        parse_f64(Some(w[2]), path, lineno, "x")?,
+                        parse_f64(Some(w[3]), path, lineno, "y")?,
+                        parse_f64(Some(w[4]), path, lineno, "z")?,
+                    ) - origin;
+                    if w.len() == 8 {
+                        let n = Vector3::new(
+                            parse_int(Some(w[5]), path, lineno, "ix")? as f64,
+                            parse_int(Some(w[6]), path, lineno, "iy")? as f64,
+                            parse_int(Some(w[7]), path, lineno, "iz")? as f64,
+                        );
+                        r += h * n;
+                    }
+                    let slot = &mut atoms[id as usize - 1];
+                    if slot.is_some() {
+                        return Err(err(path, lineno, format!("atom id {id} appears twice")));
+                    }
+                    *slot = Some(((t - 1) as u8, [r.x, r.y, r.z]));
+                    count += 1;
+                }
+                if count < natoms {
+                    return Err(err(
+                        path,
+                        k,
+                        format!("Atoms section has {count} atoms, header says {natoms}"),
+                    ));
+                }
+            }
+            "Masses" | "Velocities" => {
+                // Skip the section body: masses are taken as 1 (reduced units).
+                let mut started = false;
+                while k < lines.len() {
+                    let l = strip(lines[k]);
+                    if l.is_empty() {
+                        k += 1;
+                        if started {
+                            break;
+                        }
+                        continue;
+                    }
+                    if l.chars().next().is_some_and(|c| c.is_alphabetic()) {
+                        break;
+                    }
+                    started = true;
+                    k += 1;
+                }
+            }
+            other => {
+                return Err(err(path, lineno, format!("unsupported section '{other}'")));
+            }
+        }
+    }
+    if !seen_atoms {
+        return Err(err(path, lines.len(), "no Atoms section"));
+    }
+    let mut types = Vec::with_capacity(natoms);
+    let mut positions = Vec::with_capacity(natoms);
+    for (i, a) in atoms.into_iter().enumerate() {
+        let (t, r) =
+            a.ok_or_else(|| err(path, lines.len(), format!("atom id {} missing", i + 1)))?;
+        types.push(t);
+        positions.push(r);
+    }
+    System::new(cell, types, positions).map_err(|e| err(path, 0, e.to_string()))
+}
+
+/// `h = Q·R` with Q a proper rotation and R upper triangular with positive diagonal.
+pub fn restricted_triclinic(h: &Matrix3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
+    let a = h.column(0).into_owned();
+    let b = h.column(1).into_owned();
+    let e1 = a.normalize();
+    let b_perp = b - e1 * e1.dot(&b);
+    let e2 = b_perp.normalize();
+    let e3 = e1.cross(&e2);
+    let q = Matrix3::from_columns(&[e1, e2, e3]);
+    let r = q.transpose() * h;
+    let r = Matrix3::new(
+        r[(0, 0)],
+        r[(0, 1)],
+        r[(0, 2)],
+        0.0,
+        r[(1, 1)],
+        r[(1, 2)],
+        0.0,
+        0.0,
+        r[(2, 2)],
+    );
+    (q, r)
+}
+
+/// Reduce LAMMPS tilt factors into `[-l/2, l/2]` by lattice-preserving basis changes.
+pub fn reduce_tilts(r: &Matrix3<f64>) -> Matrix3<f64> {
+    let a = r.column(0).into_owned();
+    let mut b = r.column(1).into_owned();
+    let mut c = r.column(2).into_owned();
+    c -= b * (c.y / b.y).round();
+    c -= a * (c.x / a.x).round();
+    b -= a * (b.x / a.x).round();
+    Matrix3::from_columns(&[a, b, c])
+}
+
+/// A data file written for LAMMPS, with the rotation that maps mstz's frame to LAMMPS's.
+pub struct LammpsExport {
+    pub text: String,
+    /// `r_lammps = Qᵀ·r`; LAMMPS's stress rotates back as `σ = Q·σ_lammps·Qᵀ`.
+    pub rotation: Matrix3<f64>,
+}
+
+/// Write `system` as a LAMMPS data file (atomic style, triclinic), all digits kept.
+pub fn format_data(system: &System, title: &str, ntypes: usize) -> LammpsExport {
+    let (q, r) = restricted_triclinic(system.cell.matrix());
+    let r = reduce_tilts(&r);
+    let cell = Cell::new(r).expect("rotation of a valid cell is valid");
+    let mut out = String::new();
+    let _ = writeln!(out, "{title}\n");
+    let _ = writeln!(out, "{} atoms", system.len());
+    let _ = writeln!(out, "{ntypes} atom types\n");
+    let _ = writeln!(out, "0 {:e} xlo xhi", r[(0, 0)]);
+    let _ = writeln!(out, "0 {:e} ylo yhi", r[(1, 1)]);
+    let _ = writeln!(out, "0 {:e} zlo zhi", r[(2, 2)]);
+    let _ = writeln!(
+        out,
+        "{:e} {:e} {:e} xy xz yz\n",
+        r[(0, 1)],
+        r[(0, 2)],
+        r[(1, 2)]
+    );
+    let _ = writeln!(out, "Masses\n");
+    for t in 1..=ntypes {
+        let _ = writeln!(out, "{t} 1");
+    }
+    let _ = writeln!(out, "\nAtoms # atomic\n");
+    for (i, (t, p)) in system.types.iter().zip(&system.positions).enumerate() {
+        let rl = q.transpose() * Vector3::new(p[0], p[1], p[2]);
+        let w = cell.wrap(&rl);
+        let _ = writeln!(out, "{} {} {:e} {:e} {:e}", i + 1, t + 1, w.x, w.y, w.z);
+    }
+    LammpsExport {
+        text: out,
+        rotation: q,
+    }
+}
+
+/// Write a data file atomically (temporary file, then rename); returns the rotation.
+pub fn write_data_file(
+    system: &System,
+    path: &Path,
+    title: &str,
+    ntypes: usize,
+) -> Result<Matrix3<f64>, AtomisticError> {
+    let export = format_data(system, title, ntypes);
+    crate::io::write_atomically(path, export.text.as_bytes()).map_err(|e| AtomisticError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    Ok(export.rotation)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn qr_reproduces_general_cell() {
+        let h = Matrix3::new(5.0, 0.3, 1.2, -0.4, 5.5, 0.2, 0.7, -0.1, 4.8);
+        let (q, r) = restricted_triclinic(&h);
+        assert!((q * r - h).norm() < 1e-12);
+        assert!((q.transpose() * q - Matrix3::identity()).norm() < 1e-12);
+        assert!(q.determinant() > 0.0);
+        assert!(r[(1, 0)] == 0.0 && r[(2, 0)] == 0.0 && r[(2, 1)] == 0.0);
+    }
+
+    #[test]
+    fn round_trip_keeps_every_digit() {
+        let h = Matrix3::new(5.0, 0.3, 1.2, 0.0, 5.5, 0.2, 0.0, 0.0, 4.8);
+        let cell = Cell::new(h).unwrap();
+        let sys = System::new(
+            cell,
+            vec![0, 1, 0],
+            vec![[0.1, 0.2, 0.3], [1.0 / 3.0, 2.5, 4.0], [4.9, 5.1, 0.01]],
+        )
+        .unwrap();
+        let text = format_data(&sys, "test", 2).text;
+        let back = parse_data(&text, Path::new("mem"), 2).unwrap();
+        assert_eq!(back.types, sys.types);
+        for (a, b) in back.positions.iter().zip(&sys.positions) {
+            let wa = sys.cell.wrap(&Vector3::from(*a));
+            let wb = sys.cell.wrap(&Vector3::from(*b));
+            assert!((wa - wb).norm() < 1e-12, "{a:?} {b:?}");
+        }
+    }
+
+    #[test]
+    fn bad_files_name_the_line() {
+        let good = "t\n\n2 atoms\n1 atom types\n0 2 xlo xhi\n0 2 ylo yhi\n0 2 zlo zhi\n\nAtoms\n\n1 1 0 0 0\n2 1 1 1 1\n";
+        assert!(parse_data(good, Path::new("g"), 2).is_ok());
+        let cases = [
+            (good.replace("2 1 1 1 1\n", ""), "has 1 atoms"),
+            (good.replace("0 2 zlo", "2 2 zlo"), ":7:"),
+            (
+                good.replace("2 1 1 1 1", "2 3 1 1 1"),
+                "unknown atom type 3",
+            ),
+            (good.replace("2 1 1 1 1", "2 1 1 x 1"), ":12:"),
+            (good.replace("2 atoms", "two atoms"), ":3:"),
+        ];
+        for (text, needle) in cases {
+            let e = parse_data(&text, Path::new("bad.data"), 2)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(needle) && e.contains("bad.data"),
+                "{e} lacks {needle}"
+            );
+        }
+    }
+}

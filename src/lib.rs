@@ -1,0 +1,17 @@
+//! # mstz — FE² multiscale simulation of plastic flow in glasses
+//!
+//! mstz implements the coarse-grained Parrinello–Rahman (CG-PR) multiscale method of
+//! Urata & Li (2018). Data flows one way: the [`atomistic`] core evaluates Lennard-Jones
+//! binary glass cells and relaxes them; the [`rs_cell`] library quenches and stores the
+//! 250-atom glasses each quadrature point samples; [`io`] reads and writes LAMMPS data files.
+//! All atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass).
+
+#![warn(missing_docs)]
+#![allow(missing_docs)]
+
+pub mod atomistic;
+pub mod error;
+pub mod io;
+pub mod rs_cell;
+
+pub use error::{Error, Result};

@@ -1,0 +1,289 @@
+//! The RS-cell library: independently quenched glasses, stored under `cache/`.
+//!
+//! File layout (little endian): magic `MSTZLIB\0` (8 bytes), format version (u32), payload
+//! length (u64), CRC-32 of the payload (u32), then the payload — a [`Library`] in MessagePack
+//! (rmp-serde, named fields). A file with another magic, version, length or checksum is
+//! refused with a message that says which.
+
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Matrix3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::quench::{QuenchProtocol, ZeroStressReport, quench_glass};
+use crate::atomistic::{Cell, CutoffKind, LennardJones, Mixture, System};
+use crate::error::LibraryError;
+
+pub const LIBRARY_MAGIC: &[u8; 8] = b"MSTZLIB\0";
+pub const LIBRARY_VERSION: u32 = 1;
+const HEADER_LEN: usize = 8 + 4 + 8 + 4;
+
+/// Default library location, relative to the working directory.
+pub fn default_library_path() -> PathBuf {
+    PathBuf::from("cache").join("library.mstzlib")
+}
+
+/// One quenched, stress-free glass.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GlassCell {
+    pub id: usize,
+    /// Seed of this cell's random stream.
+    pub seed: u64,
+    /// Cell matrix, row-major, columns are the cell vectors.
+    pub h: [f64; 9],
+    pub types: Vec<u8>,
+    /// Cartesian positions, wrapped into the cell.
+    pub positions: Vec<[f64; 3]>,
+    pub energy_per_atom: f64,
+    /// Cauchy stress after the zero-stress relaxation, Voigt order.
+    pub residual_stress: [f64; 6],
+    pub max_force: f64,
+    pub density: f64,
+    pub zero_stress: ZeroStressReport,
+}
+
+impl GlassCell {
+    /// The glass as a [`System`].
+    pub fn system(&self) -> System {
+        let h = Matrix3::from_row_slice(&self.h);
+        let cell = Cell::new(h).expect("library cells have valid matrices");
+        System::new(cell, self.types.clone(), self.positions.clone())
+            .expect("library cells are consistent")
+    }
+}
+
+/// Settings that define a library.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LibrarySpec {
+    pub cells: usize,
+    pub seed: u64,
+    pub mixture: Mixture,
+    pub cutoff: CutoffKind,
+    pub protocol: QuenchProtocol,
+}
+
+impl Default for LibrarySpec {
+    fn default() -> Self {
+        Self {
+            cells: 16,
+            seed: 2018,
+            mixture: Mixture::kob_andersen(),
+            cutoff: CutoffKind::Smooth,
+            protocol: QuenchProtocol::default(),
+        }
+    }
+}
+
+impl LibrarySpec {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.cells == 0 {
+            return Err("cells must be >= 1, found 0".into());
+        }
+        self.mixture
+            .validate()
+            .map_err(|e| format!("mixture.{e}"))?;
+        self.protocol
+            .validate()
+            .map_err(|e| format!("protocol.{e}"))
+    }
+}
+
+/// A library of glasses and the settings that made it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Library {
+    pub spec: LibrarySpec,
+    pub cells: Vec<GlassCell>,
+    /// mstz version that built the library.
+    pub built_by: String,
+    pub build_seconds: f64,
+}
+
+/// Seed of cell `id` in a library with master seed `seed` (independent of thread count).
+pub fn cell_seed(seed: u64, id: usize) -> u64 {
+    // SplitMix64 of (seed, id)
+    let mut z = seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Library {
+    /// The potential the library was made with.
+    pub fn potential(&self) -> LennardJones {
+        LennardJones::new(self.spec.mixture.clone(), self.spec.cutoff)
+    }
+
+    pub fn cell(&self, id: usize) -> Result<&GlassCell, LibraryError> {
+        self.cells.get(id).ok_or(LibraryError::NoSuchCell {
+            id,
+            len: self.cells.len(),
+        })
+    }
+
+    /// Quench `spec.cells` glasses in parallel, with a progress bar when `show_progress`.
+    pub fn build(spec: &LibrarySpec, show_progress: bool) -> Result<Self, crate::Error> {
+        spec.validate()
+            .map_err(|message| crate::error::ConfigError::Value {
+                field: "library".into(),
+                message,
+            })?;
+        let start = std::time::Instant::now();
+        let potential = LennardJones::new(spec.mixture.clone(), spec.cutoff);
+        let steps = spec.protocol.md_steps();
+        let bar = if show_progress {
+            let bar = ProgressBar::new(spec.cells as u64 * 1000);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{spinner} quenching {msg} [{bar:40}] {percent}% ({elapsed} elapsed, eta {eta})",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
+            );
+            bar.set_message(format!("{} glasses, {} MD steps each", spec.cells, steps));
+            bar
+        } else {
+            ProgressBar::hidden()
+        };
+        let cells: Result<Vec<GlassCell>, crate::Error> = (0..spec.cells)
+            .into_par_iter()
+            .map(|id| {
+                let seed = cell_seed(spec.seed, id);
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let mut last = 0u64;
+                let glass = quench_glass(&potential, &spec.protocol, &mut rng, |frac| {
+                    let now = (frac * 1000.0) as u64;
+                    bar.inc(now.saturating_sub(last));
+                    last = now;
+                })?;
+                let h = glass.system.cell.matrix();
+                Ok(GlassCell {
+                    id,
+                    seed,
+                    h: std::array::from_fn(|k| h[(k / 3, k % 3)]),
+                    density: glass.system.density(),
+                    types: glass.system.types,
+                    positions: glass.system.positions,
+                    energy_per_atom: glass.energy_per_atom,
+                    residual_stress: glass.zero_stress.residual_stress,
+                    max_force: glass.zero_stress.max_force,
+                    zero_stress: glass.zero_stress,
+                })
+            })
+            .collect();
+        bar.finish_and_clear();
+        Ok(Self {
+            spec: spec.clone(),
+            cells: cells?,
+            built_by: env!("CARGO_PKG_VERSION").into(),
+            build_seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Encode with header and checksum.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, LibraryError> {
+        let payload =
+            rmp_serde::to_vec_named(self).map_err(|e| LibraryError::Encode(e.to_string()))?;
+        let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+        out.extend_from_slice(LIBRARY_MAGIC);
+        out.extend_from_slice(&LIBRARY_VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        out.extend_from_slice(&payload);
+        Ok(out)
+    }
+
+    /// Decode and check a library file's bytes; `path` is used in messages.
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, LibraryError> {
+        let p = || path.display().to_string();
+        if bytes.len() < 8 || &bytes[..8] != LIBRARY_MAGIC {
+            return Err(LibraryError::BadMagic { path: p() });
+        }
+        if bytes.len() < HEADER_LEN {
+            return Err(LibraryError::Truncated {
+                path: p(),
+                len: bytes.len(),
+            });
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+        if version != LIBRARY_VERSION {
+            return Err(LibraryError::Version {
+                path: p(),
+                found: version,
+                expected: LIBRARY_VERSION,
+            });
+        }
+        let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap()) as usize;
+        let stored = u32::from_le_bytes(bytes[20..24].try_into().unwrap());
+        let payload = &bytes[HEADER_LEN..];
+        if payload.len() != len {
+            return Err(LibraryError::Truncated {
+                path: p(),
+                len: bytes.len(),
+            });
+        }
+        let computed = crc32fast::hash(payload);
+        if computed != stored {
+            return Err(LibraryError::Checksum {
+                path: p(),
+                stored,
+                computed,
+            });
+        }
+        let lib: Library = rmp_serde::from_slice(payload).map_err(|e| LibraryError::Decode {
+            path: p(),
+            message: e.to_string(),
+        })?;
+        lib.check_consistency()
+            .map_err(|message| LibraryError::Inconsistent { path: p(), message })?;
+        Ok(lib)
+    }
+
+    fn check_consistency(&self) -> Result<(), String> {
+        for (k, c) in self.cells.iter().enumerate() {
+            if c.id != k {
+                return Err(format!("cell {k} carries id {}", c.id));
+            }
+            if c.types.len() != c.positions.len() {
+                return Err(format!(
+                    "cell {k}: {} types for {} positions",
+                    c.types.len(),
+                    c.positions.len()
+                ));
+            }
+            if c.types.iter().any(|&t| t > 1) {
+                return Err(format!("cell {k}: atom type outside 0..=1"));
+            }
+            let h = Matrix3::from_row_slice(&c.h);
+            if Cell::new(h).is_err() {
+                return Err(format!("cell {k}: invalid cell matrix"));
+            }
+            if c.positions.iter().flatten().any(|x| !x.is_finite()) {
+                return Err(format!("cell {k}: non-finite position"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Write atomically to `path`.
+    pub fn save(&self, path: &Path) -> Result<(), LibraryError> {
+        let bytes = self.to_bytes()?;
+        crate::io::write_atomically(path, &bytes).map_err(|e| LibraryError::Io {
+            path: path.display().to_string(),
+            source: e,
+        })
+    }
+
+    /// Read and check `path`.
+    pub fn load(path: &Path) -> Result<Self, LibraryError> {
+        let bytes = std::fs::read(path).map_err(|e| LibraryError::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        Self::from_bytes(&bytes, path)
+    }
+}

@@ -1,0 +1,261 @@
+//! Physics checks of the atomistic core: finite differences, periodic images, minimisers.
+
+mod common;
+
+use common::{mat, reference_glass};
+use nalgebra::{Matrix3, Vector3};
+
+use mstz::atomistic::minimise::{MinimiseSettings, MinimiserKind, StopReason};
+use mstz::atomistic::relax::relax_fixed_cell;
+use mstz::atomistic::system::{DEFAULT_SKIN, first_piola_kirchhoff};
+use mstz::atomistic::{
+    CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
+};
+
+fn all_potentials() -> Vec<LennardJones> {
+    [
+        CutoffKind::Smooth,
+        CutoffKind::Shifted,
+        CutoffKind::Truncated,
+    ]
+    .into_iter()
+    .map(|k| LennardJones::new(Mixture::kob_andersen(), k))
+    .collect()
+}
+
+fn energy(pot: &LennardJones, sys: &System) -> f64 {
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let mut f = vec![[0.0; 3]; sys.len()];
+    ws.evaluate_system(pot, sys, &mut f, Request::ALL).energy
+}
+
+/// Independent brute-force energy and virial: every image in a large block, no lists.
+fn brute_force(pot: &LennardJones, sys: &System) -> (f64, Matrix3<f64>) {
+    let h = sys.cell.matrix();
+    let w = sys.cell.perpendicular_widths();
+    let m: Vec<i32> = w
+        .iter()
+        .map(|wk| (pot.cutoff() / wk).ceil() as i32 + 1)
+        .collect();
+    let mut e = 0.0;
+    let mut vir = Matrix3::zeros();
+    let n = sys.len();
+    for i in 0..n {
+        for j in 0..n {
+            for a in -m[0]..=m[0] {
+                for b in -m[1]..=m[1] {
+                    for c in -m[2]..=m[2] {
+                        if i == j && a == 0 && b == 0 && c == 0 {
+                            continue;
+                        }
+                        let shift = h * Vector3::new(a as f64, b as f64, c as f64);
+                        let d = Vector3::from(sys.positions[j]) - Vector3::from(sys.positions[i])
+                            + shift;
+                        let pair = pot.pair_index(sys.types[i] as usize, sys.types[j] as usize);
+                        let (pe, fpair) = pot.energy_fpair(pair, d.norm_squared());
+                        e += 0.5 * pe;
+                        vir -= 0.5 * fpair * d * d.transpose();
+                    }
+                }
+            }
+        }
+    }
+    (e, vir)
+}
+
+#[test]
+fn forces_are_minus_energy_gradient() {
+    let mut sys = reference_glass();
+    // a general F so the forces are O(1) and the cell is not orthogonal
+    sys.deform(&mat([
+        1.02, 0.05, 0.13, -0.03, 0.97, 0.02, 0.04, -0.06, 1.01,
+    ]))
+    .unwrap();
+    for pot in all_potentials() {
+        let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+        let mut f = vec![[0.0; 3]; sys.len()];
+        ws.evaluate_system(&pot, &sys, &mut f, Request::ALL);
+        let h = 1e-5;
+        for &atom in &[0usize, 17, 123, 249] {
+            for c in 0..3 {
+                let mut p = sys.clone();
+                p.positions[atom][c] += h;
+                let mut m = sys.clone();
+                m.positions[atom][c] -= h;
+                let fd = -(energy(&pot, &p) - energy(&pot, &m)) / (2.0 * h);
+                let an = f[atom][c];
+                // the truncated potential's energy jumps at the cutoff; skip atoms that
+                // straddle it in this displacement (the comparison is then meaningless)
+                let tol = 1e-5 * an.abs().max(1.0);
+                if pot.cutoff_kind() != CutoffKind::Truncated {
+                    assert!(
+                        (fd - an).abs() < tol,
+                        "{:?} atom {atom} comp {c}: fd {fd} vs {an}",
+                        pot.cutoff_kind()
+                    );
+                } else if (fd - an).abs() >= tol {
+                    // a jump would be of order V(r_c)/h ≈ 1e2 or more
+                    assert!(
+                        (fd - an).abs() > 1.0,
+                        "truncated: small mismatch {fd} vs {an}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn first_piola_kirchhoff_is_energy_derivative_wrt_f() {
+    let sys0 = reference_glass();
+    let omega0 = sys0.cell.volume();
+    let f0 = mat([1.03, 0.02, 0.11, -0.04, 0.98, 0.03, 0.05, -0.02, 0.99]);
+    for pot in all_potentials().into_iter().take(2) {
+        let mut sys = sys0.clone();
+        sys.deform(&f0).unwrap();
+        let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+        let mut f = vec![[0.0; 3]; sys.len()];
+        let ev = ws.evaluate_system(&pot, &sys, &mut f, Request::ALL);
+        let sigma = ev.cauchy_stress(&sys.cell);
+        let p = first_piola_kirchhoff(&sigma, &f0).unwrap();
+        let h = 1e-6;
+        let scale = p.abs().max();
+        for a in 0..3 {
+            for b in 0..3 {
+                let mut e_ab = Matrix3::zeros();
+                e_ab[(a, b)] = h;
+                let mut plus = sys0.clone();
+                plus.deform(&(f0 + e_ab)).unwrap();
+                let mut minus = sys0.clone();
+                minus.deform(&(f0 - e_ab)).unwrap();
+                let fd = (energy(&pot, &plus) - energy(&pot, &minus)) / (2.0 * h) / omega0;
+                assert!(
+                    (fd - p[(a, b)]).abs() < 1e-6 * scale,
+                    "{:?} P[{a}{b}]: fd {fd} vs {}",
+                    pot.cutoff_kind(),
+                    p[(a, b)]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn periodic_images_are_all_found_in_thin_cells() {
+    let cases = [
+        (
+            "sheared gamma=1",
+            mat([1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+        ),
+        (
+            "compressed 30%",
+            mat([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.7]),
+        ),
+        (
+            "thinned to 0.35",
+            mat([1.0, 0.0, 0.0, 0.0, 0.35, 0.0, 0.0, 0.0, 1.0]),
+        ),
+        (
+            "general",
+            mat([1.1, 0.7, -0.4, 0.1, 0.8, 0.6, 0.0, -0.2, 0.75]),
+        ),
+    ];
+    let pot = LennardJones::kob_andersen_smooth();
+    for (name, f) in cases {
+        let mut sys = reference_glass();
+        sys.deform(&f).unwrap();
+        let w = sys.cell.perpendicular_widths();
+        assert!(
+            w.iter().any(|&x| x < 2.0 * (pot.cutoff() + DEFAULT_SKIN)),
+            "{name}: widths {w:?} do not exercise the image search"
+        );
+        let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+        let mut forces = vec![[0.0; 3]; sys.len()];
+        let ev = ws.evaluate_system(&pot, &sys, &mut forces, Request::ALL);
+        let (e_ref, vir_ref) = brute_force(&pot, &sys);
+        assert!(
+            (ev.energy - e_ref).abs() < 1e-10 * e_ref.abs(),
+            "{name}: energy {} vs brute force {e_ref}",
+            ev.energy
+        );
+        assert!(
+            (ev.virial - vir_ref).abs().max() < 1e-10 * vir_ref.abs().max(),
+            "{name}: virial differs from brute force"
+        );
+        // Newton's third law across images: total force vanishes
+        let total: Vector3<f64> = forces.iter().map(|f| Vector3::from(*f)).sum();
+        let scale: f64 = forces.iter().map(|f| Vector3::from(*f).norm()).sum();
+        assert!(
+            total.norm() < 1e-13 * scale,
+            "{name}: net force {total} (sum |f| {scale})"
+        );
+    }
+}
+
+#[test]
+fn rigid_rotation_leaves_energy_and_rotates_stress() {
+    let pot = LennardJones::kob_andersen_smooth();
+    let mut sys = reference_glass();
+    sys.deform(&mat([1.0, 0.0, 0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+        .unwrap();
+    let rot = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 2.0).into_inner();
+    let mut rotated = sys.clone();
+    rotated.deform(&rot).unwrap();
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let mut f = vec![[0.0; 3]; sys.len()];
+    let a = ws.evaluate_system(&pot, &sys, &mut f, Request::ALL);
+    let mut ws2 = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let b = ws2.evaluate_system(&pot, &rotated, &mut f, Request::ALL);
+    assert!((a.energy - b.energy).abs() < 1e-10 * a.energy.abs());
+    let sa = rot * a.cauchy_stress(&sys.cell) * rot.transpose();
+    let sb = b.cauchy_stress(&rotated.cell);
+    assert!((sa - sb).abs().max() < 1e-10);
+}
+
+#[test]
+fn minimisers_agree_after_a_small_shear() {
+    let pot = LennardJones::kob_andersen_smooth();
+    let mut start = reference_glass();
+    start
+        .deform(&mat([1.0, 0.0, 1e-3, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+        .unwrap();
+    let settings = MinimiseSettings {
+        ftol: 1e-10,
+        ..Default::default()
+    };
+    let mut results = Vec::new();
+    for kind in MinimiserKind::all() {
+        let mut sys = start.clone();
+        let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+        let mut m = kind.build();
+        let report = relax_fixed_cell(&pot, &mut sys, &mut ws, m.as_mut(), &settings);
+        assert_eq!(report.stop, StopReason::Converged, "{kind:?}: {report:?}");
+        assert!(report.max_force <= 1e-10);
+        assert!(report.final_energy < report.initial_energy);
+        results.push((kind, report.final_energy / sys.len() as f64));
+    }
+    let e0 = results[0].1;
+    for (kind, e) in &results {
+        assert!((e - e0).abs() < 1e-10, "{kind:?}: {e} vs cg {e0}");
+    }
+}
+
+#[test]
+fn nonconvergence_is_reported() {
+    let pot = LennardJones::kob_andersen_smooth();
+    let mut sys = reference_glass();
+    sys.deform(&mat([1.0, 0.0, 0.05, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+        .unwrap();
+    let settings = MinimiseSettings {
+        ftol: 1e-10,
+        max_iterations: 5,
+        ..Default::default()
+    };
+    for kind in MinimiserKind::all() {
+        let mut s = sys.clone();
+        let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+        let report = relax_fixed_cell(&pot, &mut s, &mut ws, kind.build().as_mut(), &settings);
+        assert_eq!(report.stop, StopReason::MaxIterations, "{kind:?}");
+        assert!(report.max_force > 1e-10);
+    }
+}

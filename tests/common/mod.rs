@@ -1,0 +1,131 @@
+//! Shared helpers for the integration tests: the reference glass and a LAMMPS runner.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nalgebra::Matrix3;
+
+use mstz::atomistic::{CutoffKind, LennardJones, Mixture, System};
+use mstz::io::lammps_data::{format_data, read_data_file};
+
+/// The committed 250-atom Kob–Andersen glass (see tests/data/README.md).
+pub fn reference_glass() -> System {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ka250_glass.data");
+    read_data_file(&path, 2).expect("reference glass loads")
+}
+
+/// Row-major 3×3 from nine numbers.
+pub fn mat(v: [f64; 9]) -> Matrix3<f64> {
+    Matrix3::from_row_slice(&v)
+}
+
+/// A fresh scratch directory under target/.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target/test-scratch")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The LAMMPS executable, or a panic explaining how to get it.
+pub fn lammps_binary() -> String {
+    for name in ["lmp", "lmp_serial", "lmp_mpi"] {
+        if Command::new(name).arg("-h").output().is_ok() {
+            return name.to_string();
+        }
+    }
+    panic!(
+        "LAMMPS not found (lmp): the parity tests need it; scripts/test.sh installs the Debian \
+         package `lammps`"
+    );
+}
+
+/// LAMMPS pair-style lines for a potential.
+pub fn lammps_pair_lines(pot: &LennardJones) -> String {
+    let m: &Mixture = pot.mixture();
+    let (style, modify) = match pot.cutoff_kind() {
+        CutoffKind::Smooth => ("lj/smooth/linear", ""),
+        CutoffKind::Shifted => ("lj/cut", "pair_modify shift yes\n"),
+        CutoffKind::Truncated => ("lj/cut", ""),
+    };
+    format!(
+        "pair_style {style} {rc:e}\n{modify}pair_coeff 1 1 {:e} {:e}\npair_coeff 1 2 {:e} {:e}\npair_coeff 2 2 {:e} {:e}\n",
+        m.eps_aa,
+        m.sigma_aa,
+        m.eps_ab,
+        m.sigma_ab,
+        m.eps_bb,
+        m.sigma_bb,
+        rc = m.cutoff
+    )
+}
+
+/// What LAMMPS reports, already rotated back into mstz's frame and sign convention.
+#[derive(Debug, Clone)]
+pub struct LammpsResult {
+    pub energy_per_atom: f64,
+    /// Cauchy stress, tension positive, mstz's frame.
+    pub stress: Matrix3<f64>,
+    /// Final data file written by LAMMPS (after any minimisation).
+    pub data_file: PathBuf,
+    pub log: String,
+}
+
+/// Run LAMMPS on `system` with `body` (commands after setup, e.g. `run 0` or `minimize`),
+/// printing energy and pressure at the end.
+pub fn run_lammps(system: &System, pot: &LennardJones, body: &str, dir: &Path) -> LammpsResult {
+    let export = format_data(system, "mstz test configuration", 2);
+    let data = dir.join("in.data");
+    std::fs::write(&data, &export.text).unwrap();
+    let out_data = dir.join("out.data");
+    let script = format!(
+        "units lj\natom_style atomic\nboundary p p p\natom_modify map array\nread_data {data}\n\
+         mass * 1.0\n{pair}neighbor 0.3 bin\nneigh_modify delay 0 every 1 check yes\n\
+         thermo_style custom step pe pxx\nthermo_modify norm no\n{body}\n\
+         variable e equal pe/atoms\nvariable pxx equal pxx\nvariable pyy equal pyy\n\
+         variable pzz equal pzz\nvariable pyz equal pyz\nvariable pxz equal pxz\n\
+         variable pxy equal pxy\nrun 0\n\
+         print \"MSTZRESULT ${{e}} ${{pxx}} ${{pyy}} ${{pzz}} ${{pyz}} ${{pxz}} ${{pxy}}\"\n\
+         write_data {out} nocoeff\n",
+        data = data.display(),
+        pair = lammps_pair_lines(pot),
+        out = out_data.display(),
+    );
+    let input = dir.join("in.lmp");
+    std::fs::write(&input, script).unwrap();
+    let output = Command::new(lammps_binary())
+        .args(["-in", input.to_str().unwrap(), "-log", "none", "-nocite"])
+        .current_dir(dir)
+        .output()
+        .expect("LAMMPS runs");
+    let log = String::from_utf8_lossy(&output.stdout).into_owned()
+        + &String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "LAMMPS failed:\n{log}");
+    let line = log
+        .lines()
+        .find(|l| l.starts_with("MSTZRESULT"))
+        .unwrap_or_else(|| panic!("no result line in LAMMPS output:\n{log}"));
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .skip(1)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    // LAMMPS pressure p = −σ, in LAMMPS's rotated frame.
+    let p = Matrix3::new(v[1], v[6], v[5], v[6], v[2], v[4], v[5], v[4], v[3]);
+    let q = export.rotation;
+    let stress = -(q * p * q.transpose());
+    LammpsResult {
+        energy_per_atom: v[0],
+        stress,
+        data_file: out_data,
+        log,
+    }
+}
+
+/// Largest relative difference of two stress tensors, relative to `scale`.
+pub fn rel_diff(a: &Matrix3<f64>, b: &Matrix3<f64>, scale: f64) -> f64 {
+    (a - b).abs().max() / scale
+}
