@@ -6,8 +6,8 @@
 //! 250-atom glasses each quadrature point samples; [`io`] reads and writes LAMMPS data files.
 //! All atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass).
 
-#![warn(missing_docs)]
-#![allow(missing_docs)]
+// `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod atomistic;
 pub mod error;

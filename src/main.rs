@@ -1,5 +1,8 @@
 //! The `mstz` command line. Parsing and reporting only; the work is in the library.
 
+// `!(x > 0.0)` is deliberate: it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 mod cli;
 
 use clap::Parser;

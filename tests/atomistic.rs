@@ -1,4 +1,5 @@
 //! Physics checks of the atomistic core: finite differences, periodic images, minimisers.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 

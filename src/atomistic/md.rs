@@ -189,11 +189,10 @@ impl Md {
             strain *= baro.max_strain_per_step / m;
         }
         let mu = Matrix3::identity() + strain;
-        // Deform cell and positions; the list's validity test accounts for the cell change.
-        if self.system.deform(&mu).is_err() {
-            return;
-        }
-        // velocities are not rescaled (Berendsen)
+        // Deform cell and positions (the list's validity test accounts for the cell change);
+        // velocities are not rescaled (Berendsen). A strain that would invert the cell is
+        // skipped.
+        let _ = self.system.deform(&mu);
     }
 }
 

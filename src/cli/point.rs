@@ -72,10 +72,13 @@ pub fn run(args: PointArgs) -> Result<()> {
         DEFAULT_SKIN,
     );
     let mut report = None;
+    let mut relax_seconds = 0.0;
     if args.relax {
         let mut m = args.minimiser.kind()?.build();
         let settings = args.minimiser.settings()?;
+        let t0 = std::time::Instant::now();
         let r = relax_fixed_cell(&potential, &mut system, &mut ws, m.as_mut(), &settings);
+        relax_seconds = t0.elapsed().as_secs_f64();
         if !r.stop.is_converged() {
             eprintln!(
                 "warning: relaxation stopped without converging ({:?}, max force {:.3e} > ftol {:.1e})",
@@ -100,6 +103,8 @@ pub fn run(args: PointArgs) -> Result<()> {
             obj["force_evals"] = json!(r.evaluations);
             obj["converged"] = json!(r.stop.is_converged());
             obj["stop"] = json!(r.stop);
+            obj["iterations"] = json!(r.iterations);
+            obj["relax_seconds"] = json!(relax_seconds);
         }
         println!("{obj}");
     } else {

@@ -270,7 +270,7 @@ pub fn quench_glass<R: Rng>(
     let report_every = (total / 50).max(1);
     let mut done = 0u64;
     let mut tick = |done: u64| {
-        if done % report_every == 0 {
+        if done.is_multiple_of(report_every) {
             progress(done as f64 / total as f64);
         }
     };

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The full test suite, exactly as CI runs it. Installs what the tests need on a fresh
+# Debian machine (LAMMPS, for the parity tests), then runs every test in release mode.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+need_lammps() { ! command -v lmp >/dev/null 2>&1; }
+if need_lammps; then
+    echo "[test.sh] LAMMPS (lmp) not found: installing Debian package 'lammps'"
+    SUDO=""
+    if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+    export DEBIAN_FRONTEND=noninteractive
+    $SUDO apt-get update -qq
+    $SUDO apt-get install -y -qq lammps >/dev/null
+fi
+echo "[test.sh] $(lmp -h | grep -m1 'Large-scale' || true)"
+echo "[test.sh] $(cargo --version)"
+
+cargo build --release --all-targets
+cargo test --release --all-targets "$@"

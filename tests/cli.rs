@@ -1,0 +1,174 @@
+//! The `mstz` binary as a user runs it: outputs, and clear errors for bad input.
+
+mod common;
+
+use std::process::Command;
+
+fn mstz(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_mstz"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("mstz runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+const GLASS: &str = "tests/data/ka250_glass.data";
+
+#[test]
+fn point_prints_the_documented_json() {
+    let (ok, out, err) = mstz(&["point", "--cell", GLASS, "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["natoms"], 250);
+    assert_eq!(v["stress"].as_array().unwrap().len(), 6);
+    assert!(v["energy_per_atom"].as_f64().unwrap() < -6.0);
+    assert!(v["max_force"].as_f64().unwrap() < 1e-9);
+    assert!(v.get("force_evals").is_none());
+
+    let (ok, out, err) = mstz(&[
+        "point",
+        "--cell",
+        GLASS,
+        "--json",
+        "--deform",
+        "1,0,0.01,0,1,0,0,0,1",
+        "--relax",
+        "--minimizer",
+        "fire",
+        "--ftol",
+        "1e-9",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!(v["force_evals"].as_u64().unwrap() > 0);
+    assert!(v["max_force"].as_f64().unwrap() <= 1e-9);
+    // simple shear xz gives a positive xz stress (Voigt index 4)
+    assert!(v["stress"][4].as_f64().unwrap() > 0.05);
+}
+
+#[test]
+fn bad_inputs_fail_cleanly_naming_file_and_line() {
+    let dir = common::scratch("cli-bad");
+    let good = std::fs::read_to_string(GLASS).unwrap();
+    let lines: Vec<&str> = good.lines().collect();
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "truncated.data",
+            lines[..40].join("\n"),
+            "Atoms section has",
+        ),
+        (
+            "badtype.data",
+            good.replacen("\n1 1 ", "\n1 7 ", 1),
+            "unknown atom type 7",
+        ),
+        (
+            "count.data",
+            good.replacen("250 atoms", "251 atoms", 1),
+            "header says 251",
+        ),
+        (
+            "volume.data",
+            good.replacen("0 5.916258139895241e0 xlo xhi", "0 0 xlo xhi", 1),
+            "zero or negative box length",
+        ),
+        ("garbage.data", "title\n\nfoo bar baz\n".to_string(), ":3:"),
+        (
+            "number.data",
+            good.replacen("\n3 1 ", "\n3 1 nan", 1),
+            "not",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let (ok, _, err) = mstz(&["point", "--cell", path.to_str().unwrap(), "--json"]);
+        assert!(!ok, "{name} was accepted");
+        assert!(
+            err.contains(name),
+            "{name}: message does not name the file: {err}"
+        );
+        assert!(
+            err.contains(needle),
+            "{name}: expected '{needle}' in: {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: panic: {err}");
+    }
+    // inverted deformation
+    let (ok, _, err) = mstz(&["point", "--cell", GLASS, "--deform", "1,0,0,0,1,0,0,0,-1"]);
+    assert!(!ok && err.contains("det F"), "{err}");
+    // corrupt library
+    let lib = dir.join("bad.mstzlib");
+    std::fs::write(&lib, b"MSTZLIB\0\x01\0\0\0garbage").unwrap();
+    let (ok, _, err) = mstz(&["library", "list", "--library", lib.to_str().unwrap()]);
+    assert!(!ok && err.contains("bad.mstzlib"), "{err}");
+    // missing file
+    let (ok, _, err) = mstz(&["point", "--cell", "no/such/file.data"]);
+    assert!(!ok && err.contains("no/such/file.data"), "{err}");
+}
+
+#[test]
+fn export_then_read_gives_the_same_cell() {
+    let dir = common::scratch("cli-export");
+    let lib = dir.join("lib.mstzlib");
+    let (ok, _, err) = mstz(&[
+        "library",
+        "build",
+        "--cells",
+        "1",
+        "--quench-rate",
+        "0.5",
+        "--out",
+        lib.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let (ok, listing, err) = mstz(&[
+        "library",
+        "list",
+        "--library",
+        lib.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let listing: serde_json::Value = serde_json::from_str(listing.trim()).unwrap();
+    let data = dir.join("cell0.data");
+    let (ok, _, err) = mstz(&[
+        "library",
+        "export",
+        "--id",
+        "0",
+        "--library",
+        lib.to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let from_lib = mstz(&[
+        "point",
+        "--cell",
+        "library:0",
+        "--library",
+        lib.to_str().unwrap(),
+        "--json",
+    ]);
+    let from_file = mstz(&["point", "--cell", data.to_str().unwrap(), "--json"]);
+    let a: serde_json::Value = serde_json::from_str(from_lib.1.trim()).unwrap();
+    let b: serde_json::Value = serde_json::from_str(from_file.1.trim()).unwrap();
+    let ea = a["energy_per_atom"].as_f64().unwrap();
+    assert!((ea - b["energy_per_atom"].as_f64().unwrap()).abs() < 1e-12);
+    assert!((ea - listing["cells"][0]["energy_per_atom"].as_f64().unwrap()).abs() < 1e-12);
+    // library id out of range
+    let (ok, _, err) = mstz(&[
+        "point",
+        "--cell",
+        "library:5",
+        "--library",
+        lib.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("no cell 5"), "{err}");
+}

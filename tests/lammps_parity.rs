@@ -1,0 +1,131 @@
+//! Parity with LAMMPS (Debian package `lammps`, installed by scripts/test.sh): the same
+//! configuration and potential must give the same energy and stress to 1e-9 relative, and
+//! a minimisation from the same start must reach the same energy to 1e-8 per atom.
+
+mod common;
+
+use common::{mat, reference_glass, rel_diff, run_lammps, scratch};
+use nalgebra::Matrix3;
+
+use mstz::atomistic::minimise::{MinimiseSettings, MinimiserKind, StopReason};
+use mstz::atomistic::relax::relax_fixed_cell;
+use mstz::atomistic::system::DEFAULT_SKIN;
+use mstz::atomistic::{
+    CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
+};
+
+fn evaluate(pot: &LennardJones, sys: &System) -> (f64, Matrix3<f64>) {
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let mut f = vec![[0.0; 3]; sys.len()];
+    let ev = ws.evaluate_system(pot, sys, &mut f, Request::ALL);
+    (ev.energy / sys.len() as f64, ev.cauchy_stress(&sys.cell))
+}
+
+fn configurations() -> Vec<(&'static str, System)> {
+    let glass = reference_glass();
+    let mut general = glass.clone();
+    // strong general F: rotation, shear and stretch together
+    general
+        .deform(&mat([
+            1.08, 0.21, -0.15, -0.12, 0.93, 0.18, 0.09, -0.07, 1.05,
+        ]))
+        .unwrap();
+    let mut sheared = glass.clone();
+    // widths below 2 r_c: minimum image would be wrong
+    sheared
+        .deform(&mat([1.0, 0.0, 0.9, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+        .unwrap();
+    let mut compressed = glass.clone();
+    compressed
+        .deform(&mat([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.7]))
+        .unwrap();
+    vec![
+        ("quenched glass", glass),
+        ("general F", general),
+        ("shear 0.9 (past minimum image)", sheared),
+        ("compressed 30% (past minimum image)", compressed),
+    ]
+}
+
+#[test]
+fn energy_and_stress_match_lammps_for_every_cutoff_treatment() {
+    for kind in [
+        CutoffKind::Smooth,
+        CutoffKind::Shifted,
+        CutoffKind::Truncated,
+    ] {
+        let pot = LennardJones::new(Mixture::kob_andersen(), kind);
+        for (k, (name, sys)) in configurations().into_iter().enumerate() {
+            let w = sys.cell.perpendicular_widths();
+            if name.contains("past minimum image") {
+                assert!(w.iter().any(|&x| x < 2.0 * pot.cutoff()), "{name}: {w:?}");
+            }
+            let dir = scratch(&format!("parity-{}-{k}", kind.name()));
+            let lmp = run_lammps(&sys, &pot, "run 0", &dir);
+            let (e, sigma) = evaluate(&pot, &sys);
+            let de = (e - lmp.energy_per_atom).abs() / e.abs();
+            assert!(
+                de < 1e-9,
+                "{kind:?} {name}: energy {e} vs LAMMPS {}",
+                lmp.energy_per_atom
+            );
+            // stress scale: the largest component, or 1 for the (nearly) stress-free glass
+            let scale = sigma.abs().max().max(1.0);
+            let ds = rel_diff(&sigma, &lmp.stress, scale);
+            assert!(
+                ds < 1e-9,
+                "{kind:?} {name}: stress differs by {ds:e}\nmstz  {sigma}\nlammps {}",
+                lmp.stress
+            );
+        }
+    }
+}
+
+#[test]
+fn paper_literal_mixture_matches_lammps() {
+    let pot = LennardJones::new(Mixture::paper_literal(), CutoffKind::Smooth);
+    let (_, sys) = configurations().swap_remove(1);
+    let dir = scratch("parity-paper-literal");
+    let lmp = run_lammps(&sys, &pot, "run 0", &dir);
+    let (e, sigma) = evaluate(&pot, &sys);
+    assert!((e - lmp.energy_per_atom).abs() < 1e-9 * e.abs());
+    assert!(rel_diff(&sigma, &lmp.stress, sigma.abs().max()) < 1e-9);
+}
+
+#[test]
+fn minimisation_reaches_the_lammps_minimum() {
+    let pot = LennardJones::kob_andersen_smooth();
+    let mut start = reference_glass();
+    start
+        .deform(&mat([1.0, 0.0, 2e-3, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+        .unwrap();
+    let dir = scratch("parity-minimize");
+    let lmp = run_lammps(
+        &start,
+        &pot,
+        "min_style cg\nmin_modify norm max\nminimize 0 1e-10 100000 100000",
+        &dir,
+    );
+    for kind in MinimiserKind::all() {
+        let mut sys = start.clone();
+        let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+        let settings = MinimiseSettings {
+            ftol: 1e-10,
+            ..Default::default()
+        };
+        let report = relax_fixed_cell(&pot, &mut sys, &mut ws, kind.build().as_mut(), &settings);
+        assert_eq!(report.stop, StopReason::Converged, "{kind:?}");
+        let e = report.final_energy / sys.len() as f64;
+        assert!(
+            (e - lmp.energy_per_atom).abs() < 1e-8,
+            "{kind:?}: {e} vs LAMMPS {}",
+            lmp.energy_per_atom
+        );
+        let (_, sigma) = evaluate(&pot, &sys);
+        assert!(
+            rel_diff(&sigma, &lmp.stress, sigma.abs().max()) < 1e-6,
+            "{kind:?}: relaxed stress {sigma} vs LAMMPS {}",
+            lmp.stress
+        );
+    }
+}
