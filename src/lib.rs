@@ -3,7 +3,8 @@
 //! mstz implements the coarse-grained Parrinello–Rahman (CG-PR) multiscale method of
 //! Urata & Li (2018). Data flows one way: the [`atomistic`] core evaluates Lennard-Jones
 //! binary glass cells and relaxes them; the [`rs_cell`] library quenches and stores the
-//! 250-atom glasses each quadrature point samples; [`io`] reads and writes LAMMPS data files.
+//! 250-atom glasses each quadrature point samples; the [`stress`] service maps a point's
+//! cell by F, relaxes it and returns P; [`io`] reads and writes LAMMPS data files.
 //! All atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass).
 
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
@@ -13,5 +14,6 @@ pub mod atomistic;
 pub mod error;
 pub mod io;
 pub mod rs_cell;
+pub mod stress;
 
 pub use error::{Error, Result};

@@ -6,9 +6,11 @@
 //! - [`system`]: atoms, and the one-pass energy / force / virial kernel;
 //! - [`minimise`]: CG, FIRE 2.0 and L-BFGS behind one trait, with a driver;
 //! - [`relax`]: fixed-cell relaxation of a system;
+//! - [`elastic`]: Hessian, Born and relaxed elastic tangents;
 //! - [`md`]: velocity Verlet, Langevin thermostat, zero-stress barostat.
 
 pub mod cell;
+pub mod elastic;
 pub mod md;
 pub mod minimise;
 pub mod neighbour;

@@ -27,6 +27,9 @@ pub trait PairPotential: Send + Sync {
     fn pair_index(&self, ti: usize, tj: usize) -> usize;
     /// Energy `V(r)` and `fpair = −V'(r)/r` for squared distance `r_sq`; zero beyond the cutoff.
     fn energy_fpair(&self, pair: usize, r_sq: f64) -> (f64, f64);
+    /// Second derivative `V''(r)` inside the cutoff (zero beyond it); used by the Hessian
+    /// and the elastic tangent.
+    fn second_derivative(&self, pair: usize, r_sq: f64) -> f64;
 }
 
 /// How the potential is cut at `r_c`; each matches a LAMMPS pair style.
@@ -290,6 +293,18 @@ impl PairPotential for LennardJones {
         }
         (e, fpair)
     }
+
+    #[inline]
+    fn second_derivative(&self, pair: usize, r_sq: f64) -> f64 {
+        if r_sq >= self.cutoff_sq {
+            return 0.0;
+        }
+        // All three treatments differ from plain LJ by terms at most linear in r.
+        let c = &self.coeffs[pair];
+        let ir2 = 1.0 / r_sq;
+        let ir6 = ir2 * ir2 * ir2;
+        ir6 * ir2 * (156.0 * c.c12 * ir6 - 42.0 * c.c6)
+    }
 }
 
 #[cfg(test)]
@@ -316,6 +331,23 @@ mod tests {
                         "{kind:?} pair {pair} r {r}: fd {fd} vs {fpair}"
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn second_derivative_matches_finite_difference() {
+        let lj = LennardJones::kob_andersen_smooth();
+        for pair in 0..3 {
+            for &r in &[0.85, 1.0, 1.3, 2.0] {
+                let h = 1e-5;
+                let dv = |x: f64| -lj.energy_fpair(pair, x * x).1 * x;
+                let fd = (dv(r + h) - dv(r - h)) / (2.0 * h);
+                let an = lj.second_derivative(pair, r * r);
+                assert!(
+                    (fd - an).abs() < 1e-5 * an.abs().max(1.0),
+                    "{pair} {r}: {fd} {an}"
+                );
             }
         }
     }

@@ -1,5 +1,6 @@
 //! Command-line definitions and their handlers.
 
+mod aqs;
 mod library;
 mod point;
 
@@ -33,6 +34,8 @@ pub enum Command {
     },
     /// Energy, stress and max force of one cell, optionally deformed and relaxed.
     Point(point::PointArgs),
+    /// Athermal quasi-static homogeneous deformation of one cell, relaxing at every step.
+    Aqs(aqs::AqsArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -40,6 +43,7 @@ pub fn run(cli: Cli) -> Result<()> {
         None => library::default_job(),
         Some(Command::Library { action }) => library::run(action),
         Some(Command::Point(args)) => point::run(args),
+        Some(Command::Aqs(args)) => aqs::run(args),
     }
 }
 

@@ -1,0 +1,165 @@
+//! Hessian and elastic tangents of a relaxed cell.
+//!
+//! With reference pair vectors `D = F⁻¹·d` held fixed, the energy is `E(F) = Σ V(|F·D|)` and
+//! the affine (Born) tangent is `A = (1/Ω0) ∂²E/∂F∂F`. Relaxation adds the non-affine
+//! correction: with `H = ∂²E/∂x∂x` the atomic Hessian and `Ξ = ∂²E/∂x∂F`, the relaxed tangent
+//! of the first Piola–Kirchhoff stress is
+//!
+//! `dP/dF = A − (1/Ω0) Ξᵀ H⁺ Ξ`,
+//!
+//! `H⁺` the inverse on the complement of the three rigid translations (Ξ has no component
+//! along them). Components are indexed `iJ = 3i + J`, so `tangent[iJ][kL] = dP_iJ/dF_kL`.
+//! Reduced LJ units.
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::neighbour::NeighbourList;
+use super::potential::PairPotential;
+use super::system::System;
+use crate::error::AtomisticError;
+
+/// Born and relaxed tangents `dP_iJ/dF_kL` (9×9, row-major `iJ = 3i + J`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ElasticTangent {
+    pub born: [[f64; 9]; 9],
+    pub relaxed: [[f64; 9]; 9],
+}
+
+/// Isotropic averages of a stiffness and the longitudinal wave speed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IsotropicModuli {
+    pub bulk: f64,
+    pub shear: f64,
+    /// sqrt((K + 4G/3)/ρ) with ρ the mass density (unit masses: number density).
+    pub longitudinal_wave_speed: f64,
+}
+
+/// Isotropic (Voigt) projection of a 9×9 stiffness at zero stress.
+pub fn isotropic_moduli(c: &[[f64; 9]; 9], mass_density: f64) -> IsotropicModuli {
+    let idx = |i: usize, j: usize| 3 * i + j;
+    let mut iijj = 0.0;
+    let mut ijij = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            iijj += c[idx(i, i)][idx(j, j)];
+            ijij += c[idx(i, j)][idx(i, j)];
+        }
+    }
+    let bulk = iijj / 9.0;
+    let shear = (3.0 * ijij - iijj) / 30.0;
+    IsotropicModuli {
+        bulk,
+        shear,
+        longitudinal_wave_speed: ((bulk + 4.0 * shear / 3.0) / mass_density).sqrt(),
+    }
+}
+
+/// The Born tangent, Ξ and the Hessian of `system` whose reference is `h0 = F⁻¹·h`.
+pub fn relaxed_tangent<P: PairPotential>(
+    potential: &P,
+    system: &System,
+    f: &Matrix3<f64>,
+) -> Result<ElasticTangent, AtomisticError> {
+    let n = system.len();
+    let f_inv = f.try_inverse().ok_or(AtomisticError::InvertedDeformation {
+        det: f.determinant(),
+        context: " (tangent)".into(),
+    })?;
+    let omega0 = system.cell.volume() / f.determinant();
+    let rc_sq = potential.cutoff() * potential.cutoff();
+    let mut list = NeighbourList::new(potential.cutoff(), 0.0);
+    list.build(&system.cell, &system.positions);
+    let mut shifts = Vec::new();
+    list.populate_shifts(&system.cell, &mut shifts);
+
+    let mut born = [[0.0f64; 9]; 9];
+    let dim = 3 * n;
+    let mut hess = DMatrix::<f64>::zeros(dim, dim);
+    let mut xi = DMatrix::<f64>::zeros(dim, 9);
+    for a in 0..n {
+        let (js, imgs) = list.neighbours_of(a);
+        let ra = Vector3::from(system.positions[a]);
+        for (&b, &img) in js.iter().zip(imgs) {
+            let b = b as usize;
+            let d = Vector3::from(system.positions[b]) - ra + Vector3::from(shifts[img as usize]);
+            let r_sq = d.norm_squared();
+            if r_sq >= rc_sq {
+                continue;
+            }
+            let pair = potential.pair_index(system.types[a] as usize, system.types[b] as usize);
+            let (_, fpair) = potential.energy_fpair(pair, r_sq);
+            let r = r_sq.sqrt();
+            let phi = -fpair; // V'(r)/r
+            let v2 = potential.second_derivative(pair, r_sq);
+            let dphi_over_r = (v2 / r - phi / r) / r; // φ'(r)/r
+            let dd = f_inv * d; // reference pair vector D
+            for i in 0..3 {
+                for jj in 0..3 {
+                    for k in 0..3 {
+                        for l in 0..3 {
+                            let mut v = dphi_over_r * d[i] * dd[jj] * d[k] * dd[l];
+                            if i == k {
+                                v += phi * dd[jj] * dd[l];
+                            }
+                            born[3 * i + jj][3 * k + l] += v;
+                        }
+                    }
+                }
+            }
+            if a == b {
+                continue; // a self image moves rigidly with its atom
+            }
+            // pair stiffness k = φ'/r d dᵀ + φ I
+            for p in 0..3 {
+                for q in 0..3 {
+                    let mut k = dphi_over_r * d[p] * d[q];
+                    if p == q {
+                        k += phi;
+                    }
+                    hess[(3 * a + p, 3 * a + q)] += k;
+                    hess[(3 * b + p, 3 * b + q)] += k;
+                    hess[(3 * a + p, 3 * b + q)] -= k;
+                    hess[(3 * b + p, 3 * a + q)] -= k;
+                }
+            }
+            // T_{k,iJ} = ∂(φ d_i D_J)/∂x_{b,k}
+            for k in 0..3 {
+                for i in 0..3 {
+                    for jj in 0..3 {
+                        let mut t =
+                            dphi_over_r * d[k] * d[i] * dd[jj] + phi * d[i] * f_inv[(jj, k)];
+                        if i == k {
+                            t += phi * dd[jj];
+                        }
+                        xi[(3 * b + k, 3 * i + jj)] += t;
+                        xi[(3 * a + k, 3 * i + jj)] -= t;
+                    }
+                }
+            }
+        }
+    }
+    // Lift the translational zero modes: H + λ·P_t is positive definite at a stable minimum.
+    let lambda = hess.diagonal().mean().abs().max(1.0);
+    for a in 0..n {
+        for b in 0..n {
+            for p in 0..3 {
+                hess[(3 * a + p, 3 * b + p)] += lambda / n as f64;
+            }
+        }
+    }
+    let chol = hess.cholesky().ok_or_else(|| AtomisticError::NonFinite {
+        what: "tangent: the Hessian is not positive definite (the cell is not at a stable minimum)"
+            .into(),
+    })?;
+    let y = chol.solve(&xi);
+    let corr = xi.transpose() * y;
+    let mut relaxed = [[0.0; 9]; 9];
+    for p in 0..9 {
+        for q in 0..9 {
+            born[p][q] /= omega0;
+            relaxed[p][q] = born[p][q] - corr[(p, q)] / omega0;
+        }
+    }
+    Ok(ElasticTangent { born, relaxed })
+}

@@ -1,0 +1,176 @@
+//! The exact CG-PR stress service: Cauchy–Born guess, fixed-cell relaxation, P.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::{PointState, Provenance, StressError, StressResult, StressService};
+use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StopReason};
+use crate::atomistic::relax::relax_fixed_cell;
+use crate::atomistic::system::{DEFAULT_SKIN, first_piola_kirchhoff};
+use crate::atomistic::{LennardJones, PairPotential, Request, Workspace};
+
+/// What to do when a relaxation stops on its budget instead of the force tolerance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum NonConvergencePolicy {
+    /// Return an error naming the point.
+    Fail,
+    /// Continue from where it stopped with FIRE and four times the budget; fail if that also
+    /// misses the tolerance. (Default.)
+    #[default]
+    RetryThenFail,
+    /// Accept the unconverged state, counting it in the point's `unconverged` counter.
+    Accept,
+}
+
+/// Settings of the exact service.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServiceSettings {
+    pub minimiser: MinimiserKind,
+    pub minimise: MinimiseSettings,
+    pub on_nonconvergence: NonConvergencePolicy,
+    /// A relaxation that moves any atom farther than this (reduced length, about a tenth
+    /// of the nearest-neighbour distance) from its Cauchy–Born guess has left the elastic
+    /// basin: it is reported as a plastic event. Elastic steps of |ΔF| = 1e-3 move atoms by
+    /// ~1e-3–1e-2.
+    pub plastic_displacement: f64,
+}
+
+impl Default for ServiceSettings {
+    fn default() -> Self {
+        Self {
+            minimiser: MinimiserKind::Lbfgs,
+            minimise: MinimiseSettings::default(),
+            on_nonconvergence: NonConvergencePolicy::default(),
+            plastic_displacement: 0.1,
+        }
+    }
+}
+
+/// Exact relaxation of every request.
+#[derive(Debug, Clone)]
+pub struct ExactService {
+    pub potential: LennardJones,
+    pub settings: ServiceSettings,
+}
+
+impl ExactService {
+    pub fn new(potential: LennardJones, settings: ServiceSettings) -> Self {
+        Self {
+            potential,
+            settings,
+        }
+    }
+}
+
+impl StressService for ExactService {
+    fn evaluate(
+        &self,
+        state: &mut PointState,
+        f: &Matrix3<f64>,
+    ) -> Result<StressResult, StressError> {
+        let point = state.point;
+        if f.iter().any(|v| !v.is_finite()) {
+            return Err(StressError::NonFiniteInput { point });
+        }
+        let det = f.determinant();
+        if !(det > 0.0) {
+            return Err(StressError::Inverted { point, det });
+        }
+        let mut system = state
+            .system_at(f)
+            .ok_or(StressError::Inverted { point, det })?;
+        let guess = system.positions.clone();
+        let mut ws = Workspace::new(self.potential.cutoff(), DEFAULT_SKIN);
+        let s = &self.settings;
+        let mut m = s.minimiser.build();
+        let mut report = relax_fixed_cell(
+            &self.potential,
+            &mut system,
+            &mut ws,
+            m.as_mut(),
+            &s.minimise,
+        );
+        let mut evaluations = report.evaluations;
+        if !report.stop.is_converged() && s.on_nonconvergence == NonConvergencePolicy::RetryThenFail
+        {
+            state.counters.retries += 1;
+            let mut fire = MinimiserKind::Fire.build();
+            let budget = MinimiseSettings {
+                max_iterations: 4 * s.minimise.max_iterations,
+                max_evaluations: 4 * s.minimise.max_evaluations,
+                ..s.minimise
+            };
+            let second = relax_fixed_cell(
+                &self.potential,
+                &mut system,
+                &mut ws,
+                fire.as_mut(),
+                &budget,
+            );
+            evaluations += second.evaluations;
+            report = crate::atomistic::minimise::MinimiseReport {
+                initial_energy: report.initial_energy,
+                iterations: report.iterations + second.iterations,
+                evaluations,
+                ..second
+            };
+        }
+        state.counters.evaluations += 1;
+        state.counters.force_evaluations += evaluations as u64;
+        if report.stop == StopReason::NonFinite {
+            return Err(StressError::NonFinite { point });
+        }
+        if !report.stop.is_converged() {
+            if s.on_nonconvergence == NonConvergencePolicy::Accept {
+                state.counters.unconverged += 1;
+            } else {
+                return Err(StressError::NotConverged {
+                    point,
+                    stop: report.stop,
+                    evaluations,
+                    max_force: report.max_force,
+                    ftol: s.minimise.ftol,
+                });
+            }
+        }
+        let mut forces = vec![[0.0; 3]; system.len()];
+        let ev = ws.evaluate_system(&self.potential, &system, &mut forces, Request::ALL);
+        let sigma = ev.cauchy_stress(&system.cell);
+        let p = first_piola_kirchhoff(&sigma, f).ok_or(StressError::Inverted { point, det })?;
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(StressError::NonFinite { point });
+        }
+        let max_disp = system
+            .positions
+            .iter()
+            .zip(&guess)
+            .map(|(a, b)| (Vector3::from(*a) - Vector3::from(*b)).norm())
+            .fold(0.0, f64::max);
+        let n = system.len() as f64;
+        let plastic = max_disp > s.plastic_displacement;
+        if plastic {
+            state.counters.plastic_events += 1;
+        }
+        // store the new history: scaled positions, wrapped
+        let h_inv = system.cell.inverse();
+        for (sc, r) in state.scaled.iter_mut().zip(&system.positions) {
+            let v = h_inv * Vector3::from(*r);
+            *sc = [v.x - v.x.floor(), v.y - v.y.floor(), v.z - v.z.floor()];
+        }
+        state.last_f = *f;
+        state.last_p = p;
+        state.energy_per_atom = ev.energy / n;
+        Ok(StressResult {
+            p,
+            sigma,
+            energy_per_atom: ev.energy / n,
+            provenance: Provenance::Relaxed,
+            relax: report,
+            plastic_event: plastic,
+            max_nonaffine_displacement: max_disp,
+            relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
+        })
+    }
+}

@@ -1,0 +1,203 @@
+//! The stress service: a quadrature point's RS-cell mapped by F, relaxed, returning P.
+//!
+//! A [`PointState`] is one quadrature point's history: which library cell it samples, how
+//! that cell is oriented, and the scaled atom positions of its last relaxed configuration
+//! (its basin). [`StressService::evaluate`] takes a deformation gradient, guesses positions
+//! by the Cauchy–Born rule from that history (paper eq. 7), relaxes at fixed cell (eq. 8–9),
+//! and returns the first Piola–Kirchhoff stress (eq. 11) with the relaxation's report.
+//! [`ExactService`] is the exact CG-PR implementation; caches wrap it later.
+//!
+//! Batches run with rayon over points; each point is computed on one thread with no shared
+//! mutable state, so the results are bitwise identical for any thread count.
+
+mod exact;
+
+pub use exact::{ExactService, NonConvergencePolicy, ServiceSettings};
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Vector3};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::atomistic::minimise::{MinimiseReport, StopReason};
+use crate::atomistic::{Cell, System};
+use crate::rs_cell::GlassCell;
+
+/// Errors of the stress service; each names the quadrature point.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum StressError {
+    #[error("point {point}: det F = {det:e} <= 0 (element inverted or degenerate)")]
+    Inverted { point: usize, det: f64 },
+    #[error("point {point}: non-finite deformation gradient")]
+    NonFiniteInput { point: usize },
+    #[error(
+        "point {point}: relaxation did not converge ({stop:?} after {evaluations} force evaluations, max force {max_force:e} > ftol {ftol:e})"
+    )]
+    NotConverged {
+        point: usize,
+        stop: StopReason,
+        evaluations: usize,
+        max_force: f64,
+        ftol: f64,
+    },
+    #[error("point {point}: relaxation produced non-finite positions or stress")]
+    NonFinite { point: usize },
+}
+
+/// One quadrature point's RS-cell and its history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointState {
+    /// Index used in messages (element / quadrature point).
+    pub point: usize,
+    /// Library cell this point samples.
+    pub cell_id: usize,
+    /// Rotation applied to the library cell (identity for none).
+    pub orientation: Matrix3<f64>,
+    /// Reference cell matrix `h0 = Q·h_library`.
+    pub h0: Matrix3<f64>,
+    pub types: Arc<Vec<u8>>,
+    /// Scaled positions of the last relaxed configuration.
+    pub scaled: Vec<[f64; 3]>,
+    /// Deformation gradient of the last evaluation.
+    pub last_f: Matrix3<f64>,
+    /// First Piola–Kirchhoff stress of the last evaluation.
+    pub last_p: Matrix3<f64>,
+    /// Energy per atom of the last relaxed configuration.
+    pub energy_per_atom: f64,
+    pub counters: PointCounters,
+}
+
+/// Running totals of one point.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PointCounters {
+    pub evaluations: u64,
+    pub force_evaluations: u64,
+    pub plastic_events: u64,
+    pub unconverged: u64,
+    pub retries: u64,
+}
+
+impl PointState {
+    /// A point sampling `cell` rotated by `orientation`, at F = I.
+    pub fn new(point: usize, cell: &GlassCell, orientation: Matrix3<f64>) -> Self {
+        let system = cell.system();
+        let h0 = orientation * system.cell.matrix();
+        Self {
+            point,
+            cell_id: cell.id,
+            orientation,
+            h0,
+            types: Arc::new(system.types.clone()),
+            scaled: system.scaled_positions(),
+            last_f: Matrix3::identity(),
+            last_p: Matrix3::zeros(),
+            energy_per_atom: cell.energy_per_atom,
+            counters: PointCounters::default(),
+        }
+    }
+
+    /// A point holding an arbitrary system as its reference (F = I).
+    pub fn from_system(point: usize, cell_id: usize, system: &System) -> Self {
+        Self {
+            point,
+            cell_id,
+            orientation: Matrix3::identity(),
+            h0: *system.cell.matrix(),
+            types: Arc::new(system.types.clone()),
+            scaled: system.scaled_positions(),
+            last_f: Matrix3::identity(),
+            last_p: Matrix3::zeros(),
+            energy_per_atom: f64::NAN,
+            counters: PointCounters::default(),
+        }
+    }
+
+    /// Reference volume Ω0 = det h0.
+    pub fn reference_volume(&self) -> f64 {
+        self.h0.determinant()
+    }
+
+    /// The current configuration at `f` from the stored scaled positions (Cauchy–Born).
+    pub fn system_at(&self, f: &Matrix3<f64>) -> Option<System> {
+        let h = f * self.h0;
+        let cell = Cell::new(h).ok()?;
+        let positions = self
+            .scaled
+            .iter()
+            .map(|s| {
+                let r = h * Vector3::from(*s);
+                [r.x, r.y, r.z]
+            })
+            .collect();
+        System::new(cell, (*self.types).clone(), positions).ok()
+    }
+}
+
+/// A uniformly distributed random rotation (unit quaternion from four normals).
+pub fn random_rotation<R: Rng>(rng: &mut R) -> Matrix3<f64> {
+    loop {
+        let q: [f64; 4] = std::array::from_fn(|_| rng.sample(StandardNormal));
+        let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm > 1e-6 {
+            let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q[0], q[1], q[2], q[3],
+            ));
+            return *uq.to_rotation_matrix().matrix();
+        }
+    }
+}
+
+/// How a stress was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Provenance {
+    /// Exact relaxation.
+    Relaxed,
+}
+
+/// What one evaluation returns.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StressResult {
+    /// First Piola–Kirchhoff stress (reduced units).
+    pub p: Matrix3<f64>,
+    /// Cauchy stress, tension positive (reduced units).
+    pub sigma: Matrix3<f64>,
+    pub energy_per_atom: f64,
+    pub provenance: Provenance,
+    pub relax: MinimiseReport,
+    /// The relaxation left the basin predicted by linear response (see
+    /// [`ServiceSettings::plastic_displacement`]).
+    pub plastic_event: bool,
+    /// Largest displacement of any atom during the relaxation (reduced length).
+    pub max_nonaffine_displacement: f64,
+    /// Energy released by the relaxation, per atom.
+    pub relaxation_energy_per_atom: f64,
+}
+
+/// A provider of quadrature-point stresses.
+pub trait StressService: Send + Sync {
+    /// Evaluate one point at deformation gradient `f`, updating its history.
+    fn evaluate(
+        &self,
+        state: &mut PointState,
+        f: &Matrix3<f64>,
+    ) -> Result<StressResult, StressError>;
+
+    /// Evaluate many points in parallel; results are independent of the thread count.
+    fn evaluate_batch(
+        &self,
+        states: &mut [PointState],
+        fs: &[Matrix3<f64>],
+    ) -> Vec<Result<StressResult, StressError>> {
+        assert_eq!(states.len(), fs.len(), "one F per point");
+        states
+            .par_iter_mut()
+            .zip(fs.par_iter())
+            .map(|(s, f)| self.evaluate(s, f))
+            .collect()
+    }
+}

@@ -1,0 +1,370 @@
+//! The exact stress service: tangents against finite differences, AQS against LAMMPS,
+//! plastic-event detection, thread-count determinism, bad input.
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+
+use common::{lammps_binary, lammps_pair_lines, mat, reference_glass, scratch};
+use nalgebra::Matrix3;
+use rand::SeedableRng;
+
+use mstz::atomistic::elastic::{isotropic_moduli, relaxed_tangent};
+use mstz::atomistic::minimise::MinimiseSettings;
+use mstz::atomistic::system::{DEFAULT_SKIN, first_piola_kirchhoff};
+use mstz::atomistic::{LennardJones, PairPotential, Request, Workspace};
+use mstz::stress::{
+    ExactService, PointState, ServiceSettings, StressError, StressService, random_rotation,
+};
+
+fn service(ftol: f64) -> ExactService {
+    ExactService::new(
+        LennardJones::kob_andersen_smooth(),
+        ServiceSettings {
+            minimise: MinimiseSettings {
+                ftol,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    )
+}
+
+fn shear(g: f64) -> Matrix3<f64> {
+    mat([1.0, 0.0, g, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+}
+
+#[test]
+fn relaxed_tangent_matches_finite_differences_of_relaxed_stress() {
+    let glass = reference_glass();
+    let svc = service(1e-12);
+    // relax the reference state tightly first
+    let mut base = PointState::from_system(0, 0, &glass);
+    svc.evaluate(&mut base, &Matrix3::identity()).unwrap();
+    let relaxed = base.system_at(&Matrix3::identity()).unwrap();
+    let tangent = relaxed_tangent(&svc.potential, &relaxed, &Matrix3::identity()).unwrap();
+    // Every cutoff treatment is only C1 at r_c (V'' jumps there), so the relaxed stress has
+    // kinks where a pair crosses the cutoff and a finite difference spanning one is off by
+    // ~1e-5. Choose the step so that no pair (or its relaxation) can reach r_c.
+    let gap = min_cutoff_gap(&svc.potential, &relaxed);
+    let h = (0.01 * gap / svc.potential.cutoff()).min(1e-4);
+    assert!(h > 1e-8, "a pair sits on the cutoff (gap {gap})");
+    let scale = tangent
+        .relaxed
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for k in 0..3 {
+        for l in 0..3 {
+            let mut e = Matrix3::zeros();
+            e[(k, l)] = h;
+            let mut sp = base.clone();
+            let mut sm = base.clone();
+            let pp = svc.evaluate(&mut sp, &(Matrix3::identity() + e)).unwrap();
+            let pm = svc.evaluate(&mut sm, &(Matrix3::identity() - e)).unwrap();
+            assert!(!pp.plastic_event && !pm.plastic_event);
+            for i in 0..3 {
+                for j in 0..3 {
+                    let fd = (pp.p[(i, j)] - pm.p[(i, j)]) / (2.0 * h);
+                    let an = tangent.relaxed[3 * i + j][3 * k + l];
+                    assert!(
+                        (fd - an).abs() < 1e-5 * scale,
+                        "dP{i}{j}/dF{k}{l}: fd {fd} vs tangent {an}"
+                    );
+                }
+            }
+        }
+    }
+    // Born tangent: finite differences of the affine (unrelaxed) stress
+    let omega0 = relaxed.cell.volume();
+    let p_affine = |f: &Matrix3<f64>| {
+        let mut s = relaxed.clone();
+        s.deform(f).unwrap();
+        let mut ws = Workspace::new(svc.potential.cutoff(), DEFAULT_SKIN);
+        let mut forces = vec![[0.0; 3]; s.len()];
+        let ev = ws.evaluate_system(&svc.potential, &s, &mut forces, Request::ALL);
+        first_piola_kirchhoff(&ev.cauchy_stress(&s.cell), f).unwrap()
+    };
+    let _ = omega0;
+    for k in 0..3 {
+        for l in 0..3 {
+            let mut e = Matrix3::zeros();
+            e[(k, l)] = 1e-6;
+            let dp = (p_affine(&(Matrix3::identity() + e)) - p_affine(&(Matrix3::identity() - e)))
+                / 2e-6;
+            for i in 0..3 {
+                for j in 0..3 {
+                    let an = tangent.born[3 * i + j][3 * k + l];
+                    assert!((dp[(i, j)] - an).abs() < 1e-6 * scale, "Born {i}{j}{k}{l}");
+                }
+            }
+        }
+    }
+    // moduli of a glass: positive, relaxation softens
+    let born = isotropic_moduli(&tangent.born, relaxed.density());
+    let m = isotropic_moduli(&tangent.relaxed, relaxed.density());
+    assert!(
+        m.shear > 5.0 && m.shear < born.shear,
+        "{m:?} vs Born {born:?}"
+    );
+    assert!(m.bulk > 20.0, "{m:?}");
+}
+
+/// Smallest |r − r_c| over all pairs (with images).
+fn min_cutoff_gap(pot: &LennardJones, sys: &mstz::atomistic::System) -> f64 {
+    let mut list = mstz::atomistic::neighbour::NeighbourList::new(pot.cutoff(), 0.2);
+    list.build(&sys.cell, &sys.positions);
+    let mut shifts = Vec::new();
+    list.populate_shifts(&sys.cell, &mut shifts);
+    let mut gap = f64::INFINITY;
+    for i in 0..sys.len() {
+        let (js, imgs) = list.neighbours_of(i);
+        for (&j, &img) in js.iter().zip(imgs) {
+            let d = nalgebra::Vector3::from(sys.positions[j as usize])
+                - nalgebra::Vector3::from(sys.positions[i])
+                + nalgebra::Vector3::from(shifts[img as usize]);
+            gap = gap.min((d.norm() - pot.cutoff()).abs());
+        }
+    }
+    gap
+}
+
+/// LAMMPS runs the same path: change_box xz delta (remap) + minimize at every step.
+fn lammps_aqs(steps: usize, dgamma: f64) -> Vec<[f64; 7]> {
+    let glass = reference_glass();
+    let pot = LennardJones::kob_andersen_smooth();
+    let dir = scratch("aqs-lammps");
+    let export = mstz::io::lammps_data::format_data(&glass, "aqs", 2);
+    assert!(
+        (export.rotation - Matrix3::identity()).norm() < 1e-12,
+        "reference glass is restricted triclinic"
+    );
+    std::fs::write(dir.join("in.data"), export.text).unwrap();
+    let lz = glass.cell.matrix()[(2, 2)];
+    let script = format!(
+        "units lj\natom_style atomic\nboundary p p p\nread_data in.data\nmass * 1.0\n{pair}\
+         neighbor 0.3 bin\nneigh_modify delay 0 every 1 check yes\nthermo_style custom step pe press pxx\n\
+         thermo_modify norm no\nmin_style cg\nmin_modify norm max\n\
+         variable e equal pe/atoms\nvariable i loop {steps}\nlabel loop\n\
+         change_box all xz delta {dxz:e} remap units box\nminimize 0 1e-10 100000 100000\n\
+         print \"AQS $i ${{e}} $(pxx:%.15g) $(pyy:%.15g) $(pzz:%.15g) $(pyz:%.15g) $(pxz:%.15g) $(pxy:%.15g)\"\n\
+         next i\njump SELF loop\n",
+        pair = lammps_pair_lines(&pot),
+        dxz = dgamma * lz
+    );
+    std::fs::write(dir.join("in.lmp"), script).unwrap();
+    let out = std::process::Command::new(lammps_binary())
+        .args(["-in", "in.lmp", "-log", "none", "-nocite"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{log}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    log.lines()
+        .filter(|l| l.starts_with("AQS "))
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .skip(2)
+                .map(|x| x.parse().unwrap())
+                .collect();
+            // energy, then Cauchy stress (= −pressure) xx yy zz yz xz xy
+            [v[0], -v[1], -v[2], -v[3], -v[4], -v[5], -v[6]]
+        })
+        .collect()
+}
+
+#[test]
+fn aqs_curve_matches_lammps_before_the_first_plastic_event() {
+    let steps = 15;
+    let dgamma = 1e-3;
+    let lmp = lammps_aqs(steps, dgamma);
+    assert_eq!(lmp.len(), steps);
+    let svc = service(1e-10);
+    let mut state = PointState::from_system(0, 0, &reference_glass());
+    let mut ours = Vec::new();
+    for k in 1..=steps {
+        let r = svc.evaluate(&mut state, &shear(k as f64 * dgamma)).unwrap();
+        assert!(
+            !r.plastic_event,
+            "a plastic event at step {k}: shorten the compared path"
+        );
+        let s = mstz::atomistic::system::voigt(&r.sigma);
+        ours.push([r.energy_per_atom, s[0], s[1], s[2], s[3], s[4], s[5]]);
+    }
+    let scale = ours.iter().map(|r| r[5].abs()).fold(0.0, f64::max);
+    for (k, (a, b)) in ours.iter().zip(&lmp).enumerate() {
+        assert!(
+            (a[0] - b[0]).abs() < 1e-9 * a[0].abs(),
+            "step {}: energy {} vs {}",
+            k + 1,
+            a[0],
+            b[0]
+        );
+        for c in 1..7 {
+            assert!(
+                (a[c] - b[c]).abs() < 1e-6 * scale,
+                "step {} component {c}: {} vs LAMMPS {}",
+                k + 1,
+                a[c],
+                b[c]
+            );
+        }
+    }
+    let g_ours = ours[0][5] / dgamma;
+    let g_lmp = lmp[0][5] / dgamma;
+    assert!(
+        (g_ours - g_lmp).abs() < 1e-6 * g_ours.abs(),
+        "G {g_ours} vs {g_lmp}"
+    );
+}
+
+#[test]
+fn plastic_events_are_the_stress_drops() {
+    let svc = service(1e-10);
+    let mut state = PointState::from_system(0, 0, &reference_glass());
+    let mut last = 0.0;
+    let mut events = 0;
+    for k in 1..=40 {
+        let r = svc.evaluate(&mut state, &shear(k as f64 * 1e-3)).unwrap();
+        let sxz = r.sigma[(0, 2)];
+        if r.plastic_event {
+            events += 1;
+            assert!(sxz < last, "step {k}: plastic event without a stress drop");
+            assert!(r.relaxation_energy_per_atom > 1e-5, "step {k}: {r:?}");
+        } else {
+            assert!(
+                sxz > last,
+                "step {k}: stress dropped with no event flagged ({last} -> {sxz})"
+            );
+        }
+        last = sxz;
+    }
+    assert!(events >= 1, "no plastic event up to 4% shear");
+    assert_eq!(state.counters.plastic_events, events);
+}
+
+#[test]
+fn batches_are_bitwise_identical_on_one_and_two_threads() {
+    let glass = reference_glass();
+    let svc = service(1e-10);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut states = Vec::new();
+    let mut fs = Vec::new();
+    for p in 0..64 {
+        let mut s = PointState::from_system(p, 0, &glass);
+        let q = random_rotation(&mut rng);
+        s.orientation = q;
+        s.h0 = q * s.h0;
+        states.push(s);
+        let g = 0.002 * (p % 8) as f64;
+        fs.push(mat([
+            1.0 + 1e-3,
+            0.0,
+            g,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0 - 1e-3,
+        ]));
+    }
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut st = states.clone();
+        let res = pool.install(|| svc.evaluate_batch(&mut st, &fs));
+        (st, res)
+    };
+    let (s1, r1) = run(1);
+    let (s2, r2) = run(2);
+    assert_eq!(r1, r2);
+    assert_eq!(s1, s2);
+    assert!(r1.iter().all(|r| r.is_ok()));
+    // a rotated cell under the same F has a different stress: orientation matters
+    let a = r1[0].as_ref().unwrap().p;
+    let b = r1[8].as_ref().unwrap().p;
+    assert!((a - b).norm() > 1e-6);
+}
+
+#[test]
+fn bad_deformations_are_errors_naming_the_point() {
+    let svc = service(1e-10);
+    let mut state = PointState::from_system(42, 0, &reference_glass());
+    let e = svc
+        .evaluate(
+            &mut state,
+            &mat([1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0]),
+        )
+        .unwrap_err();
+    assert!(matches!(e, StressError::Inverted { point: 42, .. }));
+    assert!(e.to_string().contains("point 42"));
+    let e = svc
+        .evaluate(
+            &mut state,
+            &mat([f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+        )
+        .unwrap_err();
+    assert!(matches!(e, StressError::NonFiniteInput { point: 42 }));
+    // state untouched by the failures
+    assert_eq!(state.counters.evaluations, 0);
+}
+
+#[test]
+fn large_shear_and_compression_still_relax_correctly() {
+    // gamma = 1 and 30 % compression: neighbour images matter; the relaxed state must be
+    // a true minimum (zero net force) with finite stress.
+    let svc = service(1e-8);
+    for f in [
+        shear(1.0),
+        mat([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.7]),
+    ] {
+        let mut state = PointState::from_system(0, 0, &reference_glass());
+        let r = svc.evaluate(&mut state, &f).unwrap();
+        assert!(r.relax.stop.is_converged(), "{:?}", r.relax);
+        assert!(r.p.iter().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn nonconvergence_follows_the_policy() {
+    use mstz::stress::NonConvergencePolicy;
+    let mut settings = ServiceSettings {
+        minimise: MinimiseSettings {
+            ftol: 1e-10,
+            max_iterations: 3,
+            max_evaluations: 10,
+            ..Default::default()
+        },
+        on_nonconvergence: NonConvergencePolicy::Fail,
+        ..Default::default()
+    };
+    let pot = LennardJones::kob_andersen_smooth();
+    let mut state = PointState::from_system(7, 0, &reference_glass());
+    let e = ExactService::new(pot.clone(), settings)
+        .evaluate(&mut state, &shear(0.01))
+        .unwrap_err();
+    assert!(
+        matches!(e, StressError::NotConverged { point: 7, .. }),
+        "{e}"
+    );
+    settings.on_nonconvergence = NonConvergencePolicy::Accept;
+    let r = ExactService::new(pot.clone(), settings)
+        .evaluate(&mut state, &shear(0.01))
+        .unwrap();
+    assert!(!r.relax.stop.is_converged());
+    assert_eq!(state.counters.unconverged, 1);
+    // retry: FIRE with four times the budget still cannot converge in 12 iterations
+    settings.on_nonconvergence = NonConvergencePolicy::RetryThenFail;
+    let e = ExactService::new(pot, settings)
+        .evaluate(&mut state, &shear(0.01))
+        .unwrap_err();
+    assert!(matches!(e, StressError::NotConverged { .. }));
+    assert_eq!(state.counters.retries, 1);
+}
