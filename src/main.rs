@@ -8,6 +8,11 @@ mod cli;
 use clap::Parser;
 
 fn main() {
+    // Die quietly on a closed pipe (`mstz library list | head`), like other Unix tools.
+    // SAFETY: resetting a signal disposition to its default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let args = cli::Cli::parse();
     if let Err(e) = cli::run(args) {
         eprintln!("error: {e}");

@@ -55,6 +55,69 @@ pub fn isotropic_moduli(c: &[[f64; 9]; 9], mass_density: f64) -> IsotropicModuli
     }
 }
 
+/// The atomic Hessian `∂²E/∂x∂x` (3N×3N) with the three translational zero modes lifted
+/// (`H + λ·P_t`, λ the mean diagonal), so that it is positive definite at a stable minimum.
+pub fn lifted_hessian<P: PairPotential>(
+    potential: &P,
+    cell: &super::Cell,
+    types: &[u8],
+    positions: &[[f64; 3]],
+) -> DMatrix<f64> {
+    let n = positions.len();
+    let rc_sq = potential.cutoff() * potential.cutoff();
+    let mut list = NeighbourList::new(potential.cutoff(), 0.0);
+    list.build(cell, positions);
+    let mut shifts = Vec::new();
+    list.populate_shifts(cell, &mut shifts);
+    let mut hess = DMatrix::<f64>::zeros(3 * n, 3 * n);
+    for a in 0..n {
+        let (js, imgs) = list.neighbours_of(a);
+        let ra = Vector3::from(positions[a]);
+        for (&b, &img) in js.iter().zip(imgs) {
+            let b = b as usize;
+            if a == b {
+                continue;
+            }
+            let d = Vector3::from(positions[b]) - ra + Vector3::from(shifts[img as usize]);
+            let r_sq = d.norm_squared();
+            if r_sq >= rc_sq {
+                continue;
+            }
+            let pair = potential.pair_index(types[a] as usize, types[b] as usize);
+            let (_, fpair) = potential.energy_fpair(pair, r_sq);
+            let r = r_sq.sqrt();
+            let phi = -fpair;
+            let dphi_over_r = (potential.second_derivative(pair, r_sq) / r - phi / r) / r;
+            for p in 0..3 {
+                for q in 0..3 {
+                    let mut k = dphi_over_r * d[p] * d[q];
+                    if p == q {
+                        k += phi;
+                    }
+                    hess[(3 * a + p, 3 * a + q)] += k;
+                    hess[(3 * b + p, 3 * b + q)] += k;
+                    hess[(3 * a + p, 3 * b + q)] -= k;
+                    hess[(3 * b + p, 3 * a + q)] -= k;
+                }
+            }
+        }
+    }
+    lift_translations(&mut hess);
+    hess
+}
+
+fn lift_translations(hess: &mut DMatrix<f64>) {
+    let n = hess.nrows() / 3;
+    let lambda = hess.diagonal().mean().abs().max(1.0);
+    for a in 0..n {
+        for b in 0..n {
+            for p in 0..3 {
+                hess[(3 * a + p, 3 * b + p)] += lambda / n as f64;
+            }
+        }
+    }
+}
+
 /// The Born tangent, Ξ and the Hessian of `system` whose reference is `h0 = F⁻¹·h`.
 pub fn relaxed_tangent<P: PairPotential>(
     potential: &P,
@@ -140,14 +203,7 @@ pub fn relaxed_tangent<P: PairPotential>(
         }
     }
     // Lift the translational zero modes: H + λ·P_t is positive definite at a stable minimum.
-    let lambda = hess.diagonal().mean().abs().max(1.0);
-    for a in 0..n {
-        for b in 0..n {
-            for p in 0..3 {
-                hess[(3 * a + p, 3 * b + p)] += lambda / n as f64;
-            }
-        }
-    }
+    lift_translations(&mut hess);
     let chol = hess.cholesky().ok_or_else(|| AtomisticError::NonFinite {
         what: "tangent: the Hessian is not positive definite (the cell is not at a stable minimum)"
             .into(),

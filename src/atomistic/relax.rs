@@ -54,6 +54,16 @@ impl<P: PairPotential> Objective for FixedCellProblem<'_, P> {
         }
         ev.energy
     }
+
+    fn hessian(&mut self, x: &[f64]) -> Option<nalgebra::DMatrix<f64>> {
+        let (positions, _) = x.as_chunks::<3>();
+        Some(crate::atomistic::elastic::lifted_hessian(
+            self.potential,
+            self.cell,
+            self.types,
+            positions,
+        ))
+    }
 }
 
 /// Relax the atoms of `system` at fixed cell; positions are updated in place (not wrapped).

@@ -181,7 +181,11 @@ fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {
             .cells
             .iter()
             .map(|c| {
+                let m = c.moduli.or_else(|| c.compute_moduli(&lib.potential()));
                 serde_json::json!({
+                    "shear_modulus": m.map(|m| m.shear),
+                    "bulk_modulus": m.map(|m| m.bulk),
+                    "longitudinal_wave_speed": m.map(|m| m.longitudinal_wave_speed),
                     "id": c.id,
                     "natoms": c.types.len(),
                     "energy_per_atom": c.energy_per_atom,
@@ -207,25 +211,38 @@ fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {
         lib.build_seconds
     );
     println!(
-        "{:>4} {:>6} {:>14} {:>10} {:>14} {:>11}",
-        "id", "atoms", "energy/atom", "density", "max|stress|", "max force"
+        "{:>4} {:>6} {:>14} {:>10} {:>12} {:>11} {:>8} {:>8} {:>8}",
+        "id", "atoms", "energy/atom", "density", "max|stress|", "max force", "G", "K", "c_L"
     );
+    let potential = lib.potential();
     for c in &lib.cells {
         let s = c.residual_stress.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let m = c.moduli.or_else(|| c.compute_moduli(&potential));
+        let f = |v: Option<f64>| {
+            v.map(|x| format!("{x:8.3}"))
+                .unwrap_or_else(|| "       -".into())
+        };
         println!(
-            "{:>4} {:>6} {:>14.8} {:>10.6} {:>14.3e} {:>11.3e}",
+            "{:>4} {:>6} {:>14.8} {:>10.6} {:>12.3e} {:>11.3e} {} {} {}",
             c.id,
             c.types.len(),
             c.energy_per_atom,
             c.density,
             s,
-            c.max_force
+            c.max_force,
+            f(m.map(|m| m.shear)),
+            f(m.map(|m| m.bulk)),
+            f(m.map(|m| m.longitudinal_wave_speed)),
         );
     }
+    println!(
+        "(LJ units; G, K: isotropic averages of the relaxed stiffness; c_L = sqrt((K + 4G/3)/rho))"
+    );
     Ok(())
 }
 
-/// The default job: build the default library if missing, then list it.
+/// The default job: build the default library if missing, list it, then shear cell 0
+/// quasi-statically through one cycle (0 → +0.08 → −0.08 → 0) to show the hysteresis.
 pub fn default_job() -> Result<()> {
     let path = mstz::rs_cell::default_library_path();
     let lib = match Library::load(&path) {
@@ -240,5 +257,29 @@ pub fn default_job() -> Result<()> {
             build_and_save(&LibrarySpec::default(), &path, None)?
         }
     };
-    print_listing(&lib, &path, false)
+    print_listing(&lib, &path, false)?;
+    let out = PathBuf::from("runs/default/aqs-cyclic-xz-cell0.csv");
+    eprintln!("cyclic AQS shear of library cell 0 (0 -> +0.08 -> -0.08 -> 0, steps of 1e-3):");
+    super::aqs::run(super::aqs::AqsArgs {
+        cell: "library:0".into(),
+        path: super::aqs::Path::CyclicXz,
+        max: 0.08,
+        step: 1e-3,
+        potential: super::PotentialArgs {
+            mixture: None,
+            cutoff: None,
+        },
+        minimiser: super::MinimiserArgs {
+            minimizer: "lbfgs".into(),
+            ftol: 1e-10,
+            max_iterations: 20_000,
+        },
+        out: out.clone(),
+        library: Some(path),
+    })?;
+    println!(
+        "outputs: {} (columns: step,strain,energy_per_atom,sxx,...,sxy,force_evals,plastic_event)",
+        out.display()
+    );
+    Ok(())
 }

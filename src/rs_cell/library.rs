@@ -15,6 +15,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::quench::{QuenchProtocol, ZeroStressReport, quench_glass};
+use crate::atomistic::elastic::{IsotropicModuli, isotropic_moduli, relaxed_tangent};
 use crate::atomistic::{Cell, CutoffKind, LennardJones, Mixture, System};
 use crate::error::LibraryError;
 
@@ -44,9 +45,20 @@ pub struct GlassCell {
     pub max_force: f64,
     pub density: f64,
     pub zero_stress: ZeroStressReport,
+    /// Isotropic averages of the relaxed stiffness at the stress-free state (Voigt
+    /// projection of the relaxed tangent) and the longitudinal wave speed; reduced units.
+    #[serde(default)]
+    pub moduli: Option<IsotropicModuli>,
 }
 
 impl GlassCell {
+    /// Moduli from the relaxed tangent at the stored (stress-free) state.
+    pub fn compute_moduli(&self, potential: &LennardJones) -> Option<IsotropicModuli> {
+        let system = self.system();
+        let t = relaxed_tangent(potential, &system, &nalgebra::Matrix3::identity()).ok()?;
+        Some(isotropic_moduli(&t.relaxed, system.density()))
+    }
+
     /// The glass as a [`System`].
     pub fn system(&self) -> System {
         let h = Matrix3::from_row_slice(&self.h);
@@ -161,7 +173,11 @@ impl Library {
                     last = now;
                 })?;
                 let h = glass.system.cell.matrix();
+                let moduli = relaxed_tangent(&potential, &glass.system, &Matrix3::identity())
+                    .ok()
+                    .map(|t| isotropic_moduli(&t.relaxed, glass.system.density()));
                 Ok(GlassCell {
+                    moduli,
                     id,
                     seed,
                     h: std::array::from_fn(|k| h[(k / 3, k % 3)]),

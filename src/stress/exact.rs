@@ -4,7 +4,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{PointState, Provenance, StressError, StressResult, StressService};
-use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StopReason};
+use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StaleNewton, StopReason};
 use crate::atomistic::relax::relax_fixed_cell;
 use crate::atomistic::system::{DEFAULT_SKIN, first_piola_kirchhoff};
 use crate::atomistic::{LennardJones, PairPotential, Request, Workspace};
@@ -84,14 +84,21 @@ impl StressService for ExactService {
         let guess = system.positions.clone();
         let mut ws = Workspace::new(self.potential.cutoff(), DEFAULT_SKIN);
         let s = &self.settings;
-        let mut m = s.minimiser.build();
-        let mut report = relax_fixed_cell(
-            &self.potential,
-            &mut system,
-            &mut ws,
-            m.as_mut(),
-            &s.minimise,
-        );
+        let mut report = if s.minimiser == MinimiserKind::Newton {
+            let mut m = StaleNewton::with_factor(state.preconditioner.take());
+            let r = relax_fixed_cell(&self.potential, &mut system, &mut ws, &mut m, &s.minimise);
+            state.preconditioner = m.into_factor();
+            r
+        } else {
+            let mut m = s.minimiser.build();
+            relax_fixed_cell(
+                &self.potential,
+                &mut system,
+                &mut ws,
+                m.as_mut(),
+                &s.minimise,
+            )
+        };
         let mut evaluations = report.evaluations;
         if !report.stop.is_converged() && s.on_nonconvergence == NonConvergencePolicy::RetryThenFail
         {

@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::atomistic::minimise::{MinimiseReport, StopReason};
+use crate::atomistic::minimise::{HessianFactor, MinimiseReport, StopReason};
 use crate::atomistic::{Cell, System};
 use crate::rs_cell::GlassCell;
 
@@ -69,6 +69,9 @@ pub struct PointState {
     /// Energy per atom of the last relaxed configuration.
     pub energy_per_atom: f64,
     pub counters: PointCounters,
+    /// Hessian factor kept between relaxations by the `newton` minimiser (not saved).
+    #[serde(skip)]
+    pub preconditioner: Option<HessianFactor>,
 }
 
 /// Running totals of one point.
@@ -97,6 +100,7 @@ impl PointState {
             last_p: Matrix3::zeros(),
             energy_per_atom: cell.energy_per_atom,
             counters: PointCounters::default(),
+            preconditioner: None,
         }
     }
 
@@ -113,6 +117,7 @@ impl PointState {
             last_p: Matrix3::zeros(),
             energy_per_atom: f64::NAN,
             counters: PointCounters::default(),
+            preconditioner: None,
         }
     }
 

@@ -14,11 +14,13 @@ mod cg;
 mod fire;
 mod lbfgs;
 mod line_search;
+mod newton;
 
 pub use cg::ConjugateGradient;
 pub use fire::Fire;
 pub use lbfgs::Lbfgs;
 pub use line_search::{LineSearch, LineSearchFailure};
+pub use newton::{HessianFactor, StaleNewton};
 
 use serde::{Deserialize, Serialize};
 
@@ -29,6 +31,10 @@ pub trait Objective {
     fn dim(&self) -> usize;
     /// Energy at `x`; writes `∇E(x)` into `grad`.
     fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> f64;
+    /// The Hessian at `x`, with any zero modes lifted, if the problem can provide it.
+    fn hessian(&mut self, _x: &[f64]) -> Option<nalgebra::DMatrix<f64>> {
+        None
+    }
 }
 
 /// Current iterate of a minimisation.
@@ -132,6 +138,10 @@ pub enum MinimiserKind {
     /// Limited-memory BFGS.
     #[default]
     Lbfgs,
+    /// Newton steps with a factorised Hessian that is reused while it keeps contracting
+    /// (refactorised when not); L-BFGS where the Hessian is indefinite. Keeps a 3N×3N factor
+    /// per point (4.5 MB at 250 atoms): for single cells and AQS, not large meshes.
+    Newton,
 }
 
 impl MinimiserKind {
@@ -140,10 +150,11 @@ impl MinimiserKind {
             "cg" => Ok(Self::Cg),
             "fire" => Ok(Self::Fire),
             "lbfgs" | "l-bfgs" => Ok(Self::Lbfgs),
+            "newton" => Ok(Self::Newton),
             other => Err(ConfigError::UnknownName {
                 what: "minimiser",
                 found: other.into(),
-                expected: "cg, fire, lbfgs",
+                expected: "cg, fire, lbfgs, newton",
             }),
         }
     }
@@ -153,11 +164,12 @@ impl MinimiserKind {
             Self::Cg => "cg",
             Self::Fire => "fire",
             Self::Lbfgs => "lbfgs",
+            Self::Newton => "newton",
         }
     }
 
-    pub fn all() -> [Self; 3] {
-        [Self::Cg, Self::Fire, Self::Lbfgs]
+    pub fn all() -> [Self; 4] {
+        [Self::Cg, Self::Fire, Self::Lbfgs, Self::Newton]
     }
 
     /// A fresh minimiser of this kind with default parameters.
@@ -166,6 +178,7 @@ impl MinimiserKind {
             Self::Cg => Box::new(ConjugateGradient::default()),
             Self::Fire => Box::new(Fire::default()),
             Self::Lbfgs => Box::new(Lbfgs::default()),
+            Self::Newton => Box::new(StaleNewton::default()),
         }
     }
 }
