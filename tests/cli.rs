@@ -172,3 +172,81 @@ fn export_then_read_gives_the_same_cell() {
     ]);
     assert!(!ok && err.contains("no cell 5"), "{err}");
 }
+
+#[test]
+fn mixture_from_a_config_file_and_aqs_csv() {
+    let dir = common::scratch("cli-mixture");
+    let toml = dir.join("mix.toml");
+    // the Kob–Andersen values written out: must reproduce the preset exactly
+    std::fs::write(
+        &toml,
+        "name = \"ka-file\"\neps_aa = 1.0\neps_ab = 1.5\neps_bb = 0.5\nsigma_aa = 1.0\nsigma_ab = 0.8\nsigma_bb = 0.88\n",
+    )
+    .unwrap();
+    let (ok, a, err) = mstz(&[
+        "point",
+        "--cell",
+        GLASS,
+        "--json",
+        "--mixture",
+        toml.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let (_, b, _) = mstz(&["point", "--cell", GLASS, "--json"]);
+    assert_eq!(a, b);
+    let (ok, c, _) = mstz(&[
+        "point",
+        "--cell",
+        GLASS,
+        "--json",
+        "--mixture",
+        "paper-literal",
+    ]);
+    assert!(ok);
+    assert_ne!(a, c);
+    // a mistyped key is named
+    std::fs::write(&toml, "eps_aa = 1.0\nepsilon_ab = 1.5\n").unwrap();
+    let (ok, _, err) = mstz(&[
+        "point",
+        "--cell",
+        GLASS,
+        "--mixture",
+        toml.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("epsilon_ab") && err.contains("mix.toml"),
+        "{err}"
+    );
+
+    let csv = dir.join("aqs.csv");
+    let (ok, _, err) = mstz(&[
+        "aqs",
+        "--cell",
+        GLASS,
+        "--path",
+        "cyclic-xz",
+        "--max",
+        "0.003",
+        "--step",
+        "1e-3",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "step,strain,energy_per_atom,sxx,syy,szz,syz,sxz,sxy,force_evals,plastic_event"
+    );
+    let strains: Vec<f64> = lines
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    let expect = [
+        0.0, 1e-3, 2e-3, 3e-3, 2e-3, 1e-3, 0.0, -1e-3, -2e-3, -3e-3, -2e-3, -1e-3, 0.0,
+    ];
+    assert_eq!(strains.len(), expect.len(), "{strains:?}");
+    for (s, e) in strains.iter().zip(expect) {
+        assert!((s - e).abs() < 1e-12, "{strains:?}");
+    }
+}

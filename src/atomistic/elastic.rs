@@ -138,7 +138,6 @@ pub fn relaxed_tangent<P: PairPotential>(
 
     let mut born = [[0.0f64; 9]; 9];
     let dim = 3 * n;
-    let mut hess = DMatrix::<f64>::zeros(dim, dim);
     let mut xi = DMatrix::<f64>::zeros(dim, 9);
     for a in 0..n {
         let (js, imgs) = list.neighbours_of(a);
@@ -173,19 +172,6 @@ pub fn relaxed_tangent<P: PairPotential>(
             if a == b {
                 continue; // a self image moves rigidly with its atom
             }
-            // pair stiffness k = φ'/r d dᵀ + φ I
-            for p in 0..3 {
-                for q in 0..3 {
-                    let mut k = dphi_over_r * d[p] * d[q];
-                    if p == q {
-                        k += phi;
-                    }
-                    hess[(3 * a + p, 3 * a + q)] += k;
-                    hess[(3 * b + p, 3 * b + q)] += k;
-                    hess[(3 * a + p, 3 * b + q)] -= k;
-                    hess[(3 * b + p, 3 * a + q)] -= k;
-                }
-            }
             // T_{k,iJ} = ∂(φ d_i D_J)/∂x_{b,k}
             for k in 0..3 {
                 for i in 0..3 {
@@ -202,8 +188,8 @@ pub fn relaxed_tangent<P: PairPotential>(
             }
         }
     }
-    // Lift the translational zero modes: H + λ·P_t is positive definite at a stable minimum.
-    lift_translations(&mut hess);
+    // H + λ·P_t (translations lifted) is positive definite at a stable minimum.
+    let hess = lifted_hessian(potential, &system.cell, &system.types, &system.positions);
     let chol = hess.cholesky().ok_or_else(|| AtomisticError::NonFinite {
         what: "tangent: the Hessian is not positive definite (the cell is not at a stable minimum)"
             .into(),
