@@ -100,7 +100,9 @@ impl StressService for ExactService {
             )
         };
         let mut evaluations = report.evaluations;
-        if !report.stop.is_converged() && s.on_nonconvergence == NonConvergencePolicy::RetryThenFail
+        if !report.stop.is_converged()
+            && report.stop != StopReason::NonFinite
+            && s.on_nonconvergence == NonConvergencePolicy::RetryThenFail
         {
             state.counters.retries += 1;
             let mut fire = MinimiserKind::Fire.build();
