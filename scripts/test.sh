@@ -17,4 +17,14 @@ echo "[test.sh] $(lmp -h | grep -m1 'Large-scale' || true)"
 echo "[test.sh] $(cargo --version)"
 
 cargo build --release --all-targets
-cargo test --release --all-targets "$@"
+# benchmarks once each, as a smoke test (criterion's test mode; no timing)
+cargo test --release --benches "$@"
+# the tests proper; their summary closes the output
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+set +e
+cargo test --release --lib --bins --tests "$@" 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+awk '/^test result:/ {p += $4; f += $6} END {printf "tests: %d passed, %d failed\n", p, f}' "$log"
+exit "$status"
