@@ -8,6 +8,8 @@
 #   scripts/bench-aqs-vs-lammps.sh [STEPS] [DGAMMA] [FTOL] [REPEATS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=scripts/lammps-common.sh
+source scripts/lammps-common.sh
 STEPS=${1:-250}
 DGAMMA=${2:-1e-3}
 FTOL=${3:-1e-10}
@@ -21,18 +23,7 @@ trap 'rm -rf "$WORK"' EXIT
 LZ=$(awk '/zlo zhi/ {print $2 - $1}' "$DATA")
 MAX=$(python3 -c "print($STEPS*$DGAMMA)")
 
-cat > "$WORK/in.lmp" <<LMP
-units lj
-atom_style atomic
-boundary p p p
-read_data $PWD/$DATA
-mass * 1.0
-pair_style lj/smooth/linear 2.245
-pair_coeff 1 1 1.0 1.0
-pair_coeff 1 2 1.5 0.8
-pair_coeff 2 2 0.5 0.88
-neighbor 0.3 bin
-neigh_modify delay 0 every 1 check yes
+{ lammps_setup "$PWD/$DATA"; cat <<LMP
 thermo_style custom step pe press pxz
 thermo_modify norm no
 thermo 100000
@@ -47,9 +38,9 @@ print "AQS \$i \$(-pxz:%.15g)"
 next i
 jump SELF loop
 LMP
+} > "$WORK/in.lmp"
 
 now() { date +%s.%N; }
-median() { sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 
 ts=()
 for _ in $(seq "$REPEATS"); do

@@ -9,6 +9,8 @@
 # relax_seconds; neither includes start-up or file reading.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=scripts/lammps-common.sh
+source scripts/lammps-common.sh
 GAMMA=${1:-1e-3}
 FTOL=${2:-1e-10}
 REPEATS=${3:-5}
@@ -20,18 +22,7 @@ WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 
 LZ=$(awk '/zlo zhi/ {print $2 - $1}' "$DATA")
-cat > "$WORK/in.lmp" <<LMP
-units lj
-atom_style atomic
-boundary p p p
-read_data $PWD/$DATA
-mass * 1.0
-pair_style lj/smooth/linear 2.245
-pair_coeff 1 1 1.0 1.0
-pair_coeff 1 2 1.5 0.8
-pair_coeff 2 2 0.5 0.88
-neighbor 0.3 bin
-neigh_modify delay 0 every 1 check yes
+{ lammps_setup "$PWD/$DATA"; cat <<LMP
 variable dxz equal ${GAMMA}*${LZ}
 change_box all xz delta \${dxz} remap units box
 min_style cg
@@ -39,8 +30,8 @@ min_modify norm max
 thermo_modify norm no
 minimize 0 ${FTOL} 100000 100000
 LMP
+} > "$WORK/in.lmp"
 
-median() { sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 
 lmp_times=()
 for _ in $(seq "$REPEATS"); do

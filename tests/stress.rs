@@ -75,7 +75,6 @@ fn relaxed_tangent_matches_finite_differences_of_relaxed_stress() {
         }
     }
     // Born tangent: finite differences of the affine (unrelaxed) stress
-    let omega0 = relaxed.cell.volume();
     let p_affine = |f: &Matrix3<f64>| {
         let mut s = relaxed.clone();
         s.deform(f).unwrap();
@@ -84,7 +83,6 @@ fn relaxed_tangent_matches_finite_differences_of_relaxed_stress() {
         let ev = ws.evaluate_system(&svc.potential, &s, &mut forces, Request::ALL);
         first_piola_kirchhoff(&ev.cauchy_stress(&s.cell), f).unwrap()
     };
-    let _ = omega0;
     for k in 0..3 {
         for l in 0..3 {
             let mut e = Matrix3::zeros();

@@ -15,9 +15,7 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::atomistic::md::{Barostat, Md};
-use crate::atomistic::minimise::{
-    Fire, Lbfgs, MinimiseReport, MinimiseSettings, StopReason, max_block_norm,
-};
+use crate::atomistic::minimise::{Fire, Lbfgs, MinimiseSettings, StopReason, max_block_norm};
 use crate::atomistic::potential::PairPotential;
 use crate::atomistic::relax::relax_fixed_cell;
 use crate::atomistic::system::{DEFAULT_SKIN, Request, System, Workspace, voigt};
@@ -194,13 +192,11 @@ pub fn relax_to_zero_stress<P: PairPotential>(
     };
     let mut forces = vec![[0.0; 3]; system.len()];
     let mut evals = 0;
-    let mut last: Option<MinimiseReport>;
     let mut iterations = 0;
     loop {
         let mut lbfgs = Lbfgs::default();
         let report = relax_fixed_cell(potential, system, &mut ws, &mut lbfgs, &settings);
         evals += report.evaluations;
-        last = Some(report);
         let ev = ws.evaluate_system(potential, system, &mut forces, Request::ALL);
         let sigma = ev.cauchy_stress(&system.cell);
         let worst = sigma.abs().max();
@@ -229,7 +225,6 @@ pub fn relax_to_zero_stress<P: PairPotential>(
         let strain = -(dev / (2.0 * g_mod) + Matrix3::identity() * (p / (3.0 * k_mod)));
         let f = Matrix3::identity() + strain;
         if system.deform(&f).is_err() {
-            let _ = last;
             return ZeroStressReport {
                 cell_iterations: iterations,
                 force_evaluations: evals,
