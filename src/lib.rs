@@ -12,7 +12,9 @@
 
 pub mod atomistic;
 pub mod error;
+pub mod fe;
 pub mod io;
+pub mod output;
 pub mod rs_cell;
 pub mod stress;
 

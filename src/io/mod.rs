@@ -1,6 +1,9 @@
-//! File formats: LAMMPS data files, and the atomic-write helper every writer uses.
+//! File formats: LAMMPS data files, Gmsh meshes, ParaView VTU/PVD, and the atomic-write
+//! helper every writer uses.
 
+pub mod gmsh;
 pub mod lammps_data;
+pub mod vtu;
 
 use std::io::Write;
 use std::path::Path;

@@ -1,0 +1,1 @@
+//! Gmsh `.msh` 4.1 import (to be written).

@@ -1,0 +1,1 @@
+//! ParaView VTU + PVD writer (to be written).

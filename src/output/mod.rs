@@ -1,0 +1,3 @@
+//! Run outputs: plots.
+
+pub mod plots;
