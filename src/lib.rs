@@ -16,6 +16,8 @@ pub mod fe;
 pub mod io;
 pub mod output;
 pub mod rs_cell;
+pub mod scene;
 pub mod stress;
+pub mod units;
 
 pub use error::{Error, Result};

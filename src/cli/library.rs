@@ -137,7 +137,7 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
     }
 }
 
-fn build_and_save(spec: &LibrarySpec, out: &Path, threads: Option<usize>) -> Result<Library> {
+pub fn build_and_save(spec: &LibrarySpec, out: &Path, threads: Option<usize>) -> Result<Library> {
     let pool = {
         let mut b = rayon::ThreadPoolBuilder::new();
         if let Some(t) = threads {
@@ -237,49 +237,6 @@ fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {
     }
     println!(
         "(LJ units; G, K: isotropic averages of the relaxed stiffness; c_L = sqrt((K + 4G/3)/rho))"
-    );
-    Ok(())
-}
-
-/// The default job: build the default library if missing, list it, then shear cell 0
-/// quasi-statically through one cycle (0 → +0.08 → −0.08 → 0) to show the hysteresis.
-pub fn default_job() -> Result<()> {
-    let path = mstz::rs_cell::default_library_path();
-    let lib = match Library::load(&path) {
-        Ok(lib) => {
-            eprintln!("using the library at {}", path.display());
-            lib
-        }
-        Err(e) => {
-            if path.exists() {
-                eprintln!("warning: {e}; rebuilding");
-            }
-            build_and_save(&LibrarySpec::default(), &path, None)?
-        }
-    };
-    print_listing(&lib, &path, false)?;
-    let out = PathBuf::from("runs/default/aqs-cyclic-xz-cell0.csv");
-    eprintln!("cyclic AQS shear of library cell 0 (0 -> +0.08 -> -0.08 -> 0, steps of 1e-3):");
-    super::aqs::run(super::aqs::AqsArgs {
-        cell: "library:0".into(),
-        path: super::aqs::Path::CyclicXz,
-        max: 0.08,
-        step: 1e-3,
-        potential: super::PotentialArgs {
-            mixture: None,
-            cutoff: None,
-        },
-        minimiser: super::MinimiserArgs {
-            minimizer: "lbfgs".into(),
-            ftol: 1e-10,
-            max_iterations: 20_000,
-        },
-        out: out.clone(),
-        library: Some(path),
-    })?;
-    println!(
-        "outputs: {} (columns: step,strain,energy_per_atom,sxx,...,sxy,force_evals,plastic_event)",
-        out.display()
     );
     Ok(())
 }

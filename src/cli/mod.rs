@@ -3,6 +3,7 @@
 mod aqs;
 mod library;
 mod point;
+mod run;
 
 use std::path::PathBuf;
 
@@ -17,7 +18,7 @@ use mstz::rs_cell::{Library, default_library_path};
 /// mstz: FE² multiscale simulation of plastic flow in Lennard-Jones glasses.
 ///
 /// With no command, runs the default job: builds the default RS-cell library under cache/
-/// if it is missing, then lists it.
+/// if it is missing, then runs a quick multiscale load–unload loop into runs/default.
 #[derive(Debug, Parser)]
 #[command(name = "mstz", version, about, long_about = None)]
 pub struct Cli {
@@ -36,14 +37,17 @@ pub enum Command {
     Point(point::PointArgs),
     /// Athermal quasi-static homogeneous deformation of one cell, relaxing at every step.
     Aqs(aqs::AqsArgs),
+    /// Run a multiscale FE² simulation from a scene file.
+    Run(run::RunArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        None => library::default_job(),
+        None => run::default_job(),
         Some(Command::Library { action }) => library::run(action),
         Some(Command::Point(args)) => point::run(args),
         Some(Command::Aqs(args)) => aqs::run(args),
+        Some(Command::Run(args)) => run::run(args),
     }
 }
 

@@ -55,7 +55,7 @@ fn split_hexes(
 /// A box `[0, L]` of `n` hexahedra per axis (6·nx·ny·nz tetrahedra), with node sets for the
 /// six faces (`xmin` … `zmax`) and the corner `origin`.
 pub fn box_mesh(lengths: [f64; 3], counts: [usize; 3]) -> Result<Mesh, MeshError> {
-    if counts.iter().any(|&n| n == 0) || lengths.iter().any(|&l| !(l > 0.0) || !l.is_finite()) {
+    if counts.contains(&0) || lengths.iter().any(|&l| !(l > 0.0) || !l.is_finite()) {
         return Err(MeshError::Invalid(format!(
             "box mesh: lengths must be finite and > 0 and counts >= 1 (found {lengths:?}, {counts:?})"
         )));
@@ -125,7 +125,13 @@ impl NotchedBar {
     }
 
     fn validate(&self) -> Result<(), MeshError> {
-        let lengths = [self.lx, self.ly, self.lz, self.notch_width, self.notch_depth];
+        let lengths = [
+            self.lx,
+            self.ly,
+            self.lz,
+            self.notch_width,
+            self.notch_depth,
+        ];
         if lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
             return Err(MeshError::Invalid(format!(
                 "notched bar: every length must be finite and > 0 (found lx {}, ly {}, lz {}, notch_width {}, notch_depth {})",
@@ -138,7 +144,7 @@ impl NotchedBar {
                 self.notch_width, self.notch_depth, self.lx, self.lz
             )));
         }
-        if self.nx < 2 || self.nx % 2 != 0 || self.ny == 0 || self.nz < 2 {
+        if self.nx < 2 || !self.nx.is_multiple_of(2) || self.ny == 0 || self.nz < 2 {
             return Err(MeshError::Invalid(format!(
                 "notched bar: nx must be even and >= 2, ny >= 1, nz >= 2 (found {}, {}, {})",
                 self.nx, self.ny, self.nz
@@ -220,12 +226,7 @@ impl NotchedBar {
         let mut tets = Vec::with_capacity(6 * self.nx * ny * nz);
         for half in 0..2 {
             tets.extend(split_hexes([n, ny, nz], |[i, j, k], c| {
-                id(
-                    half,
-                    i + (c & 1),
-                    j + ((c >> 1) & 1),
-                    k + ((c >> 2) & 1),
-                )
+                id(half, i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1))
             }));
         }
         let mut notch = Vec::new();

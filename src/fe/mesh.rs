@@ -125,12 +125,19 @@ impl Mesh {
 
     /// The node set called `name`, or an error listing the sets there are.
     pub fn set(&self, name: &str) -> Result<&[u32], MeshError> {
-        self.node_sets.get(name).map(|v| v.as_slice()).ok_or_else(|| {
-            MeshError::Invalid(format!(
-                "no node set '{name}' in the mesh (it has: {})",
-                self.node_sets.keys().cloned().collect::<Vec<_>>().join(", ")
-            ))
-        })
+        self.node_sets
+            .get(name)
+            .map(|v| v.as_slice())
+            .ok_or_else(|| {
+                MeshError::Invalid(format!(
+                    "no node set '{name}' in the mesh (it has: {})",
+                    self.node_sets
+                        .keys()
+                        .cloned()
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })
     }
 
     /// Reference volume of element `e` (m³).
@@ -159,7 +166,9 @@ impl Mesh {
                 let face = [tet[f[0]], tet[f[1]], tet[f[2]]];
                 let mut key = face;
                 key.sort_unstable();
-                seen.entry(key).and_modify(|e| e.0 += 1).or_insert((1, face));
+                seen.entry(key)
+                    .and_modify(|e| e.0 += 1)
+                    .or_insert((1, face));
             }
         }
         let mut faces: Vec<[u32; 3]> = seen
@@ -262,8 +271,8 @@ impl TetGeometry {
     /// `F = I + Σ_a u_a ⊗ ∇N_a` from the four nodal displacements.
     pub fn deformation_gradient(&self, u: &[Vector3<f64>; 4]) -> Matrix3<f64> {
         let mut f = Matrix3::identity();
-        for a in 0..4 {
-            f += u[a] * self.grad[a].transpose();
+        for (ua, ga) in u.iter().zip(&self.grad) {
+            f += ua * ga.transpose();
         }
         f
     }

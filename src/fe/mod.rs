@@ -1,6 +1,7 @@
 //! Finite elements: tetrahedral meshes, their generators, and explicit total-Lagrangian
 //! dynamics (paper section 5.2).
 
+pub mod dynamics;
 pub mod generate;
 pub mod mesh;
 

@@ -16,7 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use super::quench::{QuenchProtocol, ZeroStressReport, quench_glass};
 use crate::atomistic::elastic::{IsotropicModuli, isotropic_moduli, relaxed_tangent};
-use crate::atomistic::{Cell, CutoffKind, LennardJones, Mixture, System};
+use crate::atomistic::system::{DEFAULT_SKIN, voigt};
+use crate::atomistic::{
+    Cell, CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
+};
 use crate::error::LibraryError;
 
 pub const LIBRARY_MAGIC: &[u8; 8] = b"MSTZLIB\0";
@@ -57,6 +60,43 @@ impl GlassCell {
         let system = self.system();
         let t = relaxed_tangent(potential, &system, &nalgebra::Matrix3::identity()).ok()?;
         Some(isotropic_moduli(&t.relaxed, system.density()))
+    }
+
+    /// A library cell from a configuration relaxed elsewhere (a LAMMPS data file, a test
+    /// glass): energy, stress, force and moduli are evaluated here; nothing is relaxed.
+    pub fn from_system(id: usize, system: &System, potential: &LennardJones) -> Self {
+        let mut ws = Workspace::new(potential.cutoff(), DEFAULT_SKIN);
+        let mut forces = vec![[0.0; 3]; system.len()];
+        let eval = ws.evaluate_system(potential, system, &mut forces, Request::ALL);
+        let n = system.len() as f64;
+        let residual_stress = voigt(&(eval.virial / system.cell.volume()));
+        let max_force = forces
+            .iter()
+            .map(|f| f.iter().map(|x| x.abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        let h = system.cell.matrix();
+        let moduli = relaxed_tangent(potential, system, &Matrix3::identity())
+            .ok()
+            .map(|t| isotropic_moduli(&t.relaxed, system.density()));
+        Self {
+            id,
+            seed: 0,
+            h: std::array::from_fn(|k| h[(k / 3, k % 3)]),
+            types: system.types.clone(),
+            positions: system.positions.clone(),
+            energy_per_atom: eval.energy / n,
+            residual_stress,
+            max_force,
+            density: system.density(),
+            zero_stress: ZeroStressReport {
+                cell_iterations: 0,
+                force_evaluations: 0,
+                residual_stress,
+                max_force,
+                converged: false,
+            },
+            moduli,
+        }
     }
 
     /// The glass as a [`System`].

@@ -129,3 +129,22 @@ pub fn run_lammps(system: &System, pot: &LennardJones, body: &str, dir: &Path) -
 pub fn rel_diff(a: &Matrix3<f64>, b: &Matrix3<f64>, scale: f64) -> f64 {
     (a - b).abs().max() / scale
 }
+
+/// A one-cell library holding the reference glass (no quench needed).
+pub fn reference_library() -> mstz::rs_cell::Library {
+    let potential = LennardJones::new(Mixture::kob_andersen(), CutoffKind::Smooth);
+    let cell = mstz::rs_cell::GlassCell::from_system(0, &reference_glass(), &potential);
+    mstz::rs_cell::Library {
+        spec: mstz::rs_cell::LibrarySpec::default(),
+        cells: vec![cell],
+        built_by: "tests".into(),
+        build_seconds: 0.0,
+    }
+}
+
+/// Writes `lib` to a library file in `dir` and returns its path.
+pub fn save_library(lib: &mstz::rs_cell::Library, dir: &Path) -> PathBuf {
+    let path = dir.join("test.mstzlib");
+    lib.save(&path).unwrap();
+    path
+}

@@ -1,0 +1,151 @@
+//! `mstz run SCENE`: a multiscale simulation from a scene file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
+use mstz::scene::Scene;
+use mstz::scene::run::{RunOptions, Summary, run_scene};
+use mstz::stress::ExactService;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scene file (TOML; see docs/scenes.md and configs/).
+    pub scene: PathBuf,
+    /// Run folder (default: runs/<scene name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a scene value, e.g. --set loading.rate=1e8 --set mesh.divisions=[2,2,2].
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Worker threads for the quadrature points (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: RunArgs) -> Result<()> {
+    let scene = Scene::load(&args.scene, &args.overrides)?;
+    let stem = args
+        .scene
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(stem));
+    run_loaded(&scene, &args.scene, &out, args.threads, !args.quiet)?;
+    Ok(())
+}
+
+/// Loads the scene's library (building the default one when it is missing).
+pub fn scene_library(scene: &Scene) -> Result<Library> {
+    if scene.library == "default" {
+        let path = default_library_path();
+        match Library::load(&path) {
+            Ok(lib) => {
+                eprintln!("using the library at {}", path.display());
+                Ok(lib)
+            }
+            Err(e) => {
+                if path.exists() {
+                    eprintln!("warning: {e}; rebuilding");
+                }
+                super::library::build_and_save(&LibrarySpec::default(), &path, None)
+            }
+        }
+    } else {
+        let path = PathBuf::from(&scene.library);
+        Library::load(&path).with_context(|| {
+            format!(
+                "cannot load the scene's library '{}' (build it with `mstz library build --out {}`)",
+                path.display(),
+                path.display()
+            )
+        })
+    }
+}
+
+/// Runs a parsed scene into `out` on `threads` threads and prints where the outputs are.
+pub fn run_loaded(
+    scene: &Scene,
+    scene_path: &Path,
+    out: &Path,
+    threads: Option<usize>,
+    progress: bool,
+) -> Result<Summary> {
+    let library = scene_library(scene)?;
+    let settings = scene.relaxation.service_settings()?;
+    let service = ExactService::new(library.potential(), settings);
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(t) = threads {
+            anyhow::ensure!(t >= 1, "--threads must be >= 1");
+            b = b.num_threads(t);
+        }
+        b.build()?
+    };
+    let options = RunOptions {
+        out_dir: out.to_path_buf(),
+        progress,
+    };
+    eprintln!(
+        "running '{}' on {} threads into {}",
+        if scene.title.is_empty() {
+            "scene"
+        } else {
+            &scene.title
+        },
+        pool.current_num_threads(),
+        out.display()
+    );
+    let summary = pool
+        .install(|| run_scene(scene, scene_path, &library, &service, &options))
+        .with_context(|| {
+            format!(
+                "the run failed; what it produced so far is in {} (summary.json says where it stopped)",
+                out.display()
+            )
+        })?;
+    println!(
+        "done: {} elements, {} atoms, {} steps of {:.3e} s (stable {:.3e} s), {} exact relaxations, {:.1} s wall",
+        summary.elements,
+        summary.atoms_total,
+        summary.steps,
+        summary.dt_seconds,
+        summary.dt_stable_seconds,
+        summary.exact_relaxations,
+        summary.wall_seconds
+    );
+    println!(
+        "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events",
+        summary.peak_nominal_stress_mpa, summary.final_nominal_strain, summary.plastic_events
+    );
+    println!("outputs in {}:", out.display());
+    for o in &summary.outputs {
+        println!("  {o}");
+    }
+    Ok(summary)
+}
+
+/// The scene the default job runs, embedded so a fresh clone needs no files.
+pub const DEFAULT_SCENE: &str = include_str!("../../configs/default.toml");
+
+/// The default job: build the default library if it is missing, then run the embedded
+/// quick scene (configs/default.toml) into runs/default.
+pub fn default_job() -> Result<()> {
+    let name = Path::new("configs/default.toml (embedded)");
+    let scene = Scene::parse(DEFAULT_SCENE, name, &[])?;
+    let out = Path::new("runs").join("default");
+    run_loaded(&scene, name, &out, None, true)?;
+    println!(
+        "open {}/stress_strain.png for the loop, {}/fields.pvd in ParaView for the fields",
+        out.display(),
+        out.display()
+    );
+    Ok(())
+}

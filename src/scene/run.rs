@@ -1,0 +1,857 @@
+//! Running a scene: mesh, cell assignment, the explicit loop, and the run folder's outputs.
+//!
+//! Each step: prescribed velocities → displacement update → F per element → the stress
+//! service relaxes every quadrature point (in parallel) → internal forces → velocity update
+//! → nominal strain and stress → the loading program decides the next drive. Outputs are
+//! written as the run goes (the CSV is flushed every row), so a failed run leaves everything
+//! up to its last step, and `summary.json` says how it ended.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nalgebra::{Matrix3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use thiserror::Error;
+
+use super::loading::Leg;
+use super::{Assignment, DampingReference, Ends, Grips, MeshSpec, Orientation, Scene};
+use crate::fe::dynamics::{Dof, Kinematics, Model, equivalent_shear_strain, von_mises};
+use crate::fe::{Mesh, box_mesh};
+use crate::io::vtu::{PvdWriter, VtuField, write_vtu};
+use crate::output::plots::{Series, field_map_xz, line_plot};
+use crate::rs_cell::Library;
+use crate::stress::{PointState, StressError, StressService, random_rotation};
+
+/// Why a run stopped early.
+#[derive(Debug, Error)]
+pub enum RunError {
+    #[error("{0}")]
+    Setup(String),
+    #[error("step {step}: element {element}: {message}")]
+    Element {
+        step: usize,
+        element: usize,
+        message: String,
+    },
+    #[error("step {step}: {message}")]
+    Step { step: usize, message: String },
+    #[error("{path}: {message}")]
+    Output { path: String, message: String },
+}
+
+/// Time spent per phase (s).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Phases {
+    pub setup: f64,
+    pub relaxation: f64,
+    pub finite_elements: f64,
+    pub output: f64,
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub title: String,
+    pub status: String,
+    pub elements: usize,
+    pub nodes: usize,
+    pub quadrature_points: usize,
+    pub atoms_total: usize,
+    pub steps: usize,
+    pub dt_seconds: f64,
+    /// Stable step 2/ω_max of the mesh with the cells' moduli (s).
+    pub dt_stable_seconds: f64,
+    pub simulated_seconds: f64,
+    pub wall_seconds: f64,
+    pub exact_relaxations: u64,
+    pub force_evaluations: u64,
+    pub plastic_events: u64,
+    pub final_nominal_strain: f64,
+    pub peak_nominal_stress_mpa: f64,
+    pub min_nominal_stress_mpa: f64,
+    pub nominal_strain_rate_per_second: f64,
+    pub grip_speed_m_per_s: f64,
+    pub gauge_length_m: f64,
+    pub loaded_area_m2: f64,
+    pub library_cells_used: usize,
+    pub threads: usize,
+    pub phases_seconds: Phases,
+    pub outputs: Vec<String>,
+}
+
+/// Options that are not part of the scene.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out_dir: PathBuf,
+    /// Draw a progress bar (it also hides itself when stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// Builds the scene's mesh.
+pub fn build_mesh(scene: &Scene, scene_path: &Path) -> Result<Mesh, RunError> {
+    let mesh = match &scene.mesh {
+        MeshSpec::Box { size, divisions } => box_mesh(*size, *divisions),
+        MeshSpec::NotchedBar(bar) => bar.mesh(),
+        MeshSpec::Gmsh { file, scale } => {
+            let path = Scene::resolve(scene_path, file);
+            return crate::io::gmsh::read_msh(&path, *scale)
+                .map_err(|e| RunError::Setup(e.to_string()));
+        }
+    };
+    mesh.map_err(|e| RunError::Setup(e.to_string()))
+}
+
+/// One point state per element, from the scene's assignment rule (seeded, so a scene always
+/// gets the same cells and rotations).
+pub fn assign_cells(
+    scene: &Scene,
+    library: &Library,
+    elements: usize,
+) -> Result<Vec<PointState>, RunError> {
+    let spec = &scene.cells;
+    if library.cells.is_empty() {
+        return Err(RunError::Setup("the library has no cells".into()));
+    }
+    if spec.assignment == Assignment::Single && spec.cell >= library.cells.len() {
+        return Err(RunError::Setup(format!(
+            "cells.cell = {} but the library has {} cells (0..{})",
+            spec.cell,
+            library.cells.len(),
+            library.cells.len() - 1
+        )));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    let states = (0..elements)
+        .map(|e| {
+            let id = match spec.assignment {
+                Assignment::Library => rng.gen_range(0..library.cells.len()),
+                Assignment::Single => spec.cell,
+            };
+            let q = match spec.orientation {
+                Orientation::Random => random_rotation(&mut rng),
+                Orientation::Identity => Matrix3::identity(),
+            };
+            PointState::new(e, &library.cells[id], q)
+        })
+        .collect();
+    Ok(states)
+}
+
+/// The prescribed degrees of freedom of the grips.
+/// Prescribed degrees of freedom, and the minus and plus grip node sets.
+type Grips3 = (Vec<[Dof; 3]>, Vec<u32>, Vec<u32>);
+
+fn grip_dofs(scene: &Scene, mesh: &Mesh) -> Result<Grips3, RunError> {
+    let l = &scene.loading;
+    let get = |name: String| {
+        mesh.set(&name)
+            .map(|s| s.to_vec())
+            .map_err(|e| RunError::Setup(format!("loading: {e}")))
+    };
+    let minus = get(l.minus_name())?;
+    let plus = get(l.plus_name())?;
+    if minus.is_empty() || plus.is_empty() {
+        return Err(RunError::Setup(format!(
+            "loading: the grip sets '{}' ({} nodes) and '{}' ({} nodes) must not be empty",
+            l.minus_name(),
+            minus.len(),
+            l.plus_name(),
+            plus.len()
+        )));
+    }
+    if let Some(n) = minus.iter().find(|n| plus.binary_search(n).is_ok()) {
+        return Err(RunError::Setup(format!(
+            "loading: node {n} is in both grips '{}' and '{}'",
+            l.minus_name(),
+            l.plus_name()
+        )));
+    }
+    let c = l.component.index();
+    let mut dofs = vec![[Dof::Free; 3]; mesh.node_count()];
+    let (w_minus, w_plus) = match l.ends {
+        Ends::One => (Dof::Fixed, Dof::Driven(1.0)),
+        Ends::Both => (Dof::Driven(-1.0), Dof::Driven(1.0)),
+    };
+    for (set, w) in [(&minus, w_minus), (&plus, w_plus)] {
+        for &n in set {
+            dofs[n as usize][c] = w;
+            if l.grips == Grips::Clamped {
+                for other in (0..3).filter(|&o| o != c) {
+                    dofs[n as usize][other] = Dof::Fixed;
+                }
+            }
+        }
+    }
+    Ok((dofs, minus, plus))
+}
+
+fn mean_of(set: &[u32], x: &[Vector3<f64>], c: usize) -> f64 {
+    set.iter().map(|&n| x[n as usize][c]).sum::<f64>() / set.len() as f64
+}
+
+/// Runs a scene into `options.out_dir`. The summary is written also when the run fails.
+pub fn run_scene(
+    scene: &Scene,
+    scene_path: &Path,
+    library: &Library,
+    service: &dyn StressService,
+    options: &RunOptions,
+) -> Result<Summary, RunError> {
+    let wall = Instant::now();
+    let out = &options.out_dir;
+    std::fs::create_dir_all(out).map_err(|e| RunError::Output {
+        path: out.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let mut runner = Runner::new(scene, scene_path, library, options)?;
+    runner.phases.setup = wall.elapsed().as_secs_f64();
+    let result = runner.run(service);
+    let status = match &result {
+        Ok(()) => "completed".to_string(),
+        Err(e) => format!("failed: {e}"),
+    };
+    let summary = runner.finish(status, wall.elapsed());
+    match (result, summary) {
+        (Ok(()), Ok(s)) => Ok(s),
+        (Err(e), _) => Err(e),
+        (Ok(()), Err(e)) => Err(e),
+    }
+}
+
+struct Runner<'a> {
+    scene: &'a Scene,
+    out: PathBuf,
+    model: Model,
+    states: Vec<PointState>,
+    kin: Kinematics,
+    dofs: Vec<[Dof; 3]>,
+    minus: Vec<u32>,
+    plus: Vec<u32>,
+    gauge: f64,
+    area: f64,
+    speed: f64,
+    v_drive: f64,
+    rate: f64,
+    dt: f64,
+    dt_stable: f64,
+    stress_pa: f64,
+    f: Vec<Matrix3<f64>>,
+    sigma: Vec<Matrix3<f64>>,
+    f_int: Vec<Vector3<f64>>,
+    step: usize,
+    time: f64,
+    strain: f64,
+    stress_mpa: f64,
+    peak: f64,
+    trough: f64,
+    exact: u64,
+    force_evals: u64,
+    curve: Vec<(f64, f64)>,
+    csv: std::io::BufWriter<std::fs::File>,
+    pvd: Option<PvdWriter>,
+    outputs: Vec<String>,
+    phases: Phases,
+    progress: ProgressBar,
+    cells_used: usize,
+}
+
+impl<'a> Runner<'a> {
+    fn new(
+        scene: &'a Scene,
+        scene_path: &Path,
+        library: &Library,
+        options: &RunOptions,
+    ) -> Result<Self, RunError> {
+        let units = scene.units;
+        let mesh = build_mesh(scene, scene_path)?;
+        let states = assign_cells(scene, library, mesh.element_count())?;
+        let cells_used = {
+            let mut ids: Vec<usize> = states.iter().map(|s| s.cell_id).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            ids.len()
+        };
+        // Density and moduli of each element's cell, in SI.
+        let potential = library.potential();
+        let mut moduli: HashMap<usize, (f64, f64)> = HashMap::new();
+        for s in &states {
+            if let std::collections::hash_map::Entry::Vacant(e) = moduli.entry(s.cell_id) {
+                let cell = &library.cells[s.cell_id];
+                let m = cell
+                    .moduli
+                    .or_else(|| cell.compute_moduli(&potential))
+                    .ok_or_else(|| {
+                        RunError::Setup(format!(
+                            "library cell {}: cannot compute its elastic moduli",
+                            s.cell_id
+                        ))
+                    })?;
+                let lambda = (m.bulk - 2.0 * m.shear / 3.0) * units.stress_pa();
+                e.insert((lambda, m.shear * units.stress_pa()));
+            }
+        }
+        let density: Vec<f64> = states
+            .iter()
+            .map(|s| units.mass_density(s.types.len() as f64 / s.reference_volume()))
+            .collect();
+        let lame: Vec<(f64, f64)> = states.iter().map(|s| moduli[&s.cell_id]).collect();
+        let model = Model::new(mesh, density);
+        let dt_stable = 2.0 / model.max_frequency(&lame);
+        let dt = scene.time.dt.unwrap_or(scene.time.safety * dt_stable);
+        let (dofs, minus, plus) = grip_dofs(scene, &model.mesh)?;
+        let axis = scene.loading.axis.index();
+        let gauge =
+            mean_of(&plus, &model.mesh.nodes, axis) - mean_of(&minus, &model.mesh.nodes, axis);
+        if !(gauge > 0.0) {
+            return Err(RunError::Setup(format!(
+                "loading: the plus grip '{}' must lie above the minus grip '{}' along {} (gauge length {gauge:e} m)",
+                scene.loading.plus_name(),
+                scene.loading.minus_name(),
+                scene.loading.axis.name()
+            )));
+        }
+        let area = model.mesh.set_area(&plus);
+        if !(area > 0.0) {
+            return Err(RunError::Setup(format!(
+                "loading: the grip '{}' has no boundary faces, so no area for the nominal stress",
+                scene.loading.plus_name()
+            )));
+        }
+        let (speed, rate) = scene
+            .loading
+            .speed_and_rate(gauge)
+            .map_err(|e| RunError::Setup(e.to_string()))?;
+        let out = options.out_dir.clone();
+        let csv_path = out.join("stress_strain.csv");
+        let file = std::fs::File::create(&csv_path).map_err(|e| RunError::Output {
+            path: csv_path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let mut csv = std::io::BufWriter::new(file);
+        writeln!(
+            csv,
+            "step,time_s,nominal_strain,nominal_stress_mpa,minus_grip_stress_mpa,kinetic_energy_j,plastic_events,force_evaluations,leg"
+        )
+        .map_err(|e| RunError::Output {
+            path: csv_path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let program = scene
+            .loading
+            .program()
+            .map_err(|e| RunError::Setup(e.to_string()))?;
+        let estimate = ((program.strain_path_length() / rate + program.hold_time()) / dt)
+            .ceil()
+            .min(scene.time.max_steps as f64) as u64;
+        let progress = if options.progress && scene.output.progress {
+            let pb = ProgressBar::with_draw_target(Some(estimate), ProgressDrawTarget::stderr());
+            pb.set_style(
+                ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:30}] {pos}/{len} steps (estimated), ETA {eta} | {msg}",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
+            );
+            pb
+        } else {
+            ProgressBar::hidden()
+        };
+        let n_el = model.elements();
+        let n_nodes = model.nodes();
+        Ok(Self {
+            scene,
+            out,
+            states,
+            kin: Kinematics::at_rest(n_nodes),
+            dofs,
+            minus,
+            plus,
+            gauge,
+            area,
+            speed,
+            v_drive: 0.0,
+            rate,
+            dt,
+            dt_stable,
+            stress_pa: units.stress_pa(),
+            f: vec![Matrix3::identity(); n_el],
+            sigma: vec![Matrix3::zeros(); n_el],
+            f_int: vec![Vector3::zeros(); n_nodes],
+            model,
+            step: 0,
+            time: 0.0,
+            strain: 0.0,
+            stress_mpa: 0.0,
+            peak: 0.0,
+            trough: 0.0,
+            exact: 0,
+            force_evals: 0,
+            curve: vec![(0.0, 0.0)],
+            csv,
+            pvd: None,
+            outputs: vec!["stress_strain.csv".into()],
+            phases: Phases::default(),
+            progress,
+            cells_used,
+        })
+    }
+
+    fn run(&mut self, service: &dyn StressService) -> Result<(), RunError> {
+        let mut program = self
+            .scene
+            .loading
+            .program()
+            .map_err(|e| RunError::Setup(e.to_string()))?;
+        let c = self.scene.loading.component.index();
+        let mut leg = 0usize;
+        self.write_row(leg)?;
+        while !program.finished() {
+            if self.step >= self.scene.time.max_steps {
+                return Err(RunError::Step {
+                    step: self.step,
+                    message: format!(
+                        "reached time.max_steps = {} before the loading program ended",
+                        self.scene.time.max_steps
+                    ),
+                });
+            }
+            let direction = program.velocity_factor(self.strain, self.stress_mpa);
+            if program.finished() {
+                break;
+            }
+            let v_drive = self.drive_velocity(direction, program.current());
+            self.step += 1;
+            let fe_start = Instant::now();
+            self.model
+                .apply_constraints(&mut self.kin.v, &self.dofs, v_drive);
+            for (u, v) in self.kin.u.iter_mut().zip(&self.kin.v) {
+                *u += self.dt * v;
+            }
+            self.time += self.dt;
+            self.f = self.model.deformation_gradients(&self.kin.u);
+            for (e, f) in self.f.iter().enumerate() {
+                let det = f.determinant();
+                if !f.iter().all(|x| x.is_finite()) || !(det > 0.0) {
+                    return Err(RunError::Element {
+                        step: self.step,
+                        element: e,
+                        message: format!(
+                            "element inverted or degenerate (det F = {det:e}); reduce time.dt or time.safety, or the loading rate"
+                        ),
+                    });
+                }
+            }
+            self.phases.finite_elements += fe_start.elapsed().as_secs_f64();
+
+            let relax_start = Instant::now();
+            let results = service.evaluate_batch(&mut self.states, &self.f);
+            self.phases.relaxation += relax_start.elapsed().as_secs_f64();
+
+            let fe_start = Instant::now();
+            let mut p = Vec::with_capacity(results.len());
+            for (e, r) in results.into_iter().enumerate() {
+                let r = r.map_err(|err| self.stress_error(e, err))?;
+                self.exact += 1;
+                self.force_evals += r.relax.evaluations as u64;
+                p.push(r.p * self.stress_pa);
+                self.sigma[e] = r.sigma * self.stress_pa;
+            }
+            self.model.internal_forces(&p, &mut self.f_int);
+            let reaction: f64 = self.plus.iter().map(|&n| self.f_int[n as usize][c]).sum();
+            let v_ref = self.reference_velocities(v_drive);
+            self.model.update_velocities(
+                &mut self.kin.v,
+                &self.f_int,
+                &self.dofs,
+                self.dt,
+                self.scene.time.damping,
+                v_ref.as_deref(),
+            );
+            let previous = self.strain;
+            self.strain = (mean_of(&self.plus, &self.kin.u, c)
+                - mean_of(&self.minus, &self.kin.u, c))
+                / self.gauge;
+            self.stress_mpa = reaction / self.area / 1e6;
+            self.peak = self.peak.max(self.stress_mpa);
+            self.trough = self.trough.min(self.stress_mpa);
+            self.curve.push((self.strain, self.stress_mpa));
+            self.phases.finite_elements += fe_start.elapsed().as_secs_f64();
+
+            let out_start = Instant::now();
+            if program.advance(self.strain, self.stress_mpa, self.dt) {
+                leg = program.position();
+                if let Some(next) = program.current() {
+                    self.progress.println(format!(
+                        "step {}: strain {:.5}, stress {:.1} MPa; next leg: {}",
+                        self.step,
+                        self.strain,
+                        self.stress_mpa,
+                        next.describe()
+                    ));
+                }
+            }
+            if self.step.is_multiple_of(self.scene.output.every) || program.finished() {
+                self.write_row(leg)?;
+            }
+            let now = self.strain;
+            let crossed = |v: &f64| (previous - v) * (now - v) <= 0.0 && previous != *v;
+            if self.scene.output.fields_at.iter().any(crossed) {
+                self.write_fields()?;
+            }
+            let maps: Vec<f64> = self
+                .scene
+                .output
+                .maps_at
+                .iter()
+                .copied()
+                .filter(|v| crossed(v))
+                .collect();
+            for m in maps {
+                self.write_map(m)?;
+            }
+            self.phases.output += out_start.elapsed().as_secs_f64();
+            self.tick();
+        }
+        Ok(())
+    }
+
+    /// The grip speed for the next step: `direction × speed`, reached gradually when the
+    /// scene has a ramp, and slowed ahead of a strain target so the grips stop on it.
+    fn drive_velocity(&mut self, direction: f64, leg: Option<Leg>) -> f64 {
+        let ramp = self.scene.loading.ramp_seconds;
+        if ramp == 0.0 {
+            self.v_drive = direction * self.speed;
+            return self.v_drive;
+        }
+        let accel = self.speed / ramp;
+        let mut target = direction * self.speed;
+        if let Some(Leg::Strain { strain }) = leg {
+            let per_grip = match self.scene.loading.ends {
+                Ends::One => 1.0,
+                Ends::Both => 0.5,
+            };
+            let distance = (strain - self.strain).abs() * self.gauge * per_grip;
+            let cap = (2.0 * accel * distance).sqrt().max(0.02 * self.speed);
+            target = target.clamp(-cap, cap);
+        }
+        let dv = (target - self.v_drive).clamp(-accel * self.dt, accel * self.dt);
+        self.v_drive += dv;
+        self.v_drive
+    }
+
+    /// The velocity field the damping is measured from (None: at rest).
+    fn reference_velocities(&self, v_drive: f64) -> Option<Vec<Vector3<f64>>> {
+        if self.scene.time.damping == 0.0
+            || self.scene.time.damping_reference == DampingReference::Rest
+        {
+            return None;
+        }
+        let axis = self.scene.loading.axis.index();
+        let c = self.scene.loading.component.index();
+        let (v_minus, v_plus) = match self.scene.loading.ends {
+            Ends::One => (0.0, v_drive),
+            Ends::Both => (-v_drive, v_drive),
+        };
+        let x_minus = mean_of(&self.minus, &self.model.mesh.nodes, axis);
+        Some(
+            self.model
+                .mesh
+                .nodes
+                .iter()
+                .map(|x| {
+                    let t = (x[axis] - x_minus) / self.gauge;
+                    let mut v = Vector3::zeros();
+                    v[c] = v_minus + (v_plus - v_minus) * t;
+                    v
+                })
+                .collect(),
+        )
+    }
+
+    fn stress_error(&self, e: usize, err: StressError) -> RunError {
+        RunError::Element {
+            step: self.step,
+            element: e,
+            message: err.to_string(),
+        }
+    }
+
+    fn tick(&self) {
+        let elapsed = self.phases.relaxation + self.phases.finite_elements + self.phases.output;
+        let share = if elapsed > 0.0 {
+            100.0 * self.phases.relaxation / elapsed
+        } else {
+            0.0
+        };
+        self.progress.set_position(self.step as u64);
+        if self.step >= self.progress.length().unwrap_or(0) as usize {
+            self.progress.set_length(self.step as u64 + 1);
+        }
+        self.progress.set_message(format!(
+            "{:.2} steps/s, relaxation {share:.0}% | strain {:.4}, stress {:.1} MPa",
+            self.step as f64 / elapsed.max(1e-9),
+            self.strain,
+            self.stress_mpa
+        ));
+    }
+
+    fn write_row(&mut self, leg: usize) -> Result<(), RunError> {
+        let c = self.scene.loading.component.index();
+        let minus_reaction: f64 = -self
+            .minus
+            .iter()
+            .map(|&n| self.f_int[n as usize][c])
+            .sum::<f64>();
+        let plastic: u64 = self.states.iter().map(|s| s.counters.plastic_events).sum();
+        let ke = self.model.kinetic_energy(&self.kin.v);
+        let line = format!(
+            "{},{:e},{:e},{:e},{:e},{:e},{},{},{}",
+            self.step,
+            self.time,
+            self.strain,
+            self.stress_mpa,
+            minus_reaction / self.area / 1e6,
+            ke,
+            plastic,
+            self.force_evals,
+            leg
+        );
+        writeln!(self.csv, "{line}")
+            .and_then(|_| self.csv.flush())
+            .map_err(|e| RunError::Output {
+                path: self.out.join("stress_strain.csv").display().to_string(),
+                message: e.to_string(),
+            })
+    }
+
+    fn deformed_nodes(&self) -> Vec<Vector3<f64>> {
+        self.model
+            .mesh
+            .nodes
+            .iter()
+            .zip(&self.kin.u)
+            .map(|(x, u)| x + u)
+            .collect()
+    }
+
+    fn equivalent_strains(&self) -> Vec<f64> {
+        self.f.iter().map(equivalent_shear_strain).collect()
+    }
+
+    fn write_fields(&mut self) -> Result<(), RunError> {
+        let dir = self.out.join("fields");
+        let name = format!("step_{:07}.vtu", self.step);
+        let path = dir.join(&name);
+        let io_err = |e: std::io::Error, p: &Path| RunError::Output {
+            path: p.display().to_string(),
+            message: e.to_string(),
+        };
+        std::fs::create_dir_all(&dir).map_err(|e| io_err(e, &dir))?;
+        let flat = |m: &[Matrix3<f64>], scale: f64| -> Vec<f64> {
+            m.iter()
+                .flat_map(|a| {
+                    let t = a.transpose(); // column-major storage of Aᵀ = row-major A
+                    t.iter().map(|v| v * scale).collect::<Vec<_>>()
+                })
+                .collect()
+        };
+        let f = flat(&self.f, 1.0);
+        let s = flat(&self.sigma, 1e-6);
+        let vm: Vec<f64> = self.sigma.iter().map(|s| von_mises(s) * 1e-6).collect();
+        let eq = self.equivalent_strains();
+        let plastic: Vec<f64> = self
+            .states
+            .iter()
+            .map(|s| s.counters.plastic_events as f64)
+            .collect();
+        let cell_id: Vec<f64> = self.states.iter().map(|s| s.cell_id as f64).collect();
+        let u: Vec<f64> = self
+            .kin
+            .u
+            .iter()
+            .flat_map(|v| v.iter().copied().collect::<Vec<_>>())
+            .collect();
+        let v: Vec<f64> = self
+            .kin
+            .v
+            .iter()
+            .flat_map(|v| v.iter().copied().collect::<Vec<_>>())
+            .collect();
+        let cells = [
+            VtuField {
+                name: "F",
+                components: 9,
+                data: &f,
+            },
+            VtuField {
+                name: "cauchy_stress_mpa",
+                components: 9,
+                data: &s,
+            },
+            VtuField {
+                name: "von_mises_stress_mpa",
+                components: 1,
+                data: &vm,
+            },
+            VtuField {
+                name: "equivalent_shear_strain",
+                components: 1,
+                data: &eq,
+            },
+            VtuField {
+                name: "plastic_events",
+                components: 1,
+                data: &plastic,
+            },
+            VtuField {
+                name: "rs_cell",
+                components: 1,
+                data: &cell_id,
+            },
+        ];
+        let points = [
+            VtuField {
+                name: "displacement_m",
+                components: 3,
+                data: &u,
+            },
+            VtuField {
+                name: "velocity_m_per_s",
+                components: 3,
+                data: &v,
+            },
+        ];
+        // Reference coordinates with a displacement field: ParaView's "Warp By Vector" shows
+        // the deformed shape, and element fields stay on the mesh the user knows.
+        write_vtu(
+            &path,
+            &self.model.mesh.nodes,
+            &self.model.mesh.tets,
+            &points,
+            &cells,
+        )
+        .map_err(|e| io_err(e, &path))?;
+        let pvd_path = self.out.join("fields.pvd");
+        if self.pvd.is_none() {
+            self.pvd = Some(PvdWriter::new(&pvd_path));
+            self.outputs.push("fields.pvd".into());
+        }
+        let pvd = self.pvd.as_mut().expect("just set");
+        pvd.add(self.time, &format!("fields/{name}"))
+            .map_err(|e| io_err(e, &pvd_path))?;
+        Ok(())
+    }
+
+    fn write_map(&mut self, at: f64) -> Result<(), RunError> {
+        let dir = self.out.join("maps");
+        std::fs::create_dir_all(&dir).map_err(|e| RunError::Output {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let name = format!("equivalent_shear_strain_{at:.3}_step{:07}.png", self.step);
+        let path = dir.join(&name);
+        let nodes = self.deformed_nodes();
+        let eq = self.equivalent_strains();
+        field_map_xz(
+            &path,
+            &format!(
+                "{} — equivalent shear strain at nominal strain {:.3} (step {})",
+                self.scene.title, self.strain, self.step
+            ),
+            "equivalent shear strain",
+            &nodes,
+            &self.model.mesh.tets,
+            &eq,
+            None,
+        )
+        .map_err(|e| RunError::Output {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        self.outputs.push(format!("maps/{name}"));
+        Ok(())
+    }
+
+    fn finish(&mut self, status: String, wall: Duration) -> Result<Summary, RunError> {
+        let out_start = Instant::now();
+        self.progress.finish_and_clear();
+        let mut first_error = None;
+        if self.scene.output.final_fields
+            && self.step > 0
+            && let Err(e) = self.write_fields()
+        {
+            first_error.get_or_insert(e);
+        }
+        let png = self.out.join("stress_strain.png");
+        let (x_label, y_label) = if self.scene.loading.axis == self.scene.loading.component {
+            ("nominal strain", "nominal stress (MPa)")
+        } else {
+            ("nominal shear strain", "nominal shear stress (MPa)")
+        };
+        match line_plot(
+            &png,
+            &self.scene.title,
+            x_label,
+            y_label,
+            &[Series {
+                label: "mstz".into(),
+                points: self.curve.clone(),
+            }],
+        ) {
+            Ok(()) => self.outputs.push("stress_strain.png".into()),
+            Err(e) => {
+                first_error.get_or_insert(RunError::Output {
+                    path: png.display().to_string(),
+                    message: e.to_string(),
+                });
+            }
+        }
+        self.phases.output += out_start.elapsed().as_secs_f64();
+        let summary = Summary {
+            title: self.scene.title.clone(),
+            status,
+            elements: self.model.elements(),
+            nodes: self.model.nodes(),
+            quadrature_points: self.states.len(),
+            atoms_total: self.states.iter().map(|s| s.types.len()).sum(),
+            steps: self.step,
+            dt_seconds: self.dt,
+            dt_stable_seconds: self.dt_stable,
+            simulated_seconds: self.time,
+            wall_seconds: wall.as_secs_f64() + out_start.elapsed().as_secs_f64(),
+            exact_relaxations: self.exact,
+            force_evaluations: self.force_evals,
+            plastic_events: self.states.iter().map(|s| s.counters.plastic_events).sum(),
+            final_nominal_strain: self.strain,
+            peak_nominal_stress_mpa: self.peak,
+            min_nominal_stress_mpa: self.trough,
+            nominal_strain_rate_per_second: self.rate,
+            grip_speed_m_per_s: self.speed,
+            gauge_length_m: self.gauge,
+            loaded_area_m2: self.area,
+            library_cells_used: self.cells_used,
+            threads: rayon::current_num_threads(),
+            phases_seconds: self.phases,
+            outputs: {
+                let mut o = self.outputs.clone();
+                o.push("summary.json".into());
+                o
+            },
+        };
+        let path = self.out.join("summary.json");
+        let json = serde_json::to_vec_pretty(&summary).expect("summary serialises");
+        crate::io::write_atomically(&path, &json).map_err(|e| RunError::Output {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        match first_error {
+            Some(e) => Err(e),
+            None => Ok(summary),
+        }
+    }
+}
