@@ -108,7 +108,8 @@ pub enum Orientation {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RelaxationSpec {
-    /// `cg`, `fire`, `lbfgs` or `newton`.
+    /// `cg`, `fire`, `lbfgs` (default) or `newton`. `newton` is about twice as fast for
+    /// strain steps near 1e-3 but keeps a Hessian factor of about 3 MB per point.
     pub minimiser: String,
     /// Tolerance on the largest atomic force (reduced units).
     pub ftol: f64,
@@ -121,7 +122,7 @@ pub struct RelaxationSpec {
 impl Default for RelaxationSpec {
     fn default() -> Self {
         Self {
-            minimiser: "newton".into(),
+            minimiser: "lbfgs".into(),
             ftol: 1e-8,
             max_iterations: 5000,
             on_nonconvergence: NonConvergencePolicy::default(),
@@ -169,7 +170,7 @@ pub struct TimeSpec {
     /// motion relative to the velocity field interpolated linearly between the grips, so
     /// the imposed deformation is not resisted; elastic ringing is).
     pub damping_reference: DampingReference,
-    /// Hard limit on the number of steps.
+    /// The run stops (cleanly, status "stopped at time.max_steps") after this many steps.
     pub max_steps: usize,
 }
 
@@ -411,9 +412,16 @@ impl Scene {
                 apply_override(&mut table, o)?;
             }
             let merged = toml::to_string(&table).expect("a TOML table serialises");
-            toml::from_str(&merged).map_err(|e| ConfigError::Parse {
-                path: format!("{name} (after --set {})", overrides.join(" --set ")),
-                message: e.to_string(),
+            // Line numbers would point into the merged text, not the file: give the key.
+            toml::from_str(&merged).map_err(|e: toml::de::Error| {
+                let key = e
+                    .span()
+                    .map(|span| table_of(&merged, span.start))
+                    .unwrap_or_default();
+                ConfigError::Parse {
+                    path: format!("{name} with --set {}", overrides.join(" --set ")),
+                    message: format!("{}{key}", e.message()),
+                }
             })?
         };
         scene.validate(&name)?;
@@ -492,6 +500,16 @@ impl Scene {
             scene_path.parent().unwrap_or(Path::new(".")).join(file)
         }
     }
+}
+
+/// ` (in [table])` for the table header above byte `offset` of a TOML text, or "".
+fn table_of(text: &str, offset: usize) -> String {
+    text[..offset.min(text.len())]
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('['))
+        .map(|l| format!(" (in {})", l.trim()))
+        .unwrap_or_default()
 }
 
 /// Applies `a.b.c=value` to a TOML table; the value is parsed as TOML (number, bool, array,

@@ -212,6 +212,7 @@ pub fn run_scene(
     runner.phases.setup = wall.elapsed().as_secs_f64();
     let result = runner.run(service);
     let status = match &result {
+        Ok(()) if runner.stopped_early => "stopped at time.max_steps".to_string(),
         Ok(()) => "completed".to_string(),
         Err(e) => format!("failed: {e}"),
     };
@@ -258,6 +259,7 @@ struct Runner<'a> {
     phases: Phases,
     progress: ProgressBar,
     cells_used: usize,
+    stopped_early: bool,
 }
 
 impl<'a> Runner<'a> {
@@ -300,6 +302,15 @@ impl<'a> Runner<'a> {
             .map(|s| units.mass_density(s.types.len() as f64 / s.reference_volume()))
             .collect();
         let lame: Vec<(f64, f64)> = states.iter().map(|s| moduli[&s.cell_id]).collect();
+        if scene.relaxation.minimiser == "newton" {
+            let gib = states.len() as f64 * 3.0 / 1024.0;
+            if gib > 2.0 {
+                eprintln!(
+                    "warning: relaxation.minimiser = \"newton\" keeps a Hessian factor of about 3 MB per point: {} points need about {gib:.1} GiB (lbfgs needs almost none)",
+                    states.len()
+                );
+            }
+        }
         let model = Model::new(mesh, density);
         let dt_stable = 2.0 / model.max_frequency(&lame);
         let dt = scene.time.dt.unwrap_or(scene.time.safety * dt_stable);
@@ -398,6 +409,7 @@ impl<'a> Runner<'a> {
             phases: Phases::default(),
             progress,
             cells_used,
+            stopped_early: false,
         })
     }
 
@@ -412,13 +424,12 @@ impl<'a> Runner<'a> {
         self.write_row(leg)?;
         while !program.finished() {
             if self.step >= self.scene.time.max_steps {
-                return Err(RunError::Step {
-                    step: self.step,
-                    message: format!(
-                        "reached time.max_steps = {} before the loading program ended",
-                        self.scene.time.max_steps
-                    ),
-                });
+                self.progress.println(format!(
+                    "stopping at time.max_steps = {} before the loading program ended",
+                    self.scene.time.max_steps
+                ));
+                self.stopped_early = true;
+                break;
             }
             let direction = program.velocity_factor(self.strain, self.stress_mpa);
             if program.finished() {
@@ -760,7 +771,7 @@ impl<'a> Runner<'a> {
         field_map_xz(
             &path,
             &format!(
-                "{} — equivalent shear strain at nominal strain {:.3} (step {})",
+                "{} — equivalent shear strain at nominal strain {:.4} (step {})",
                 self.scene.title, self.strain, self.step
             ),
             "equivalent shear strain",

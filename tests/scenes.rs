@@ -1,0 +1,225 @@
+//! Scenes as a user writes and runs them: shipped files parse, mistakes are named, runs are
+//! thread-count independent, an inverted element stops the run with its id and step.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use mstz::scene::Scene;
+
+fn mstz(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_mstz"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("mstz runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs")
+}
+
+#[test]
+fn every_shipped_scene_parses_and_builds_its_mesh() {
+    let mut count = 0;
+    for entry in std::fs::read_dir(configs()).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if path.extension().is_none_or(|e| e != "toml") || name.starts_with("library-") {
+            continue;
+        }
+        let scene = Scene::load(&path, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let mesh =
+            mstz::scene::run::build_mesh(&scene, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(mesh.element_count() > 0);
+        count += 1;
+    }
+    assert!(count >= 8, "found {count} scenes");
+}
+
+#[test]
+fn shipped_notched_bars_have_the_papers_sizes() {
+    for (file, paper) in [
+        ("notched-bar-coarse.toml", 3396.0),
+        ("notched-bar-fine.toml", 9344.0),
+    ] {
+        let path = configs().join(file);
+        let scene = Scene::load(&path, &[]).unwrap();
+        let mesh = mstz::scene::run::build_mesh(&scene, &path).unwrap();
+        let n = mesh.element_count() as f64;
+        assert!((n - paper).abs() < 0.05 * paper, "{file}: {n} elements");
+    }
+}
+
+const BASE: &str = r#"
+title = "tiny"
+library = "LIB"
+[mesh]
+kind = "box"
+size = [1e-7, 1e-7, 1e-7]
+divisions = [1, 1, 2]
+[cells]
+assignment = "single"
+orientation = "random"
+[loading]
+axis = "z"
+component = "z"
+rate = 2e8
+program = [{ strain = 0.01 }, { stress_mpa = 0.0 }]
+[output]
+progress = false
+fields_at = [0.005]
+"#;
+
+fn parse_err(text: &str, overrides: &[&str]) -> String {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    match Scene::parse(text, Path::new("scene.toml"), &o) {
+        Ok(_) => panic!("accepted:\n{text}\n{overrides:?}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn mistakes_are_named_with_their_line() {
+    // A misspelt key: named, with its line.
+    let e = parse_err(&BASE.replace("divisions", "divisons"), &[]);
+    assert!(
+        e.contains("divisons") && e.contains("scene.toml") && e.contains("line"),
+        "{e}"
+    );
+    // A wrong type.
+    let e = parse_err(&BASE.replace("rate = 2e8", "rate = \"fast\""), &[]);
+    assert!(e.contains("rate") && e.contains("line"), "{e}");
+    // A negative size, a NaN rate, an empty program, a leg with two keys.
+    let e = parse_err(&BASE.replace("size = [1e-7,", "size = [-1e-7,"), &[]);
+    assert!(e.contains("mesh.size[0]"), "{e}");
+    let e = parse_err(&BASE.replace("rate = 2e8", "rate = nan"), &[]);
+    assert!(e.contains("loading.rate"), "{e}");
+    let e = parse_err(
+        &BASE.replace("{ strain = 0.01 }", "{ strain = 0.01, stress_mpa = 1.0 }"),
+        &[],
+    );
+    assert!(e.contains("loading.program[0]"), "{e}");
+    // Overrides are checked like the file.
+    let e = parse_err(BASE, &["loading.rat=1e8"]);
+    assert!(e.contains("rat") && e.contains("--set"), "{e}");
+    let e = parse_err(BASE, &["time.safety=-1"]);
+    assert!(e.contains("time.safety"), "{e}");
+    // And a good override takes effect.
+    let s = Scene::parse(BASE, Path::new("scene.toml"), &["loading.rate=1e7".into()]).unwrap();
+    assert_eq!(s.loading.rate, Some(1e7));
+}
+
+fn tiny_scene(dir: &Path, extra: &str) -> PathBuf {
+    let lib = common::save_library(&common::reference_library(), dir);
+    let text = BASE.replace("LIB", &lib.display().to_string()) + extra;
+    let path = dir.join("tiny.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let dir = common::scratch("scene-threads");
+    let scene = tiny_scene(&dir, "");
+    let mut csvs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.join(format!("run{threads}"));
+        let (ok, stdout, err) = mstz(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--threads",
+            threads,
+            "--quiet",
+        ]);
+        assert!(ok, "{err}");
+        assert!(stdout.contains("outputs in"), "{stdout}");
+        for f in [
+            "stress_strain.csv",
+            "stress_strain.png",
+            "summary.json",
+            "fields.pvd",
+        ] {
+            assert!(out.join(f).exists(), "{f} missing");
+        }
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["status"], "completed");
+        assert_eq!(summary["threads"].to_string(), threads);
+        assert!(summary["steps"].as_u64().unwrap() > 3);
+        csvs.push(std::fs::read_to_string(out.join("stress_strain.csv")).unwrap());
+    }
+    assert_eq!(csvs[0], csvs[1], "1 and 2 threads differ");
+    // The loop unloaded to zero stress: the last stress is near zero, the peak was positive.
+    let last: Vec<f64> = csvs[0]
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect();
+    assert!(last[3].abs() < 30.0, "final stress {} MPa", last[3]);
+}
+
+#[test]
+fn an_inverted_element_stops_the_run_naming_it() {
+    let dir = common::scratch("scene-invert");
+    let scene = tiny_scene(&dir, "");
+    let out = dir.join("run");
+    let (ok, _, err) = mstz(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--set",
+        "time.dt=1e-9",
+        "--set",
+        "loading.rate=1e10",
+        "--set",
+        "loading.program=[{strain=-0.9}]",
+    ]);
+    assert!(!ok, "an inverted element must fail the run");
+    assert!(err.contains("step 1: element"), "{err}");
+    assert!(err.contains("inverted"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    // Nothing lost: the summary says how it ended, the CSV holds the steps before.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        summary["status"]
+            .as_str()
+            .unwrap()
+            .starts_with("failed: step 1")
+    );
+    assert!(out.join("stress_strain.csv").exists());
+}
+
+#[test]
+fn max_steps_stops_cleanly() {
+    let dir = common::scratch("scene-max-steps");
+    let scene = tiny_scene(&dir, "");
+    let out = dir.join("run");
+    let (ok, _, err) = mstz(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--set",
+        "time.max_steps=2",
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "stopped at time.max_steps");
+    assert_eq!(summary["steps"], 2);
+}
