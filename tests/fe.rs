@@ -158,6 +158,7 @@ fn patch_test_with_rs_cells() {
     };
     let service = ExactService::new(lib.potential(), settings);
     let (u, f, p) = dynamic_patch_test(&service, 4);
+    eprintln!("patch (RS-cells): u {u:.2e}, F {f:.2e}, P {p:.2e}");
     assert!(
         u < 1e-9,
         "interior displacement off the linear field by {u:e} (relative)"
@@ -226,6 +227,10 @@ fn slow_bar_reactions_balance_and_match_youngs_modulus() {
         .collect();
     let (strain, plus, minus) = (last[2], last[3], last[4]);
     let young = mu * (3.0 * lambda + 2.0 * mu) / (lambda + mu) * Units::default().stress_pa() / 1e6;
+    eprintln!(
+        "bar: loaded grip {plus:.4} MPa, held grip {minus:.4} MPa, E*strain {:.4} MPa",
+        young * strain
+    );
     assert!(
         (plus - minus).abs() < 0.01 * plus.abs(),
         "grips disagree: {plus} vs {minus} MPa"
@@ -327,6 +332,10 @@ fn longitudinal_wave_speed_matches_the_cell_modulus() {
         .map(|h| h.0)
         .expect("the front arrives");
     let measured = length / arrival;
+    eprintln!(
+        "wave: front {measured:.1} m/s vs sqrt(C11/rho) {c:.1} m/s; behind the front {:.4e} Pa vs rho c v {plateau:.4e} Pa",
+        quarter.2
+    );
     assert!(
         (measured - c).abs() < 0.05 * c,
         "front speed {measured:.1} m/s, sqrt(C11/ρ) = {c:.1} m/s"
