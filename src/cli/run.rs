@@ -7,7 +7,8 @@ use anyhow::{Context, Result};
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
 use mstz::scene::Scene;
 use mstz::scene::run::{RunOptions, Summary, run_scene};
-use mstz::stress::ExactService;
+use mstz::stress::cache::CacheFileError;
+use mstz::stress::{CachedService, ExactService, StressService};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
@@ -80,7 +81,33 @@ pub fn run_loaded(
 ) -> Result<Summary> {
     let library = scene_library(scene)?;
     let settings = scene.relaxation.service_settings()?;
-    let service = ExactService::new(library.potential(), settings);
+    let exact = ExactService::new(library.potential(), settings);
+    let cached = if scene.cache.enabled {
+        let c = CachedService::new(exact.clone(), &library, scene.cache.clone());
+        if let (Some(file), true) = (&scene.cache.file, scene.cache.load) {
+            let path = Path::new(file);
+            if path.exists() {
+                match c.load(path) {
+                    Ok(n) => eprintln!("loaded {n} cache entries from {}", path.display()),
+                    Err(e @ CacheFileError::Stale { .. }) => {
+                        eprintln!("warning: {e}; starting with an empty cache")
+                    }
+                    Err(e) => {
+                        return Err(anyhow::Error::new(e).context(
+                            "refusing a bad cache file (delete it, or set cache.load = false)",
+                        ));
+                    }
+                }
+            }
+        }
+        Some(c)
+    } else {
+        None
+    };
+    let service: &dyn StressService = match &cached {
+        Some(c) => c,
+        None => &exact,
+    };
     let pool = {
         let mut b = rayon::ThreadPoolBuilder::new();
         if let Some(t) = threads {
@@ -103,14 +130,19 @@ pub fn run_loaded(
         pool.current_num_threads(),
         out.display()
     );
-    let summary = pool
-        .install(|| run_scene(scene, scene_path, &library, &service, &options))
-        .with_context(|| {
-            format!(
-                "the run failed; what it produced so far is in {} (summary.json says where it stopped)",
-                out.display()
-            )
-        })?;
+    let result = pool.install(|| run_scene(scene, scene_path, &library, service, &options));
+    if let (Some(c), Some(file), true) = (&cached, &scene.cache.file, scene.cache.save) {
+        match c.save(Path::new(file)) {
+            Ok(()) => eprintln!("saved the cache to {file}"),
+            Err(e) => eprintln!("warning: cannot save the cache: {e}"),
+        }
+    }
+    let summary = result.with_context(|| {
+        format!(
+            "the run failed; what it produced so far is in {} (summary.json says where it stopped)",
+            out.display()
+        )
+    })?;
     println!(
         "done: {} elements, {} atoms, {} steps of {:.3e} s (stable {:.3e} s), {} exact relaxations, {:.1} s wall",
         summary.elements,
@@ -125,6 +157,22 @@ pub fn run_loaded(
         "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events",
         summary.peak_nominal_stress_mpa, summary.final_nominal_strain, summary.plastic_events
     );
+    if let Some(c) = &cached {
+        let st = c.stats();
+        println!(
+            "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} re-checks), {} entries, {} branches",
+            100.0 * st.hit_rate(),
+            st.hits,
+            st.queries - st.hits,
+            st.exact_no_entry,
+            st.exact_outside_radius,
+            st.exact_error_estimate,
+            st.exact_near_instability,
+            st.exact_recheck,
+            st.entries,
+            st.branches
+        );
+    }
     println!("outputs in {}:", out.display());
     for o in &summary.outputs {
         println!("  {o}");

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind};
 use crate::error::ConfigError;
 use crate::fe::NotchedBar;
-use crate::stress::{NonConvergencePolicy, ServiceSettings};
+use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
 use crate::units::Units;
 use loading::{Leg, Program};
 
@@ -40,6 +40,9 @@ pub struct Scene {
     pub loading: LoadingSpec,
     #[serde(default)]
     pub output: OutputSpec,
+    /// The history-aware stress cache (off unless `enabled = true`).
+    #[serde(default)]
+    pub cache: CacheSettings,
 }
 
 fn default_library() -> String {
@@ -115,8 +118,11 @@ pub struct RelaxationSpec {
     pub ftol: f64,
     pub max_iterations: usize,
     pub on_nonconvergence: NonConvergencePolicy,
-    /// Displacement (reduced length) from the Cauchy–Born guess that marks a plastic event.
+    /// Displacement (reduced length) from the guess that marks a plastic event.
     pub plastic_displacement: f64,
+    /// Starting positions: `cauchy-born` (the paper's) or `extrapolate` (also continue the
+    /// last step's non-affine motion; fewer iterations on smooth paths).
+    pub guess: Guess,
 }
 
 impl Default for RelaxationSpec {
@@ -127,6 +133,7 @@ impl Default for RelaxationSpec {
             max_iterations: 5000,
             on_nonconvergence: NonConvergencePolicy::default(),
             plastic_displacement: 0.1,
+            guess: Guess::CauchyBorn,
         }
     }
 }
@@ -152,6 +159,7 @@ impl RelaxationSpec {
             },
             on_nonconvergence: self.on_nonconvergence,
             plastic_displacement: self.plastic_displacement,
+            guess: self.guess,
         })
     }
 }
@@ -478,6 +486,7 @@ impl Scene {
             ));
         }
         self.relaxation.service_settings()?;
+        self.cache.validate().map_err(invalid)?;
         self.loading.program()?;
         match (self.loading.rate, self.loading.velocity) {
             (Some(r), None) => positive("loading.rate", r)?,

@@ -25,7 +25,7 @@ use crate::fe::{Mesh, box_mesh};
 use crate::io::vtu::{PvdWriter, VtuField, write_vtu};
 use crate::output::plots::{Series, field_map_xz, line_plot};
 use crate::rs_cell::Library;
-use crate::stress::{PointState, StressError, StressService, random_rotation};
+use crate::stress::{PointState, Provenance, StressError, StressService, random_rotation};
 
 /// Why a run stopped early.
 #[derive(Debug, Error)]
@@ -69,6 +69,8 @@ pub struct Summary {
     pub simulated_seconds: f64,
     pub wall_seconds: f64,
     pub exact_relaxations: u64,
+    /// Stress answers served by the cache instead of a relaxation.
+    pub cached_answers: u64,
     pub force_evaluations: u64,
     pub plastic_events: u64,
     pub final_nominal_strain: f64,
@@ -82,6 +84,9 @@ pub struct Summary {
     pub threads: usize,
     pub phases_seconds: Phases,
     pub outputs: Vec<String>,
+    /// The stress service's own counters (the cache's hits and fallbacks by reason).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cache: Option<serde_json::Value>,
 }
 
 /// Options that are not part of the scene.
@@ -216,7 +221,7 @@ pub fn run_scene(
         Ok(()) => "completed".to_string(),
         Err(e) => format!("failed: {e}"),
     };
-    let summary = runner.finish(status, wall.elapsed());
+    let summary = runner.finish(status, wall.elapsed(), service.report());
     match (result, summary) {
         (Ok(()), Ok(s)) => Ok(s),
         (Err(e), _) => Err(e),
@@ -467,7 +472,9 @@ impl<'a> Runner<'a> {
             let mut p = Vec::with_capacity(results.len());
             for (e, r) in results.into_iter().enumerate() {
                 let r = r.map_err(|err| self.stress_error(e, err))?;
-                self.exact += 1;
+                if r.provenance == Provenance::Relaxed {
+                    self.exact += 1;
+                }
                 self.force_evals += r.relax.evaluations as u64;
                 p.push(r.p * self.stress_pa);
                 self.sigma[e] = r.sigma * self.stress_pa;
@@ -640,6 +647,25 @@ impl<'a> Runner<'a> {
             })
     }
 
+    /// The element Cauchy stresses of the final state (for comparisons between runs).
+    fn write_final_stress(&mut self) -> Result<(), RunError> {
+        let path = self.out.join("final_stress.csv");
+        let mut text = String::from("element,sxx_mpa,syy_mpa,szz_mpa,syz_mpa,sxz_mpa,sxy_mpa\n");
+        for (e, s) in self.sigma.iter().enumerate() {
+            let v = crate::atomistic::system::voigt(&(s * 1e-6));
+            text.push_str(&format!(
+                "{e},{:e},{:e},{:e},{:e},{:e},{:e}\n",
+                v[0], v[1], v[2], v[3], v[4], v[5]
+            ));
+        }
+        crate::io::write_atomically(&path, text.as_bytes()).map_err(|e| RunError::Output {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        self.outputs.push("final_stress.csv".into());
+        Ok(())
+    }
+
     fn deformed_nodes(&self) -> Vec<Vector3<f64>> {
         self.model
             .mesh
@@ -788,7 +814,12 @@ impl<'a> Runner<'a> {
         Ok(())
     }
 
-    fn finish(&mut self, status: String, wall: Duration) -> Result<Summary, RunError> {
+    fn finish(
+        &mut self,
+        status: String,
+        wall: Duration,
+        cache: Option<serde_json::Value>,
+    ) -> Result<Summary, RunError> {
         let out_start = Instant::now();
         self.progress.finish_and_clear();
         let mut first_error = None;
@@ -796,6 +827,9 @@ impl<'a> Runner<'a> {
             && self.step > 0
             && let Err(e) = self.write_fields()
         {
+            first_error.get_or_insert(e);
+        }
+        if let Err(e) = self.write_final_stress() {
             first_error.get_or_insert(e);
         }
         let png = self.out.join("stress_strain.png");
@@ -836,6 +870,7 @@ impl<'a> Runner<'a> {
             simulated_seconds: self.time,
             wall_seconds: wall.as_secs_f64() + out_start.elapsed().as_secs_f64(),
             exact_relaxations: self.exact,
+            cached_answers: (self.step * self.model.elements()) as u64 - self.exact,
             force_evaluations: self.force_evals,
             plastic_events: self.states.iter().map(|s| s.counters.plastic_events).sum(),
             final_nominal_strain: self.strain,
@@ -853,6 +888,7 @@ impl<'a> Runner<'a> {
                 o.push("summary.json".into());
                 o
             },
+            cache,
         };
         let path = self.out.join("summary.json");
         let json = serde_json::to_vec_pretty(&summary).expect("summary serialises");

@@ -23,6 +23,20 @@ pub enum NonConvergencePolicy {
     Accept,
 }
 
+/// How the relaxation's starting positions are guessed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Guess {
+    /// The last relaxed scaled positions mapped by the new cell (paper eq. 7). (Default.)
+    #[default]
+    CauchyBorn,
+    /// Also continue the last step's non-affine motion, scaled by how far F moved along the
+    /// last step's direction: `s = s_1 + α·(s_1 − s_0)`, `α = ΔF:ΔF_1 / |ΔF_1|²` clamped to
+    /// [0, 2]. Not after a plastic event. Same minima away from instabilities, from a start
+    /// much closer to them on smooth paths.
+    Extrapolate,
+}
+
 /// Settings of the exact service.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -35,6 +49,7 @@ pub struct ServiceSettings {
     /// basin: it is reported as a plastic event. Elastic steps of |ΔF| = 1e-3 move atoms by
     /// ~1e-3–1e-2.
     pub plastic_displacement: f64,
+    pub guess: Guess,
 }
 
 impl Default for ServiceSettings {
@@ -44,6 +59,7 @@ impl Default for ServiceSettings {
             minimise: MinimiseSettings::default(),
             on_nonconvergence: NonConvergencePolicy::default(),
             plastic_displacement: 0.1,
+            guess: Guess::CauchyBorn,
         }
     }
 }
@@ -81,6 +97,9 @@ impl StressService for ExactService {
         let mut system = state
             .system_at(f)
             .ok_or(StressError::Inverted { point, det })?;
+        if self.settings.guess == Guess::Extrapolate {
+            extrapolate(state, f, &mut system);
+        }
         let guess = system.positions.clone();
         let mut ws = Workspace::new(self.potential.cutoff(), DEFAULT_SKIN);
         let s = &self.settings;
@@ -162,7 +181,10 @@ impl StressService for ExactService {
         if plastic {
             state.counters.plastic_events += 1;
         }
-        // store the new history: scaled positions, wrapped
+        // store the new history: scaled positions, wrapped (and the previous ones)
+        if self.settings.guess == Guess::Extrapolate {
+            state.previous = (!plastic).then(|| (state.last_f, state.scaled.clone()));
+        }
         let h_inv = system.cell.inverse();
         for (sc, r) in state.scaled.iter_mut().zip(&system.positions) {
             let v = h_inv * Vector3::from(*r);
@@ -181,5 +203,30 @@ impl StressService for ExactService {
             max_nonaffine_displacement: max_disp,
             relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
         })
+    }
+}
+
+/// Moves the Cauchy–Born guess along the previous step's non-affine motion.
+fn extrapolate(state: &PointState, f: &Matrix3<f64>, system: &mut crate::atomistic::System) {
+    let Some((f0, s0)) = &state.previous else {
+        return;
+    };
+    let d1 = state.last_f - f0;
+    let n1 = d1.norm_squared();
+    if !(n1 > 0.0) {
+        return;
+    }
+    let alpha = ((f - state.last_f).dot(&d1) / n1).clamp(0.0, 2.0);
+    if alpha == 0.0 {
+        return;
+    }
+    let h = *system.cell.matrix();
+    for ((r, s1), s0) in system.positions.iter_mut().zip(&state.scaled).zip(s0) {
+        let mut ds = Vector3::new(s1[0] - s0[0], s1[1] - s0[1], s1[2] - s0[2]);
+        ds.iter_mut().for_each(|x| *x -= x.round());
+        let dr = h * (alpha * ds);
+        r[0] += dr.x;
+        r[1] += dr.y;
+        r[2] += dr.z;
     }
 }

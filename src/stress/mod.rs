@@ -10,9 +10,11 @@
 //! Batches run with rayon over points; each point is computed on one thread with no shared
 //! mutable state, so the results are bitwise identical for any thread count.
 
+pub mod cache;
 mod exact;
 
-pub use exact::{ExactService, NonConvergencePolicy, ServiceSettings};
+pub use cache::{CacheSettings, CacheStats, CachedService};
+pub use exact::{ExactService, Guess, NonConvergencePolicy, ServiceSettings};
 
 use std::sync::Arc;
 
@@ -69,6 +71,16 @@ pub struct PointState {
     /// Energy per atom of the last relaxed configuration.
     pub energy_per_atom: f64,
     pub counters: PointCounters,
+    /// Scaled positions and F of the relaxation before the last one, kept for the
+    /// extrapolated guess (absent after a plastic event).
+    #[serde(default)]
+    pub previous: Option<(Matrix3<f64>, Vec<[f64; 3]>)>,
+    /// The cache's record of this point (branch, trust radius, last exact state).
+    #[serde(default)]
+    pub cache: cache::CacheTrack,
+    /// Queries answered for this point by a caching service (hits and exact).
+    #[serde(default)]
+    pub cache_queries: u64,
     /// Hessian factor kept between relaxations by the `newton` minimiser (not saved).
     #[serde(skip)]
     pub preconditioner: Option<HessianFactor>,
@@ -100,6 +112,9 @@ impl PointState {
             last_p: Matrix3::zeros(),
             energy_per_atom: cell.energy_per_atom,
             counters: PointCounters::default(),
+            previous: None,
+            cache: cache::CacheTrack::default(),
+            cache_queries: 0,
             preconditioner: None,
         }
     }
@@ -117,6 +132,9 @@ impl PointState {
             last_p: Matrix3::zeros(),
             energy_per_atom: f64::NAN,
             counters: PointCounters::default(),
+            previous: None,
+            cache: cache::CacheTrack::default(),
+            cache_queries: 0,
             preconditioner: None,
         }
     }
@@ -162,6 +180,8 @@ pub fn random_rotation<R: Rng>(rng: &mut R) -> Matrix3<f64> {
 pub enum Provenance {
     /// Exact relaxation.
     Relaxed,
+    /// Predicted by the cache from stored exact results.
+    Cached,
 }
 
 /// What one evaluation returns.
@@ -191,6 +211,11 @@ pub trait StressService: Send + Sync {
         state: &mut PointState,
         f: &Matrix3<f64>,
     ) -> Result<StressResult, StressError>;
+
+    /// Counters worth reporting (a cache's hit rate and fallbacks), as JSON.
+    fn report(&self) -> Option<serde_json::Value> {
+        None
+    }
 
     /// Evaluate many points in parallel; results are independent of the thread count.
     fn evaluate_batch(

@@ -1,0 +1,876 @@
+//! The history-aware stress cache (design.md section 5).
+//!
+//! [`CachedService`] wraps the exact service. Exact results are stored per *branch* — a
+//! library cell and a basin: every point starts on its cell's virgin branch (the quenched
+//! glass's own basin) and moves to a new branch of its own whenever an exact relaxation finds
+//! a plastic event. Entries are keyed on the Green–Lagrange strain in the cell's own frame,
+//! `E' = Qᵀ·E·Q` (Q the point's orientation), so rigid rotations and differently oriented
+//! points that sample the same cell share entries, and hold the second Piola–Kirchhoff stress
+//! `S'` with a local tangent `dS'/dE'`. A kiddo kd-tree per branch finds the nearest entries.
+//!
+//! A query is served by the linear prediction `S' = S'_i + C_i·(E' − E'_i)` of the nearest
+//! entry when it lies within the point's trust radius, the second-nearest entry's prediction
+//! agrees within the tolerance, the point's own record of prediction errors says so, no
+//! instability marker of the branch is near, and the query is not drawn for a random
+//! re-check. Otherwise the point is relaxed exactly; that result is compared with the
+//! prediction (adapting the point's trust radius), stored (unless it missed the force
+//! tolerance), and, if it was a plastic event, marks the old branch there as unstable.
+//!
+//! Tangents: each point's first entry uses its cell's relaxed tangent at zero strain; later
+//! entries of the same branch update it by Broyden's rank-one secant rule along the point's
+//! path.
+//!
+//! Determinism: a batch is looked up in parallel against a read-only store, relaxed in
+//! parallel, and only then inserted sequentially in point order, so results do not depend on
+//! the thread count.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::Path;
+use std::sync::RwLock;
+
+use kiddo::{KdTree, SquaredEuclidean};
+use nalgebra::{Matrix3, SMatrix, SVector};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::{ExactService, PointState, Provenance, StressError, StressResult, StressService};
+use crate::atomistic::elastic::relaxed_tangent;
+use crate::atomistic::minimise::{MinimiseReport, StopReason};
+use crate::rs_cell::Library;
+
+type V6 = SVector<f64, 6>;
+type M6 = SMatrix<f64, 6, 6>;
+
+/// Settings of the cache (a scene's `[cache]` table).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CacheSettings {
+    /// Off: every point is relaxed exactly (bitwise the exact service).
+    pub enabled: bool,
+    /// Largest accepted error of a predicted `S'` (Frobenius norm, reduced stress units;
+    /// 0.005 ≈ 0.5 MPa, about 0.3 % of the flow stress).
+    pub tolerance: f64,
+    /// Initial trust radius: the largest strain distance ‖ΔE'‖ (Frobenius) from the nearest
+    /// entry that may be served.
+    pub trust_radius: f64,
+    /// Bounds of the adaptive trust radius.
+    pub min_radius: f64,
+    pub max_radius: f64,
+    /// Queries this close (strain distance) to a point where the branch was seen to become
+    /// unstable (a plastic event) are always relaxed exactly.
+    pub marker_radius: f64,
+    /// Fraction of would-be hits relaxed exactly anyway, to measure the served error.
+    pub recheck_fraction: f64,
+    /// Seed of the re-check draw.
+    pub recheck_seed: u64,
+    /// Most entries kept (about 400 bytes each); the oldest are evicted first.
+    pub capacity: usize,
+    /// Cache file to load before the run (if it exists) and save after it; relative to the
+    /// working directory. A corrupt file is refused; one made for another library is
+    /// ignored with a warning.
+    pub file: Option<String>,
+    /// Load `file` before the run.
+    pub load: bool,
+    /// Save to `file` after the run (also after a failed one).
+    pub save: bool,
+}
+
+impl Default for CacheSettings {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            tolerance: 0.005,
+            trust_radius: 1e-3,
+            min_radius: 1e-4,
+            max_radius: 4e-3,
+            marker_radius: 1e-3,
+            recheck_fraction: 0.01,
+            recheck_seed: 7,
+            capacity: 500_000,
+            file: None,
+            load: true,
+            save: true,
+        }
+    }
+}
+
+impl CacheSettings {
+    /// Checks the values, naming the field.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("tolerance", self.tolerance),
+            ("trust_radius", self.trust_radius),
+            ("min_radius", self.min_radius),
+            ("max_radius", self.max_radius),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("cache.{name} must be finite and > 0, found {v}"));
+            }
+        }
+        if !(self.min_radius <= self.trust_radius && self.trust_radius <= self.max_radius) {
+            return Err(format!(
+                "cache: need min_radius <= trust_radius <= max_radius, found {} {} {}",
+                self.min_radius, self.trust_radius, self.max_radius
+            ));
+        }
+        if !(self.marker_radius >= 0.0 && self.marker_radius.is_finite()) {
+            return Err(format!(
+                "cache.marker_radius must be finite and >= 0, found {}",
+                self.marker_radius
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.recheck_fraction) {
+            return Err(format!(
+                "cache.recheck_fraction must be in [0, 1], found {}",
+                self.recheck_fraction
+            ));
+        }
+        if self.capacity == 0 {
+            return Err("cache.capacity must be >= 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// A point's record for the cache: its branch and trust radius, and its last exact state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct CacheTrack {
+    /// Branch id: 0 is the cell's virgin branch; others are `(point << 32) | counter`.
+    pub branch: u64,
+    pub branch_counter: u32,
+    /// Current trust radius (0: not yet set).
+    pub radius: f64,
+    /// Last exact result: E' and S' (cell frame, √2-Voigt), its tangent, and whether set.
+    pub has_last: bool,
+    pub last_e: [f64; 6],
+    pub last_s: [f64; 6],
+    pub last_c: Vec<f64>,
+    /// Last observed prediction error and the distance it was predicted over.
+    pub last_error: f64,
+    pub last_error_distance: f64,
+}
+
+/// How an answer was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Served {
+    Hit,
+    Disabled,
+    NoEntry,
+    OutsideRadius,
+    ErrorEstimate,
+    NearInstability,
+    Recheck,
+}
+
+/// Counters of a cache (also in `summary.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CacheStats {
+    pub queries: u64,
+    pub hits: u64,
+    /// Exact relaxations by reason.
+    pub exact_no_entry: u64,
+    pub exact_outside_radius: u64,
+    pub exact_error_estimate: u64,
+    pub exact_near_instability: u64,
+    pub exact_recheck: u64,
+    pub exact_disabled: u64,
+    /// Exact results not stored because they missed the force tolerance.
+    pub not_stored_unconverged: u64,
+    pub plastic_events: u64,
+    pub entries: usize,
+    pub branches: usize,
+    pub markers: usize,
+    pub evicted: u64,
+    /// Errors ‖S'_pred − S'_exact‖ of predictions checked by an exact relaxation (re-checks
+    /// and radius-limited fallbacks), reduced stress units.
+    pub checked_predictions: u64,
+    pub check_error_mean: f64,
+    pub check_error_max: f64,
+    /// Errors of the random re-checks only (answers that would have been served).
+    pub recheck_errors: Vec<f64>,
+}
+
+impl CacheStats {
+    pub fn hit_rate(&self) -> f64 {
+        if self.queries == 0 {
+            0.0
+        } else {
+            self.hits as f64 / self.queries as f64
+        }
+    }
+
+    fn count(&mut self, served: Served) {
+        self.queries += 1;
+        match served {
+            Served::Hit => self.hits += 1,
+            Served::Disabled => self.exact_disabled += 1,
+            Served::NoEntry => self.exact_no_entry += 1,
+            Served::OutsideRadius => self.exact_outside_radius += 1,
+            Served::ErrorEstimate => self.exact_error_estimate += 1,
+            Served::NearInstability => self.exact_near_instability += 1,
+            Served::Recheck => self.exact_recheck += 1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Entry {
+    branch: (usize, u64),
+    e: [f64; 6],
+    s: [f64; 6],
+    c: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct BranchInfo {
+    /// Where the branch was created (E') and the energy per atom there: a persisted branch
+    /// is trusted only when a new run creates it at the same place with the same energy.
+    origin: [f64; 6],
+    origin_energy: f64,
+    markers: Vec<[f64; 6]>,
+}
+
+#[derive(Default)]
+struct Store {
+    entries: Vec<Option<Entry>>,
+    free: Vec<usize>,
+    order: VecDeque<usize>,
+    trees: HashMap<(usize, u64), KdTree<f64, 6>>,
+    branches: HashMap<(usize, u64), BranchInfo>,
+    stats: CacheStats,
+    recheck_sum: f64,
+}
+
+impl Store {
+    fn entry(&self, i: usize) -> &Entry {
+        self.entries[i]
+            .as_ref()
+            .expect("tree items point at live entries")
+    }
+
+    fn insert(&mut self, entry: Entry, capacity: usize) {
+        let tree = self.trees.entry(entry.branch).or_default();
+        // An identical key replaces the stored one (kd-trees dislike duplicates).
+        if tree.size() > 0 {
+            let nearest = tree.nearest_one::<SquaredEuclidean>(&entry.e);
+            if nearest.distance == 0.0 {
+                self.entries[nearest.item as usize] = Some(entry);
+                return;
+            }
+        }
+        let slot = match self.free.pop() {
+            Some(s) => {
+                self.entries[s] = Some(entry.clone());
+                s
+            }
+            None => {
+                self.entries.push(Some(entry.clone()));
+                self.entries.len() - 1
+            }
+        };
+        tree.add(&entry.e, slot as u64);
+        self.order.push_back(slot);
+        while self.order.len() > capacity {
+            let old = self.order.pop_front().expect("non-empty");
+            if let Some(e) = self.entries[old].take() {
+                if let Some(t) = self.trees.get_mut(&e.branch) {
+                    t.remove(&e.e, old as u64);
+                }
+                self.free.push(old);
+                self.stats.evicted += 1;
+            }
+        }
+    }
+
+    fn purge_branch(&mut self, key: (usize, u64)) {
+        if self.trees.remove(&key).is_some() {
+            for slot in 0..self.entries.len() {
+                if self.entries[slot].as_ref().is_some_and(|e| e.branch == key) {
+                    self.entries[slot] = None;
+                    self.free.push(slot);
+                }
+            }
+            self.order.retain(|&s| self.entries[s].is_some());
+        }
+        self.branches.remove(&key);
+    }
+}
+
+/// What the lookup of one point decided.
+struct Lookup {
+    served: Served,
+    e: V6,
+    /// Prediction of the nearest entry and its distance (if any entry was within reach).
+    prediction: Option<(V6, f64)>,
+}
+
+/// The caching stress service.
+pub struct CachedService {
+    pub exact: ExactService,
+    pub settings: CacheSettings,
+    /// Relaxed tangents of the library cells at zero strain (√2-Voigt, cell frame).
+    cell_tangents: Vec<std::sync::OnceLock<M6>>,
+    library_cells: Vec<crate::rs_cell::GlassCell>,
+    library_fingerprint: u32,
+    store: RwLock<Store>,
+}
+
+/// Errors reading or writing a cache file.
+#[derive(Debug, Error)]
+pub enum CacheFileError {
+    #[error("{path}: {message}")]
+    Bad { path: String, message: String },
+    #[error("{path}: made for a different RS-cell library (fingerprint mismatch): stale")]
+    Stale { path: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+const MAGIC: &[u8; 8] = b"MSTZCACH";
+const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct CacheFile {
+    library_fingerprint: u32,
+    entries: Vec<Entry>,
+    branches: Vec<((usize, u64), BranchInfo)>,
+}
+
+/// √2-Voigt vector of a symmetric tensor: the Euclidean norm is the Frobenius norm.
+pub fn to_v6(m: &Matrix3<f64>) -> [f64; 6] {
+    let r = std::f64::consts::SQRT_2;
+    [
+        m[(0, 0)],
+        m[(1, 1)],
+        m[(2, 2)],
+        r * 0.5 * (m[(1, 2)] + m[(2, 1)]),
+        r * 0.5 * (m[(0, 2)] + m[(2, 0)]),
+        r * 0.5 * (m[(0, 1)] + m[(1, 0)]),
+    ]
+}
+
+/// The symmetric tensor of a √2-Voigt vector.
+pub fn from_v6(v: &[f64; 6]) -> Matrix3<f64> {
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    Matrix3::new(
+        v[0],
+        r * v[5],
+        r * v[4],
+        r * v[5],
+        v[1],
+        r * v[3],
+        r * v[4],
+        r * v[3],
+        v[2],
+    )
+}
+
+/// Green–Lagrange strain of F in the cell frame of orientation Q, √2-Voigt.
+fn cell_frame_strain(f: &Matrix3<f64>, q: &Matrix3<f64>) -> V6 {
+    let fc = q.transpose() * f * q;
+    let e = 0.5 * (fc.transpose() * fc - Matrix3::identity());
+    V6::from(to_v6(&e))
+}
+
+/// Second Piola–Kirchhoff stress in the cell frame from the lab-frame P.
+fn cell_frame_pk2(p: &Matrix3<f64>, f: &Matrix3<f64>, q: &Matrix3<f64>) -> Option<V6> {
+    let s = f.try_inverse()? * p;
+    Some(V6::from(to_v6(&(q.transpose() * s * q))))
+}
+
+/// The √2-Voigt 6×6 `dS/dE` from a 9×9 `dP_iJ/dF_kL` at F = I (index 3i + J).
+fn voigt_tangent(a: &[[f64; 9]; 9]) -> M6 {
+    const PAIRS: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1)];
+    let w = |k: usize| if k < 3 { 1.0 } else { std::f64::consts::SQRT_2 };
+    let idx = |i: usize, j: usize| 3 * i + j;
+    M6::from_fn(|r, c| {
+        let (i, j) = PAIRS[r];
+        let (k, l) = PAIRS[c];
+        let sym = 0.25
+            * (a[idx(i, j)][idx(k, l)]
+                + a[idx(j, i)][idx(k, l)]
+                + a[idx(i, j)][idx(l, k)]
+                + a[idx(j, i)][idx(l, k)]);
+        w(r) * w(c) * sym
+    })
+}
+
+fn m6_from(v: &[f64]) -> M6 {
+    M6::from_column_slice(v)
+}
+
+impl CachedService {
+    /// A cache around `exact` for points sampling `library`.
+    pub fn new(exact: ExactService, library: &Library, settings: CacheSettings) -> Self {
+        let fingerprint = library.to_bytes().map(|b| crc32fast::hash(&b)).unwrap_or(0);
+        Self {
+            exact,
+            settings,
+            cell_tangents: (0..library.cells.len())
+                .map(|_| std::sync::OnceLock::new())
+                .collect(),
+            library_cells: library.cells.clone(),
+            library_fingerprint: fingerprint,
+            store: RwLock::new(Store::default()),
+        }
+    }
+
+    /// A copy of the counters.
+    pub fn stats(&self) -> CacheStats {
+        let store = self.store.read().expect("cache lock");
+        let mut s = store.stats.clone();
+        s.entries = store.order.len();
+        s.branches = store.trees.len();
+        s.markers = store.branches.values().map(|b| b.markers.len()).sum();
+        s
+    }
+
+    fn cell_tangent(&self, cell: usize) -> M6 {
+        *self.cell_tangents[cell].get_or_init(|| {
+            let system = self.library_cells[cell].system();
+            match relaxed_tangent(&self.exact.potential, &system, &Matrix3::identity()) {
+                Ok(t) => voigt_tangent(&t.relaxed),
+                // Without a tangent, predictions are constant: the radius control copes.
+                Err(_) => M6::zeros(),
+            }
+        })
+    }
+
+    fn radius(&self, state: &PointState) -> f64 {
+        if state.cache.radius > 0.0 {
+            state.cache.radius
+        } else {
+            self.settings.trust_radius
+        }
+    }
+
+    /// Deterministic re-check draw for this point's n-th query.
+    fn draw_recheck(&self, point: usize, n: u64) -> bool {
+        if self.settings.recheck_fraction <= 0.0 {
+            return false;
+        }
+        let mut z = self.settings.recheck_seed
+            ^ (point as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ n.wrapping_mul(0xD1B5_4A32_D192_ED03);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        ((z >> 11) as f64 / (1u64 << 53) as f64) < self.settings.recheck_fraction
+    }
+
+    fn lookup(&self, store: &Store, state: &PointState, f: &Matrix3<f64>) -> Lookup {
+        let e = cell_frame_strain(f, &state.orientation);
+        if !self.settings.enabled {
+            return Lookup {
+                served: Served::Disabled,
+                e,
+                prediction: None,
+            };
+        }
+        let key = (state.cell_id, state.cache.branch);
+        let ea: [f64; 6] = e.into();
+        let radius = self.radius(state);
+        let near_marker = store.branches.get(&key).is_some_and(|b| {
+            b.markers
+                .iter()
+                .any(|m| (V6::from(*m) - e).norm() <= self.settings.marker_radius)
+        });
+        let Some(tree) = store.trees.get(&key).filter(|t| t.size() > 0) else {
+            return Lookup {
+                served: Served::NoEntry,
+                e,
+                prediction: None,
+            };
+        };
+        let nearest = tree.nearest_n::<SquaredEuclidean>(&ea, 2);
+        let predict = |item: u64| {
+            let en = store.entry(item as usize);
+            let c = m6_from(&en.c);
+            V6::from(en.s) + c * (e - V6::from(en.e))
+        };
+        let d0 = nearest[0].distance.sqrt();
+        let p0 = predict(nearest[0].item);
+        let prediction = Some((p0, d0));
+        let served = if near_marker {
+            Served::NearInstability
+        } else if d0 > radius {
+            Served::OutsideRadius
+        } else {
+            let spread = nearest
+                .get(1)
+                .filter(|n| n.distance.sqrt() <= radius)
+                .map(|n| (predict(n.item) - p0).norm())
+                .unwrap_or(0.0);
+            let own = if state.cache.last_error_distance > 0.0 {
+                state.cache.last_error * (d0 / state.cache.last_error_distance).powi(2)
+            } else {
+                0.0
+            };
+            if spread.max(own) > self.settings.tolerance {
+                Served::ErrorEstimate
+            } else if self.draw_recheck(
+                state.point,
+                state.counters.evaluations + state.cache_queries,
+            ) {
+                Served::Recheck
+            } else {
+                Served::Hit
+            }
+        };
+        Lookup {
+            served,
+            e,
+            prediction,
+        }
+    }
+
+    /// The answer of a hit: `P = F·Q·S'·Qᵀ`.
+    fn served_result(state: &PointState, f: &Matrix3<f64>, s: &V6) -> StressResult {
+        let q = &state.orientation;
+        let s_lab = q * from_v6(&(*s).into()) * q.transpose();
+        let p = f * s_lab;
+        StressResult {
+            p,
+            sigma: p * f.transpose() / f.determinant(),
+            energy_per_atom: state.energy_per_atom,
+            provenance: Provenance::Cached,
+            relax: MinimiseReport {
+                stop: StopReason::Converged,
+                iterations: 0,
+                evaluations: 0,
+                initial_energy: 0.0,
+                final_energy: 0.0,
+                max_force: 0.0,
+            },
+            plastic_event: false,
+            max_nonaffine_displacement: 0.0,
+            relaxation_energy_per_atom: 0.0,
+        }
+    }
+
+    /// Stores one exact result (sequential phase) and updates the point's record.
+    fn record(
+        &self,
+        store: &mut Store,
+        state: &mut PointState,
+        f: &Matrix3<f64>,
+        lookup: &Lookup,
+        result: &StressResult,
+    ) {
+        let s = &self.settings;
+        store.stats.count(lookup.served);
+        if !s.enabled {
+            return;
+        }
+        if !result.relax.stop.is_converged() {
+            store.stats.not_stored_unconverged += 1;
+            return;
+        }
+        let Some(s_exact) = cell_frame_pk2(&result.p, f, &state.orientation) else {
+            return;
+        };
+        let e = lookup.e;
+        let old_key = (state.cell_id, state.cache.branch);
+        let mut radius = self.radius(state);
+        let mut tangent = if state.cache.has_last {
+            m6_from(&state.cache.last_c)
+        } else {
+            self.cell_tangent(state.cell_id)
+        };
+        if result.plastic_event {
+            store.stats.plastic_events += 1;
+            store
+                .branches
+                .entry(old_key)
+                .or_insert_with(|| BranchInfo {
+                    origin: [0.0; 6],
+                    origin_energy: f64::NAN,
+                    markers: Vec::new(),
+                })
+                .markers
+                .push(e.into());
+            state.cache.branch_counter += 1;
+            state.cache.branch = ((state.point as u64) << 32) | state.cache.branch_counter as u64;
+            let new_key = (state.cell_id, state.cache.branch);
+            let origin: [f64; 6] = e.into();
+            let fresh = match store.branches.get(&new_key) {
+                Some(b) => b.origin != origin || b.origin_energy != result.energy_per_atom,
+                None => true,
+            };
+            if fresh {
+                // A persisted branch of this id is another basin: drop it.
+                store.purge_branch(new_key);
+                store.branches.insert(
+                    new_key,
+                    BranchInfo {
+                        origin,
+                        origin_energy: result.energy_per_atom,
+                        markers: Vec::new(),
+                    },
+                );
+            }
+            radius = s.min_radius;
+            state.cache.last_error = 0.0;
+            state.cache.last_error_distance = 0.0;
+        } else {
+            if let Some((pred, d)) = lookup.prediction {
+                let err = (pred - s_exact).norm();
+                store.stats.checked_predictions += 1;
+                let n = store.stats.checked_predictions as f64;
+                store.stats.check_error_mean += (err - store.stats.check_error_mean) / n;
+                store.stats.check_error_max = store.stats.check_error_max.max(err);
+                if lookup.served == Served::Recheck {
+                    store.stats.recheck_errors.push(err);
+                    store.recheck_sum += err;
+                }
+                if d > 0.0 {
+                    state.cache.last_error = err;
+                    state.cache.last_error_distance = d;
+                    // Grow or shrink the radius from how well the prediction did.
+                    if err > s.tolerance {
+                        radius = (0.5 * radius.min(d)).max(s.min_radius);
+                    } else if err < 0.25 * s.tolerance && d >= 0.5 * radius {
+                        radius = (1.5 * radius).min(s.max_radius);
+                    }
+                }
+            }
+            // Broyden's secant update along the point's own path in the same branch.
+            if state.cache.has_last {
+                let de = e - V6::from(state.cache.last_e);
+                let ds = s_exact - V6::from(state.cache.last_s);
+                let n2 = de.norm_squared();
+                if n2 > 1e-14 {
+                    tangent += (ds - tangent * de) * de.transpose() / n2;
+                }
+            }
+        }
+        state.cache.radius = radius;
+        state.cache.has_last = true;
+        state.cache.last_e = e.into();
+        state.cache.last_s = s_exact.into();
+        state.cache.last_c = tangent.as_slice().to_vec();
+        store.insert(
+            Entry {
+                branch: (state.cell_id, state.cache.branch),
+                e: e.into(),
+                s: s_exact.into(),
+                c: state.cache.last_c.clone(),
+            },
+            s.capacity,
+        );
+    }
+
+    /// Writes the cache (entries and branches) atomically with a version and checksum.
+    pub fn save(&self, path: &Path) -> Result<(), CacheFileError> {
+        let store = self.store.read().expect("cache lock");
+        let file = CacheFile {
+            library_fingerprint: self.library_fingerprint,
+            entries: store
+                .order
+                .iter()
+                .map(|&i| store.entry(i).clone())
+                .collect(),
+            branches: store
+                .branches
+                .iter()
+                .map(|(k, v)| (*k, v.clone()))
+                .collect(),
+        };
+        let payload = rmp_serde::to_vec_named(&file).map_err(|e| CacheFileError::Bad {
+            path: path.display().to_string(),
+            message: format!("cannot encode the cache: {e}"),
+        })?;
+        let mut bytes = Vec::with_capacity(payload.len() + 24);
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&VERSION.to_le_bytes());
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        crate::io::write_atomically(path, &bytes).map_err(|source| CacheFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
+    /// Loads a saved cache. A corrupt or foreign file is an error; a cache made for another
+    /// library is refused too (its entries would be wrong for these cells).
+    pub fn load(&self, path: &Path) -> Result<usize, CacheFileError> {
+        let bad = |message: String| CacheFileError::Bad {
+            path: path.display().to_string(),
+            message,
+        };
+        let bytes = std::fs::read(path).map_err(|source| CacheFileError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        if bytes.len() < 24 || &bytes[..8] != MAGIC {
+            return Err(bad("not an mstz cache file (bad magic)".into()));
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if version != VERSION {
+            return Err(bad(format!(
+                "cache format version {version}, this mstz reads version {VERSION}"
+            )));
+        }
+        let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
+        let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+        let payload = &bytes[24..];
+        if payload.len() != len {
+            return Err(bad(format!(
+                "truncated or padded: header says {len} payload bytes, file has {}",
+                payload.len()
+            )));
+        }
+        if crc32fast::hash(payload) != crc {
+            return Err(bad("checksum mismatch: the file is corrupt".into()));
+        }
+        let file: CacheFile =
+            rmp_serde::from_slice(payload).map_err(|e| bad(format!("cannot decode: {e}")))?;
+        if file.library_fingerprint != self.library_fingerprint {
+            return Err(CacheFileError::Stale {
+                path: path.display().to_string(),
+            });
+        }
+        let mut store = self.store.write().expect("cache lock");
+        let n = file.entries.len();
+        for e in file.entries {
+            if e.branch.0 >= self.library_cells.len() {
+                return Err(bad(format!(
+                    "entry for library cell {} but the library has {} cells",
+                    e.branch.0,
+                    self.library_cells.len()
+                )));
+            }
+            store.insert(e, self.settings.capacity);
+        }
+        store.branches.extend(file.branches);
+        Ok(n)
+    }
+}
+
+impl StressService for CachedService {
+    fn evaluate(
+        &self,
+        state: &mut PointState,
+        f: &Matrix3<f64>,
+    ) -> Result<StressResult, StressError> {
+        self.evaluate_batch(std::slice::from_mut(state), std::slice::from_ref(f))
+            .pop()
+            .expect("one result")
+    }
+
+    fn evaluate_batch(
+        &self,
+        states: &mut [PointState],
+        fs: &[Matrix3<f64>],
+    ) -> Vec<Result<StressResult, StressError>> {
+        assert_eq!(states.len(), fs.len(), "one F per point");
+        if !self.settings.enabled {
+            let results = self.exact.evaluate_batch(states, fs);
+            let mut store = self.store.write().expect("cache lock");
+            for _ in &results {
+                store.stats.count(Served::Disabled);
+            }
+            return results;
+        }
+        // Phase 1: look up against a read-only store.
+        let lookups: Vec<Lookup> = {
+            let store = self.store.read().expect("cache lock");
+            states
+                .par_iter()
+                .zip(fs.par_iter())
+                .map(|(s, f)| self.lookup(&store, s, f))
+                .collect()
+        };
+        // Phase 2: serve hits, relax the rest.
+        let results: Vec<Result<StressResult, StressError>> = states
+            .par_iter_mut()
+            .zip(fs.par_iter())
+            .zip(lookups.par_iter())
+            .map(|((s, f), l)| {
+                s.cache_queries += 1;
+                if f.iter().any(|v| !v.is_finite()) {
+                    return Err(StressError::NonFiniteInput { point: s.point });
+                }
+                let det = f.determinant();
+                if !(det > 0.0) {
+                    return Err(StressError::Inverted {
+                        point: s.point,
+                        det,
+                    });
+                }
+                match (l.served, &l.prediction) {
+                    (Served::Hit, Some((pred, _))) => Ok(Self::served_result(s, f, pred)),
+                    _ => self.exact.evaluate(s, f),
+                }
+            })
+            .collect();
+        // Phase 3: store exact results in point order.
+        let mut store = self.store.write().expect("cache lock");
+        for (i, r) in results.iter().enumerate() {
+            match r {
+                Ok(res) if res.provenance == Provenance::Relaxed => {
+                    self.record(&mut store, &mut states[i], &fs[i], &lookups[i], res)
+                }
+                Ok(_) => store.stats.count(Served::Hit),
+                Err(_) => {}
+            }
+        }
+        results
+    }
+
+    fn report(&self) -> Option<serde_json::Value> {
+        let stats = self.stats();
+        let mut v = serde_json::to_value(&stats).ok()?;
+        let errors = &stats.recheck_errors;
+        if let Some(obj) = v.as_object_mut() {
+            let mut sorted = errors.clone();
+            sorted.sort_by(f64::total_cmp);
+            let q = |p: f64| {
+                if sorted.is_empty() {
+                    0.0
+                } else {
+                    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+                }
+            };
+            obj.insert("hit_rate".into(), stats.hit_rate().into());
+            obj.insert("recheck_error_median".into(), q(0.5).into());
+            obj.insert("recheck_error_p95".into(), q(0.95).into());
+            obj.insert("recheck_error_max".into(), q(1.0).into());
+            obj.remove("recheck_errors");
+            obj.insert("rechecks".into(), errors.len().into());
+        }
+        Some(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn voigt_round_trip_and_norm() {
+        let m = Matrix3::new(1.0, 0.2, 0.3, 0.2, 2.0, 0.4, 0.3, 0.4, 3.0);
+        let v = to_v6(&m);
+        assert!((from_v6(&v) - m).norm() < 1e-15);
+        let n: f64 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!((n - m.norm()).abs() < 1e-14);
+    }
+
+    #[test]
+    fn strain_key_is_rotation_invariant_in_the_cell_frame() {
+        // F → R·F (a rigid rotation after the deformation) leaves E' unchanged.
+        let q = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let f = Matrix3::new(1.01, 0.02, 0.0, 0.0, 0.99, 0.01, 0.0, 0.0, 1.0);
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 0.7).into_inner();
+        let a = cell_frame_strain(&f, &q);
+        let b = cell_frame_strain(&(r * f), &q);
+        assert!((a - b).norm() < 1e-15);
+    }
+}

@@ -1,0 +1,237 @@
+//! The history-aware stress cache: pass-through when off, exact answers for stored keys,
+//! no serving across a plastic event, thread-count determinism, persistence.
+//!
+//! Run with `cargo test --release --test cache`.
+
+mod common;
+
+use nalgebra::Matrix3;
+use rand::SeedableRng;
+
+use mstz::atomistic::minimise::MinimiserKind;
+use mstz::rs_cell::Library;
+use mstz::stress::cache::CacheFileError;
+use mstz::stress::{
+    CacheSettings, CachedService, ExactService, PointState, Provenance, ServiceSettings,
+    StressService, random_rotation,
+};
+
+fn exact(lib: &Library) -> ExactService {
+    ExactService::new(
+        lib.potential(),
+        ServiceSettings {
+            minimiser: MinimiserKind::Lbfgs,
+            ..Default::default()
+        },
+    )
+}
+
+fn cached(lib: &Library, enabled: bool) -> CachedService {
+    CachedService::new(
+        exact(lib),
+        lib,
+        CacheSettings {
+            enabled,
+            recheck_fraction: 0.0,
+            ..Default::default()
+        },
+    )
+}
+
+fn shear(g: f64) -> Matrix3<f64> {
+    Matrix3::new(1.0, 0.0, g, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+}
+
+fn points(lib: &Library, n: usize, seed: u64) -> Vec<PointState> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|p| PointState::new(p, &lib.cells[0], random_rotation(&mut rng)))
+        .collect()
+}
+
+#[test]
+fn disabled_cache_is_bitwise_the_exact_service() {
+    let lib = common::reference_library();
+    let ex = exact(&lib);
+    let off = cached(&lib, false);
+    let mut a = points(&lib, 8, 1);
+    let mut b = a.clone();
+    for step in 1..=4 {
+        let fs: Vec<_> = (0..8)
+            .map(|p| shear(1e-3 * step as f64 * (1.0 + 0.1 * p as f64)))
+            .collect();
+        let ra = ex.evaluate_batch(&mut a, &fs);
+        let rb = off.evaluate_batch(&mut b, &fs);
+        // The pass-through leaves the states exactly as the exact service does.
+        for (x, y) in b.iter().zip(a.iter()) {
+            assert_eq!(x.cache_queries, 0);
+            assert_eq!(x.scaled, y.scaled);
+        }
+        assert_eq!(ra, rb, "step {step}");
+    }
+    assert_eq!(off.stats().exact_disabled, 32);
+}
+
+#[test]
+fn a_stored_key_returns_the_stored_exact_result() {
+    let lib = common::reference_library();
+    let svc = cached(&lib, true);
+    let q = random_rotation(&mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+    let f = Matrix3::new(1.002, 0.001, 0.0015, 0.0, 0.999, 0.0005, 0.0, 0.0, 1.001);
+    let mut first = PointState::new(0, &lib.cells[0], q);
+    let exact_result = svc.evaluate(&mut first, &f).unwrap();
+    assert_eq!(exact_result.provenance, Provenance::Relaxed);
+    // Another point sampling the same cell in the same orientation, at the same F.
+    let mut second = PointState::new(1, &lib.cells[0], q);
+    let hit = svc.evaluate(&mut second, &f).unwrap();
+    assert_eq!(hit.provenance, Provenance::Cached);
+    let rel = (hit.p - exact_result.p).norm() / exact_result.p.norm();
+    assert!(rel < 1e-12, "stored answer differs by {rel:e}");
+    // The same key reached through a rigid rotation after the deformation is a hit too, and
+    // its stress is the rotated one.
+    let r = nalgebra::Rotation3::from_euler_angles(0.2, 0.4, -0.3).into_inner();
+    let mut third = PointState::new(2, &lib.cells[0], q);
+    let rotated = svc.evaluate(&mut third, &(r * f)).unwrap();
+    assert_eq!(rotated.provenance, Provenance::Cached);
+    assert!((rotated.p - r * exact_result.p).norm() < 1e-12 * exact_result.p.norm());
+    let st = svc.stats();
+    assert_eq!((st.hits, st.exact_no_entry), (2, 1));
+}
+
+#[test]
+fn a_step_across_a_plastic_event_is_not_served() {
+    let lib = common::reference_library();
+    let svc = cached(&lib, true);
+    let q = Matrix3::identity();
+    // Point A shears until its first plastic event (exact relaxations find it).
+    let mut a = PointState::new(0, &lib.cells[0], q);
+    let step = 1e-3;
+    let mut event = None;
+    for k in 1..=200 {
+        let r = svc.evaluate(&mut a, &shear(step * k as f64)).unwrap();
+        if r.plastic_event {
+            assert_eq!(r.provenance, Provenance::Relaxed);
+            event = Some(k);
+            break;
+        }
+    }
+    let k_event = event.expect("a plastic event within 20 % shear");
+    // Point B follows the same path on the same (virgin) branch: it may be served before the
+    // event, but the step that crosses it is relaxed exactly and finds the same event.
+    let reference = exact(&lib);
+    let mut b = PointState::new(1, &lib.cells[0], q);
+    let mut b_exact = PointState::new(1, &lib.cells[0], q);
+    // (B's relaxations start from its last exact state, which can be a few steps old, so it
+    // may drop into the new basin a step early; it must never be served past the event.)
+    let mut served = 0;
+    let mut b_event = None;
+    for k in 1..=k_event {
+        let f = shear(step * k as f64);
+        let r = svc.evaluate(&mut b, &f).unwrap();
+        let e = reference.evaluate(&mut b_exact, &f).unwrap();
+        eprintln!("step {k}: {:?}, plastic {}", r.provenance, r.plastic_event);
+        if r.plastic_event {
+            b_event = Some(k);
+            break;
+        }
+        if r.provenance == Provenance::Cached {
+            served += 1;
+            let err = (r.sigma - e.sigma).norm();
+            assert!(err < 0.02, "served answer at step {k} off by {err}");
+        }
+    }
+    let b_event = b_event.expect("B finds the plastic event by the step where A found it");
+    assert!(
+        b_event >= k_event - 2,
+        "B jumped at {b_event}, A at {k_event}"
+    );
+    assert!(served > 0, "nothing was served before the event");
+    assert!(svc.stats().exact_near_instability >= 1);
+    // After the event B is on a branch of its own, not A's.
+    assert_ne!(b.cache.branch, 0);
+    assert_ne!(b.cache.branch, a.cache.branch);
+}
+
+#[test]
+fn the_cache_is_thread_count_independent() {
+    let lib = common::reference_library();
+    let states = points(&lib, 24, 9);
+    let run = |threads: usize| {
+        let svc = cached(&lib, true);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut st = states.clone();
+        let mut all = Vec::new();
+        for k in 1..=6 {
+            let fs: Vec<_> = (0..st.len())
+                .map(|p| shear(4e-4 * k as f64 * (1.0 + 0.05 * (p % 4) as f64)))
+                .collect();
+            all.extend(pool.install(|| svc.evaluate_batch(&mut st, &fs)));
+        }
+        (all, st, svc.stats())
+    };
+    let (r1, s1, c1) = run(1);
+    let (r2, s2, c2) = run(2);
+    assert_eq!(r1, r2);
+    assert_eq!(s1, s2);
+    assert_eq!(c1, c2);
+    assert!(c1.hits > 0 && c1.hits < c1.queries, "{c1:?}");
+}
+
+#[test]
+fn save_load_round_trip_and_bad_files_are_refused() {
+    let lib = common::reference_library();
+    let dir = common::scratch("cache-file");
+    let svc = cached(&lib, true);
+    let mut st = points(&lib, 4, 2);
+    for k in 1..=3 {
+        let fs: Vec<_> = (0..4).map(|_| shear(5e-4 * k as f64)).collect();
+        svc.evaluate_batch(&mut st, &fs);
+    }
+    let path = dir.join("c.mstzcache");
+    svc.save(&path).unwrap();
+    let loaded = cached(&lib, true);
+    let n = loaded.load(&path).unwrap();
+    assert_eq!(n, svc.stats().entries);
+    assert_eq!(loaded.stats().entries, svc.stats().entries);
+    // A fresh point at a stored key is served identically by both.
+    let f = shear(1.5e-3);
+    let mut p1 = PointState::new(9, &lib.cells[0], st[0].orientation);
+    let mut p2 = p1.clone();
+    let a = svc.evaluate(&mut p1, &f).unwrap();
+    let b = loaded.evaluate(&mut p2, &f).unwrap();
+    assert_eq!(a.provenance, Provenance::Cached);
+    assert_eq!(a.p, b.p);
+
+    let good = std::fs::read(&path).unwrap();
+    let mut flipped = good.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x10;
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("flipped", flipped, "checksum"),
+        ("truncated", good[..good.len() - 7].to_vec(), "truncated"),
+        ("magic", b"NOTACACHEFILE-at-all-xxxxxxxx".to_vec(), "magic"),
+        (
+            "version",
+            {
+                let mut v = good.clone();
+                v[8] = 99;
+                v
+            },
+            "version",
+        ),
+    ];
+    for (name, bytes, needle) in cases {
+        let p = dir.join(format!("{name}.mstzcache"));
+        std::fs::write(&p, bytes).unwrap();
+        let err = cached(&lib, true).load(&p).unwrap_err().to_string();
+        assert!(err.contains(needle) && err.contains(name), "{name}: {err}");
+    }
+    // A cache made for another library is stale.
+    let mut other = lib.clone();
+    other.spec.seed += 1;
+    let err = cached(&other, true).load(&path).unwrap_err();
+    assert!(matches!(err, CacheFileError::Stale { .. }), "{err}");
+}
