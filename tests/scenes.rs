@@ -34,6 +34,18 @@ fn every_shipped_scene_parses_and_builds_its_mesh() {
         if path.extension().is_none_or(|e| e != "toml") || name.starts_with("library-") {
             continue;
         }
+        if name.starts_with("ablation-") {
+            // Every variant of a shipped ablation is a valid scene.
+            let spec = mstz::scene::ablation::AblationSpec::load(&path)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            let scene_path = Scene::resolve(&path, &spec.scene);
+            for v in &spec.variants {
+                let sets: Vec<String> = spec.set.iter().chain(&v.set).cloned().collect();
+                Scene::load(&scene_path, &sets)
+                    .unwrap_or_else(|e| panic!("{name}, variant {}: {e}", v.name));
+            }
+            continue;
+        }
         let scene = Scene::load(&path, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
         let mesh =
             mstz::scene::run::build_mesh(&scene, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -222,4 +234,77 @@ fn max_steps_stops_cleanly() {
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "stopped at time.max_steps");
     assert_eq!(summary["steps"], 2);
+}
+
+#[test]
+fn ablate_compares_variants_with_the_reference() {
+    let dir = common::scratch("scene-ablate");
+    let scene = tiny_scene(&dir, "");
+    let file = dir.join("ablation.toml");
+    std::fs::write(
+        &file,
+        format!(
+            r#"
+title = "tiny"
+scene = "{}"
+set = ["output.fields_at=[]"]
+[[variant]]
+name = "exact"
+role = "reference"
+[[variant]]
+name = "noise"
+role = "noise-floor"
+set = ["relaxation.ftol=1e-9"]
+[[variant]]
+name = "cached"
+set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
+"#,
+            scene.file_name().unwrap().to_string_lossy()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (ok, stdout, err) = mstz(&[
+        "ablate",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("| cached |"), "{stdout}");
+    for f in ["ablation.csv", "ablation.md", "pareto.png", "curves.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("ablation.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 3);
+    let by = |name: &str| rows.iter().find(|r| r[0] == name).unwrap().clone();
+    // The reference against itself has zero error; the cached run served some answers.
+    assert_eq!(by("exact")[5].parse::<f64>().unwrap(), 0.0);
+    assert!(by("cached")[4].parse::<f64>().unwrap() > 0.0, "{csv}");
+    let cached_error: f64 = by("cached")[5].parse().unwrap();
+    assert!(cached_error.is_finite() && cached_error < 0.05, "{csv}");
+    // A mistake in a variant's overrides is named before anything runs.
+    std::fs::write(
+        &file,
+        std::fs::read_to_string(&file)
+            .unwrap()
+            .replace("cache.enabled", "cache.enable"),
+    )
+    .unwrap();
+    let (ok, _, err) = mstz(&[
+        "ablate",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("variant 'cached'") && err.contains("enable"),
+        "{err}"
+    );
 }

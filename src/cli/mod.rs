@@ -1,5 +1,6 @@
 //! Command-line definitions and their handlers.
 
+mod ablate;
 mod aqs;
 mod library;
 mod point;
@@ -39,6 +40,8 @@ pub enum Command {
     Aqs(aqs::AqsArgs),
     /// Run a multiscale FE² simulation from a scene file.
     Run(run::RunArgs),
+    /// Run one scene in several variants and compare time against error.
+    Ablate(ablate::AblateArgs),
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Point(args)) => point::run(args),
         Some(Command::Aqs(args)) => aqs::run(args),
         Some(Command::Run(args)) => run::run(args),
+        Some(Command::Ablate(args)) => ablate::run(args),
     }
 }
 

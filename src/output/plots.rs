@@ -128,6 +128,85 @@ pub fn line_plot(
     })
 }
 
+/// A labelled point of a scatter plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Labelled {
+    pub label: String,
+    pub x: f64,
+    pub y: f64,
+}
+
+/// A 1000 × 700 scatter plot of labelled points (each in its own colour, in the legend),
+/// with an optional labelled horizontal reference line (e.g. a noise floor).
+pub fn scatter_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    points: &[Labelled],
+    reference: Option<(&str, f64)>,
+) -> Result<(), PlotError> {
+    let finite: Vec<&Labelled> = points
+        .iter()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .collect();
+    let x_range = padded_range(finite.iter().map(|p| p.x));
+    let y_range = padded_range(
+        finite
+            .iter()
+            .map(|p| p.y)
+            .chain(reference.map(|r| r.1).filter(|y| y.is_finite()))
+            .chain(std::iter::once(0.0)),
+    );
+    render(path, (1000, 700), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FAMILY, 26))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x_range.clone(), y_range.clone())
+            .map_err(text)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .label_style((FAMILY, 16))
+            .axis_desc_style((FAMILY, 20))
+            .draw()
+            .map_err(text)?;
+        if let Some((label, y)) = reference.filter(|r| r.1.is_finite()) {
+            let grey = RGBColor(90, 90, 90);
+            chart
+                .draw_series(LineSeries::new(
+                    vec![(x_range.start, y), (x_range.end, y)],
+                    grey.stroke_width(2),
+                ))
+                .map_err(text)?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], grey.stroke_width(2))
+                });
+        }
+        for (i, p) in finite.iter().enumerate() {
+            let colour = COLOURS[i % COLOURS.len()];
+            chart
+                .draw_series(std::iter::once(Circle::new((p.x, p.y), 7, colour.filled())))
+                .map_err(text)?
+                .label(p.label.as_str())
+                .legend(move |(x, y)| Circle::new((x + 12, y), 6, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .label_font((FAMILY, 16))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(text)?;
+        Ok(())
+    })
+}
+
 /// Target raster width of a field map (px) when the body is wider than tall; otherwise the
 /// height.
 const MAP_PIXELS: u32 = 1200;

@@ -4,6 +4,7 @@
 //! `--set key.path=value` overrides are applied to the parsed TOML before it is checked, so
 //! they are checked the same way.
 
+pub mod ablation;
 pub mod loading;
 pub mod run;
 

@@ -666,6 +666,23 @@ impl CachedService {
         );
     }
 
+    /// Stores a synthetic entry (key E' and value S' in √2-Voigt form, the cell's zero-strain
+    /// tangent) on `branch` of `cell`: for benchmarks and tests of the store itself.
+    #[doc(hidden)]
+    pub fn insert_synthetic(&self, cell: usize, branch: u64, e: [f64; 6], s: [f64; 6]) {
+        let c = self.cell_tangent(cell).as_slice().to_vec();
+        let mut store = self.store.write().expect("cache lock");
+        store.insert(
+            Entry {
+                branch: (cell, branch),
+                e,
+                s,
+                c,
+            },
+            self.settings.capacity,
+        );
+    }
+
     /// Writes the cache (entries and branches) atomically with a version and checksum.
     pub fn save(&self, path: &Path) -> Result<(), CacheFileError> {
         let store = self.store.read().expect("cache lock");
