@@ -2,20 +2,7 @@
 
 mod common;
 
-use std::process::Command;
-
-fn mstz(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_mstz"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("mstz runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::mstz;
 
 const GLASS: &str = "tests/data/ka250_glass.data";
 

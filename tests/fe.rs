@@ -9,7 +9,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Vector3};
 
 use mstz::atomistic::elastic::relaxed_tangent;
-use mstz::atomistic::minimise::{MinimiseReport, StopReason};
+use mstz::atomistic::minimise::MinimiseReport;
 use mstz::fe::dynamics::{Dof, Kinematics, Model};
 use mstz::fe::{NotchedBar, box_mesh, notch_half_width};
 use mstz::rs_cell::Library;
@@ -39,14 +39,7 @@ impl StressService for Svk {
             sigma: p * f.transpose() / f.determinant(),
             energy_per_atom: 0.0,
             provenance: Provenance::Relaxed,
-            relax: MinimiseReport {
-                stop: StopReason::Converged,
-                iterations: 0,
-                evaluations: 0,
-                initial_energy: 0.0,
-                final_energy: 0.0,
-                max_force: 0.0,
-            },
+            relax: MinimiseReport::not_run(),
             plastic_event: false,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,

@@ -77,21 +77,7 @@ pub fn line_plot(
     let x_range = padded_range(finite().map(|p| p.0));
     let y_range = padded_range(finite().map(|p| p.1));
     render(path, (1000, 700), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FAMILY, 26))
-            .margin(20)
-            .x_label_area_size(55)
-            .y_label_area_size(90)
-            .build_cartesian_2d(x_range.clone(), y_range.clone())
-            .map_err(text)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .label_style((FAMILY, 16))
-            .axis_desc_style((FAMILY, 20))
-            .draw()
-            .map_err(text)?;
+        let mut chart = axes(root, title, (x_label, y_label), &x_range, &y_range)?;
         for (i, s) in series.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
             let points: Vec<(f64, f64)> = s
@@ -159,21 +145,7 @@ pub fn scatter_plot(
             .chain(std::iter::once(0.0)),
     );
     render(path, (1000, 700), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FAMILY, 26))
-            .margin(20)
-            .x_label_area_size(55)
-            .y_label_area_size(90)
-            .build_cartesian_2d(x_range.clone(), y_range.clone())
-            .map_err(text)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .label_style((FAMILY, 16))
-            .axis_desc_style((FAMILY, 20))
-            .draw()
-            .map_err(text)?;
+        let mut chart = axes(root, title, (x_label, y_label), &x_range, &y_range)?;
         if let Some((label, y)) = reference.filter(|r| r.1.is_finite()) {
             let grey = RGBColor(90, 90, 90);
             chart
@@ -607,6 +579,39 @@ fn register_embedded_font() -> Result<(), String> {
 }
 
 /// Any displayable drawing error as text.
+/// The 2-D chart of the line and scatter plots: caption, labelled axes and grid.
+fn axes<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    x_range: &Range<f64>,
+    y_range: &Range<f64>,
+) -> Result<
+    ChartContext<
+        'a,
+        BitMapBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    String,
+> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FAMILY, 26))
+        .margin(20)
+        .x_label_area_size(55)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x_range.clone(), y_range.clone())
+        .map_err(text)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FAMILY, 16))
+        .axis_desc_style((FAMILY, 20))
+        .draw()
+        .map_err(text)?;
+    Ok(chart)
+}
+
 fn text(e: impl std::fmt::Display) -> String {
     e.to_string()
 }

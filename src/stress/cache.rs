@@ -36,7 +36,7 @@ use thiserror::Error;
 
 use super::{ExactService, PointState, Provenance, StressError, StressResult, StressService};
 use crate::atomistic::elastic::relaxed_tangent;
-use crate::atomistic::minimise::{MinimiseReport, StopReason};
+use crate::atomistic::minimise::MinimiseReport;
 use crate::rs_cell::Library;
 
 type V6 = SVector<f64, 6>;
@@ -540,14 +540,7 @@ impl CachedService {
             sigma: p * f.transpose() / f.determinant(),
             energy_per_atom: state.energy_per_atom,
             provenance: Provenance::Cached,
-            relax: MinimiseReport {
-                stop: StopReason::Converged,
-                iterations: 0,
-                evaluations: 0,
-                initial_energy: 0.0,
-                final_energy: 0.0,
-                max_force: 0.0,
-            },
+            relax: MinimiseReport::not_run(),
             plastic_event: false,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,

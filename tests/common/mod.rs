@@ -148,3 +148,17 @@ pub fn save_library(lib: &mstz::rs_cell::Library, dir: &Path) -> PathBuf {
     lib.save(&path).unwrap();
     path
 }
+
+/// Runs the `mstz` binary in the repository root: (success, stdout, stderr).
+pub fn mstz(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_mstz"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("mstz runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}

@@ -112,6 +112,20 @@ pub struct MinimiseReport {
     pub max_force: f64,
 }
 
+impl MinimiseReport {
+    /// The report of an answer that needed no relaxation (a cached or analytic stress).
+    pub fn not_run() -> Self {
+        Self {
+            stop: StopReason::Converged,
+            iterations: 0,
+            evaluations: 0,
+            initial_energy: 0.0,
+            final_energy: 0.0,
+            max_force: 0.0,
+        }
+    }
+}
+
 /// One iteration of a minimisation algorithm.
 pub trait Minimiser: Send {
     fn name(&self) -> &'static str;
