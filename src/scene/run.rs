@@ -263,6 +263,9 @@ struct Runner<'a> {
     outputs: Vec<String>,
     phases: Phases,
     progress: ProgressBar,
+    /// Print plain progress lines (the bar is hidden because stderr is not a terminal).
+    log_progress: bool,
+    last_log: Instant,
     cells_used: usize,
     stopped_early: bool,
 }
@@ -412,6 +415,10 @@ impl<'a> Runner<'a> {
             pvd: None,
             outputs: vec!["stress_strain.csv".into()],
             phases: Phases::default(),
+            log_progress: options.progress
+                && scene.output.progress
+                && !std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            last_log: Instant::now(),
             progress,
             cells_used,
             stopped_early: false,
@@ -429,7 +436,7 @@ impl<'a> Runner<'a> {
         self.write_row(leg)?;
         while !program.finished() {
             if self.step >= self.scene.time.max_steps {
-                self.progress.println(format!(
+                self.say(format!(
                     "stopping at time.max_steps = {} before the loading program ended",
                     self.scene.time.max_steps
                 ));
@@ -504,7 +511,7 @@ impl<'a> Runner<'a> {
             if program.advance(self.strain, self.stress_mpa, self.dt) {
                 leg = program.position();
                 if let Some(next) = program.current() {
-                    self.progress.println(format!(
+                    self.say(format!(
                         "step {}: strain {:.5}, stress {:.1} MPa; next leg: {}",
                         self.step,
                         self.strain,
@@ -562,6 +569,15 @@ impl<'a> Runner<'a> {
         self.v_drive
     }
 
+    /// A message above the progress bar, or on its own line when the bar is hidden.
+    fn say(&self, message: String) {
+        if self.log_progress {
+            eprintln!("{message}");
+        } else {
+            self.progress.println(message);
+        }
+    }
+
     /// The velocity field the damping is measured from (None: at rest).
     fn reference_velocities(&self, v_drive: f64) -> Option<Vec<Vector3<f64>>> {
         if self.scene.time.damping == 0.0
@@ -599,7 +615,7 @@ impl<'a> Runner<'a> {
         }
     }
 
-    fn tick(&self) {
+    fn tick(&mut self) {
         let elapsed = self.phases.relaxation + self.phases.finite_elements + self.phases.output;
         let share = if elapsed > 0.0 {
             100.0 * self.phases.relaxation / elapsed
@@ -610,12 +626,22 @@ impl<'a> Runner<'a> {
         if self.step >= self.progress.length().unwrap_or(0) as usize {
             self.progress.set_length(self.step as u64 + 1);
         }
-        self.progress.set_message(format!(
+        let message = format!(
             "{:.2} steps/s, relaxation {share:.0}% | strain {:.4}, stress {:.1} MPa",
             self.step as f64 / elapsed.max(1e-9),
             self.strain,
             self.stress_mpa
-        ));
+        );
+        // Without a terminal (batch jobs, logs) the bar is hidden: a plain line once a minute.
+        if self.log_progress && self.last_log.elapsed().as_secs_f64() >= 60.0 {
+            self.last_log = Instant::now();
+            eprintln!(
+                "step {} of ~{}: {message}",
+                self.step,
+                self.progress.length().unwrap_or(0)
+            );
+        }
+        self.progress.set_message(message);
     }
 
     fn write_row(&mut self, leg: usize) -> Result<(), RunError> {
