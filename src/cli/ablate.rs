@@ -202,12 +202,18 @@ pub fn run(args: AblateArgs) -> Result<()> {
         spec.scene.display(),
         spec.set.join(" "),
         reference.name,
-        noise.map_or("none".to_string(), |r| format!(
-            "`{}` (curve {:.3} %, field {:.3} %)",
-            r.name,
-            100.0 * noise_curve,
-            100.0 * noise_field
-        ))
+        noise.map_or_else(
+            || match spec.variants.iter().find(|v| v.role == Role::NoiseFloor) {
+                Some(v) => format!("`{}` (not run yet)", v.name),
+                None => "none".to_string(),
+            },
+            |r| format!(
+                "`{}` (curve {:.3} %, field {:.3} %)",
+                r.name,
+                100.0 * noise_curve,
+                100.0 * noise_field
+            )
+        )
     );
     md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | field error | within noise floor |\n|---|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
