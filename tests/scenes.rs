@@ -116,30 +116,39 @@ fn mistakes_are_named_with_their_line() {
     assert_eq!(s.loading.rate, Some(1e7));
 }
 
-fn tiny_scene(dir: &Path, extra: &str) -> PathBuf {
+fn tiny_scene(dir: &Path) -> PathBuf {
     let lib = common::save_library(&common::reference_library(), dir);
-    let text = BASE.replace("LIB", &lib.display().to_string()) + extra;
+    let text = BASE.replace("LIB", &lib.display().to_string());
     let path = dir.join("tiny.toml");
     std::fs::write(&path, text).unwrap();
     path
 }
 
+/// `mstz run SCENE --out OUT --quiet ARGS...`.
+fn run_scene(scene: &Path, out: &Path, args: &[&str]) -> (bool, String, String) {
+    let mut all = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    all.extend_from_slice(args);
+    mstz(&all)
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let dir = common::scratch("scene-threads");
-    let scene = tiny_scene(&dir, "");
+    let scene = tiny_scene(&dir);
     let mut csvs = Vec::new();
     for threads in ["1", "2"] {
         let out = dir.join(format!("run{threads}"));
-        let (ok, stdout, err) = mstz(&[
-            "run",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            threads,
-            "--quiet",
-        ]);
+        let (ok, stdout, err) = run_scene(&scene, &out, &["--threads", threads]);
         assert!(ok, "{err}");
         assert!(stdout.contains("outputs in"), "{stdout}");
         for f in [
@@ -150,8 +159,7 @@ fn results_do_not_depend_on_the_thread_count() {
         ] {
             assert!(out.join(f).exists(), "{f} missing");
         }
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let summary = summary(&out);
         assert_eq!(summary["status"], "completed");
         assert_eq!(summary["threads"].to_string(), threads);
         assert!(summary["steps"].as_u64().unwrap() > 3);
@@ -172,28 +180,26 @@ fn results_do_not_depend_on_the_thread_count() {
 #[test]
 fn an_inverted_element_stops_the_run_naming_it() {
     let dir = common::scratch("scene-invert");
-    let scene = tiny_scene(&dir, "");
+    let scene = tiny_scene(&dir);
     let out = dir.join("run");
-    let (ok, _, err) = mstz(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "time.dt=1e-9",
-        "--set",
-        "loading.rate=1e10",
-        "--set",
-        "loading.program=[{strain=-0.9}]",
-    ]);
+    let (ok, _, err) = run_scene(
+        &scene,
+        &out,
+        &[
+            "--set",
+            "time.dt=1e-9",
+            "--set",
+            "loading.rate=1e10",
+            "--set",
+            "loading.program=[{strain=-0.9}]",
+        ],
+    );
     assert!(!ok, "an inverted element must fail the run");
     assert!(err.contains("step 1: element"), "{err}");
     assert!(err.contains("inverted"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     // Nothing lost: the summary says how it ended, the CSV holds the steps before.
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary(&out);
     assert!(
         summary["status"]
             .as_str()
@@ -206,20 +212,11 @@ fn an_inverted_element_stops_the_run_naming_it() {
 #[test]
 fn max_steps_stops_cleanly() {
     let dir = common::scratch("scene-max-steps");
-    let scene = tiny_scene(&dir, "");
+    let scene = tiny_scene(&dir);
     let out = dir.join("run");
-    let (ok, _, err) = mstz(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--set",
-        "time.max_steps=2",
-    ]);
+    let (ok, _, err) = run_scene(&scene, &out, &["--set", "time.max_steps=2"]);
     assert!(ok, "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary(&out);
     assert_eq!(summary["status"], "stopped at time.max_steps");
     assert_eq!(summary["steps"], 2);
 }
@@ -227,7 +224,7 @@ fn max_steps_stops_cleanly() {
 #[test]
 fn ablate_compares_variants_with_the_reference() {
     let dir = common::scratch("scene-ablate");
-    let scene = tiny_scene(&dir, "");
+    let scene = tiny_scene(&dir);
     let file = dir.join("ablation.toml");
     std::fs::write(
         &file,

@@ -489,16 +489,8 @@ impl Scene {
         self.relaxation.service_settings()?;
         self.cache.validate().map_err(invalid)?;
         self.loading.program()?;
-        match (self.loading.rate, self.loading.velocity) {
-            (Some(r), None) => positive("loading.rate", r)?,
-            (None, Some(v)) => positive("loading.velocity", v)?,
-            _ => {
-                return Err(value_error(
-                    "loading",
-                    "give exactly one of rate (1/s) and velocity (m/s)",
-                ));
-            }
-        }
+        // Checks that exactly one of rate and velocity is given, finite and positive.
+        self.loading.speed_and_rate(1.0)?;
         Ok(())
     }
 

@@ -18,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use thiserror::Error;
 
-use super::loading::Leg;
+use super::loading::{Leg, Program};
 use super::{Assignment, DampingReference, Ends, Grips, MeshSpec, Orientation, Scene};
 use crate::fe::dynamics::{Dof, Kinematics, Model, equivalent_shear_strain, von_mises};
 use crate::fe::{Mesh, box_mesh};
@@ -268,6 +268,8 @@ struct Runner<'a> {
     last_log: Instant,
     cells_used: usize,
     stopped_early: bool,
+    /// The loading program, taken by `run`.
+    program: Option<Program>,
 }
 
 impl<'a> Runner<'a> {
@@ -422,15 +424,12 @@ impl<'a> Runner<'a> {
             progress,
             cells_used,
             stopped_early: false,
+            program: Some(program),
         })
     }
 
     fn run(&mut self, service: &dyn StressService) -> Result<(), RunError> {
-        let mut program = self
-            .scene
-            .loading
-            .program()
-            .map_err(|e| RunError::Setup(e.to_string()))?;
+        let mut program = self.program.take().expect("the program is built in new()");
         let c = self.scene.loading.component.index();
         let mut leg = 0usize;
         self.write_row(leg)?;
