@@ -4,14 +4,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-need_lammps() { ! command -v lmp >/dev/null 2>&1; }
-if need_lammps; then
-    echo "[test.sh] LAMMPS (lmp) not found: installing Debian package 'lammps'"
+# Debian packages the tests use: LAMMPS (parity tests) and Chromium (the cluster report is
+# rendered headless).
+missing=()
+command -v lmp >/dev/null 2>&1 || missing+=(lammps)
+command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+if [ ${#missing[@]} -gt 0 ]; then
+    echo "[test.sh] installing Debian packages: ${missing[*]}"
     SUDO=""
     if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
     export DEBIAN_FRONTEND=noninteractive
     $SUDO apt-get update -qq
-    $SUDO apt-get install -y -qq lammps >/dev/null
+    $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 echo "[test.sh] $(lmp -h | grep -m1 'Large-scale' || true)"
 echo "[test.sh] $(cargo --version)"

@@ -11,6 +11,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod atomistic;
+pub mod diagnostics;
 pub mod error;
 pub mod fe;
 pub mod io;

@@ -4,6 +4,7 @@ mod ablate;
 mod aqs;
 mod library;
 mod point;
+mod report;
 mod run;
 
 use std::path::PathBuf;
@@ -42,6 +43,11 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run one scene in several variants and compare time against error.
     Ablate(ablate::AblateArgs),
+    /// Rebuild a run's reports from its saved data.
+    Report {
+        #[command(subcommand)]
+        what: report::ReportCommand,
+    },
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -52,6 +58,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Aqs(args)) => aqs::run(args),
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Ablate(args)) => ablate::run(args),
+        Some(Command::Report { what }) => report::run(what),
     }
 }
 

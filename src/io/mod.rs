@@ -1,8 +1,10 @@
 //! File formats: LAMMPS data files, Gmsh meshes, ParaView VTU/PVD, and the atomic-write
 //! helper every writer uses.
 
+pub mod framed;
 pub mod gmsh;
 pub mod lammps_data;
+pub mod lammps_dump;
 pub mod vtu;
 
 use std::io::Write;

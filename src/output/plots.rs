@@ -101,14 +101,7 @@ pub fn line_plot(
                 });
         }
         if series.len() > 1 {
-            chart
-                .configure_series_labels()
-                .label_font((FAMILY, 16))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperLeft)
-                .draw()
-                .map_err(text)?;
+            legend(&mut chart, 16, SeriesLabelPosition::UpperLeft)?;
         }
         Ok(())
     })
@@ -167,14 +160,98 @@ pub fn scatter_plot(
                 .label(p.label.as_str())
                 .legend(move |(x, y)| Circle::new((x + 12, y), 6, colour.filled()));
         }
-        chart
-            .configure_series_labels()
-            .label_font((FAMILY, 16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(text)?;
+        legend(&mut chart, 16, SeriesLabelPosition::UpperRight)?;
+        Ok(())
+    })
+}
+
+/// Colours of atom clusters, in the paper's order (Fig. 1): blue, green, yellow, orange,
+/// pink, purple, red, silver; then the Tableau colours.
+pub const CLUSTER_NAMES: [&str; 8] = [
+    "blue", "green", "yellow", "orange", "pink", "purple", "red", "silver",
+];
+const CLUSTER_COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 90, 220),
+    RGBColor(40, 160, 60),
+    RGBColor(235, 200, 20),
+    RGBColor(250, 130, 20),
+    RGBColor(240, 130, 190),
+    RGBColor(130, 60, 170),
+    RGBColor(210, 30, 35),
+    RGBColor(160, 160, 165),
+];
+
+/// The colour of cluster `c`.
+pub fn cluster_colour(c: usize) -> RGBColor {
+    if c < CLUSTER_COLOURS.len() {
+        CLUSTER_COLOURS[c]
+    } else {
+        COLOURS[(c - CLUSTER_COLOURS.len()) % COLOURS.len()]
+    }
+}
+
+/// An 800 × 800 projection of atoms `(x, y, cluster)` with equal axis scales, each cluster in
+/// its colour (legend: "cluster N (colour)"), and an optional closed outline (the cell's
+/// projected edges) drawn in grey.
+pub fn cluster_projection(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    atoms: &[(f64, f64, usize)],
+    outline: &[Vec<(f64, f64)>],
+) -> Result<(), PlotError> {
+    let finite: Vec<&(f64, f64, usize)> = atoms
+        .iter()
+        .filter(|a| a.0.is_finite() && a.1.is_finite())
+        .collect();
+    if finite.is_empty() {
+        return Err(PlotError::Invalid {
+            path: path.display().to_string(),
+            message: "no finite atom positions".into(),
+        });
+    }
+    let xs = || {
+        finite
+            .iter()
+            .map(|a| a.0)
+            .chain(outline.iter().flatten().map(|p| p.0))
+    };
+    let ys = || {
+        finite
+            .iter()
+            .map(|a| a.1)
+            .chain(outline.iter().flatten().map(|p| p.1))
+    };
+    let (x, y) = (padded_range(xs()), padded_range(ys()));
+    // Equal scales: widen the shorter range about its centre.
+    let half = 0.5 * (x.end - x.start).max(y.end - y.start);
+    let centre = |r: &Range<f64>| 0.5 * (r.start + r.end);
+    let x_range = centre(&x) - half..centre(&x) + half;
+    let y_range = centre(&y) - half..centre(&y) + half;
+    let clusters = finite.iter().map(|a| a.2).max().unwrap_or(0) + 1;
+    render(path, (800, 860), |root| {
+        let mut chart = axes(root, title, (x_label, y_label), &x_range, &y_range)?;
+        let grey = RGBColor(120, 120, 120);
+        for line in outline {
+            chart
+                .draw_series(LineSeries::new(line.iter().copied(), grey.stroke_width(1)))
+                .map_err(text)?;
+        }
+        for c in 0..clusters {
+            let colour = cluster_colour(c);
+            let name = CLUSTER_NAMES.get(c).copied().unwrap_or("extra");
+            chart
+                .draw_series(
+                    finite
+                        .iter()
+                        .filter(|a| a.2 == c)
+                        .map(|a| Circle::new((a.0, a.1), 5, colour.filled())),
+                )
+                .map_err(text)?
+                .label(format!("cluster {} ({name})", c + 1))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
+        }
+        legend(&mut chart, 14, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -578,7 +655,6 @@ fn register_embedded_font() -> Result<(), String> {
     }
 }
 
-/// Any displayable drawing error as text.
 /// The 2-D chart of the line and scatter plots: caption, labelled axes and grid.
 fn axes<'a, 'b>(
     root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
@@ -612,6 +688,27 @@ fn axes<'a, 'b>(
     Ok(chart)
 }
 
+/// The legend box of the line, scatter and projection plots.
+fn legend<'a, 'b: 'a>(
+    chart: &mut ChartContext<
+        'a,
+        BitMapBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    font_size: u32,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, font_size))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(text)
+}
+
+/// Any displayable drawing error as text.
 fn text(e: impl std::fmt::Display) -> String {
     e.to_string()
 }

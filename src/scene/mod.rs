@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind};
+use crate::diagnostics::DiagnosticsSpec;
 use crate::error::ConfigError;
 use crate::fe::NotchedBar;
 use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
@@ -44,6 +45,9 @@ pub struct Scene {
     /// The history-aware stress cache (off unless `enabled = true`).
     #[serde(default)]
     pub cache: CacheSettings,
+    /// STZ diagnostics of chosen cells (nothing is computed or kept without this table).
+    #[serde(default)]
+    pub diagnostics: Option<DiagnosticsSpec>,
 }
 
 fn default_library() -> String {
@@ -465,6 +469,9 @@ impl Scene {
                 "time.damping",
                 &format!("must be finite and >= 0, found {}", self.time.damping),
             ));
+        }
+        if let Some(d) = &self.diagnostics {
+            d.validate(None).map_err(invalid)?;
         }
         if self.output.every == 0 {
             return Err(value_error("output.every", "must be >= 1"));

@@ -20,12 +20,16 @@ use thiserror::Error;
 
 use super::loading::{Leg, Program};
 use super::{Assignment, DampingReference, Ends, Grips, MeshSpec, Orientation, Scene};
+use crate::diagnostics::report::write_report;
+use crate::diagnostics::snapshots::Recorder;
 use crate::fe::dynamics::{Dof, Kinematics, Model, equivalent_shear_strain, von_mises};
 use crate::fe::{Mesh, box_mesh};
 use crate::io::vtu::{PvdWriter, VtuField, write_vtu};
 use crate::output::plots::{Series, field_map_xz, line_plot};
 use crate::rs_cell::Library;
-use crate::stress::{PointState, Provenance, StressError, StressService, random_rotation};
+use crate::stress::{
+    ExactService, PointState, Provenance, StressError, StressService, random_rotation,
+};
 
 /// Why a run stopped early.
 #[derive(Debug, Error)]
@@ -51,6 +55,8 @@ pub struct Phases {
     pub relaxation: f64,
     pub finite_elements: f64,
     pub output: f64,
+    /// Recording and analysing the `[diagnostics]` cells (0 without the table).
+    pub diagnostics: f64,
 }
 
 /// What `summary.json` holds.
@@ -270,6 +276,8 @@ struct Runner<'a> {
     stopped_early: bool,
     /// The loading program, taken by `run`.
     program: Option<Program>,
+    /// The `[diagnostics]` recorder and the exact service that re-relaxes cached states.
+    diagnostics: Option<(Recorder, ExactService)>,
 }
 
 impl<'a> Runner<'a> {
@@ -384,6 +392,26 @@ impl<'a> Runner<'a> {
         };
         let n_el = model.elements();
         let n_nodes = model.nodes();
+        let diagnostics = match &scene.diagnostics {
+            None => None,
+            Some(spec) => {
+                spec.validate(Some(n_el)).map_err(RunError::Setup)?;
+                let recorder = Recorder::new(spec, &states);
+                let per_record = recorder.bytes_per_record(&states) as f64;
+                let records = 1.0 + 2.0 * spec.at.len() as f64;
+                if per_record * records > 2e9 {
+                    eprintln!(
+                        "warning: diagnostics keep about {:.1} GB per recorded strain until the run ends (most_plastic follows every element); list elements instead to keep less",
+                        per_record / 1e9
+                    );
+                }
+                let settings = scene
+                    .relaxation
+                    .service_settings()
+                    .map_err(|e| RunError::Setup(e.to_string()))?;
+                Some((recorder, ExactService::new(library.potential(), settings)))
+            }
+        };
         Ok(Self {
             scene,
             out,
@@ -425,6 +453,7 @@ impl<'a> Runner<'a> {
             cells_used,
             stopped_early: false,
             program: Some(program),
+            diagnostics,
         })
     }
 
@@ -539,6 +568,13 @@ impl<'a> Runner<'a> {
                 self.write_map(m)?;
             }
             self.phases.output += out_start.elapsed().as_secs_f64();
+            if let Some((recorder, _)) = &mut self.diagnostics
+                && recorder.crosses(previous, now)
+            {
+                let start = Instant::now();
+                recorder.record(self.step, self.strain, &self.states, Some(&self.f));
+                self.phases.diagnostics += start.elapsed().as_secs_f64();
+            }
             self.tick();
         }
         Ok(())
@@ -688,6 +724,54 @@ impl<'a> Runner<'a> {
             message: e.to_string(),
         })?;
         self.outputs.push("final_stress.csv".into());
+        Ok(())
+    }
+
+    /// Chooses the followed cells, saves their snapshots and writes the cluster report.
+    fn write_diagnostics(&mut self) -> Result<(), RunError> {
+        let Some((recorder, exact)) = self.diagnostics.take() else {
+            return Ok(());
+        };
+        let start = Instant::now();
+        let scene = self.scene;
+        let snapshots = recorder
+            .finish(
+                &self.states,
+                &exact,
+                &scene.title,
+                scene.units.sigma_angstrom,
+                scene.loading.axis != scene.loading.component,
+            )
+            .map_err(|m| RunError::Step {
+                step: self.step,
+                message: format!("diagnostics: {m}"),
+            })?;
+        let path = self.out.join("clusters").join("snapshots.mstzsnap");
+        snapshots.save(&path).map_err(|e| RunError::Output {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        self.outputs.push("clusters/snapshots.mstzsnap".into());
+        self.say(format!(
+            "diagnostics: analysing {} cells, {} recorded states",
+            snapshots.cells.len(),
+            snapshots
+                .cells
+                .iter()
+                .map(|c| c.frames.len())
+                .sum::<usize>()
+        ));
+        let report = write_report(&snapshots, &self.out).map_err(|m| RunError::Output {
+            path: self.out.join("clusters").display().to_string(),
+            message: m,
+        })?;
+        self.outputs.push("clusters.csv".into());
+        self.outputs.push("clusters/index.html".into());
+        self.outputs.push(format!(
+            "clusters/img/ and clusters/dumps/ ({} files)",
+            report.files.len().saturating_sub(2)
+        ));
+        self.phases.diagnostics += start.elapsed().as_secs_f64();
         Ok(())
     }
 
@@ -855,6 +939,9 @@ impl<'a> Runner<'a> {
             first_error.get_or_insert(e);
         }
         if let Err(e) = self.write_final_stress() {
+            first_error.get_or_insert(e);
+        }
+        if let Err(e) = self.write_diagnostics() {
             first_error.get_or_insert(e);
         }
         let png = self.out.join("stress_strain.png");

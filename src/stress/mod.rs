@@ -139,6 +139,27 @@ impl PointState {
         }
     }
 
+    /// A copy for side computations (diagnostics): no Hessian factor, no cache record, no
+    /// extrapolation history, so evaluating it neither costs memory nor touches the run.
+    pub fn detached(&self) -> Self {
+        Self {
+            point: self.point,
+            cell_id: self.cell_id,
+            orientation: self.orientation,
+            h0: self.h0,
+            types: Arc::clone(&self.types),
+            scaled: self.scaled.clone(),
+            last_f: self.last_f,
+            last_p: self.last_p,
+            energy_per_atom: self.energy_per_atom,
+            counters: self.counters,
+            previous: None,
+            cache: cache::CacheTrack::default(),
+            cache_queries: 0,
+            preconditioner: None,
+        }
+    }
+
     /// Reference volume Ω0 = det h0.
     pub fn reference_volume(&self) -> f64 {
         self.h0.determinant()

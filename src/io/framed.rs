@@ -1,0 +1,110 @@
+//! Framed binary files: an 8-byte magic, a format version, the payload length and its CRC-32,
+//! then the payload (MessagePack). Every mstz binary file (snapshots, checkpoints) uses it,
+//! so truncation, a foreign file, another version and flipped bits are all caught before
+//! anything is decoded.
+
+use thiserror::Error;
+
+/// Bytes before the payload: magic (8), version (4), length (8), CRC-32 (4).
+pub const HEADER_LEN: usize = 24;
+
+/// Why a framed file was refused; the caller adds the path.
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+pub enum FrameError {
+    #[error("not a {kind} file (bad magic bytes)")]
+    Magic { kind: &'static str },
+    #[error("{kind} format version {found}, this mstz reads version {expected}")]
+    Version {
+        kind: &'static str,
+        found: u32,
+        expected: u32,
+    },
+    #[error("truncated or padded: header says {expected} payload bytes, file has {found}")]
+    Length { expected: u64, found: u64 },
+    #[error("checksum mismatch: the file is corrupt")]
+    Checksum,
+}
+
+/// Frames `payload`.
+pub fn frame(magic: &[u8; 8], version: u32, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    out.extend_from_slice(magic);
+    out.extend_from_slice(&version.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// Checks the frame and returns the payload.
+pub fn unframe<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    version: u32,
+    kind: &'static str,
+) -> Result<&'a [u8], FrameError> {
+    if bytes.len() < 8 || &bytes[..8] != magic {
+        return Err(FrameError::Magic { kind });
+    }
+    if bytes.len() < HEADER_LEN {
+        return Err(FrameError::Length {
+            expected: 0,
+            found: bytes.len() as u64,
+        });
+    }
+    let found = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if found != version {
+        return Err(FrameError::Version {
+            kind,
+            found,
+            expected: version,
+        });
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    let payload = &bytes[HEADER_LEN..];
+    if payload.len() as u64 != len {
+        return Err(FrameError::Length {
+            expected: len,
+            found: payload.len() as u64,
+        });
+    }
+    if crc32fast::hash(payload) != crc {
+        return Err(FrameError::Checksum);
+    }
+    Ok(payload)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_every_corruption_is_caught() {
+        let bytes = frame(b"MSTZTEST", 3, b"hello world");
+        assert_eq!(
+            unframe(&bytes, b"MSTZTEST", 3, "test").unwrap(),
+            b"hello world"
+        );
+        assert!(matches!(
+            unframe(&bytes, b"MSTZTEST", 4, "test"),
+            Err(FrameError::Version { found: 3, .. })
+        ));
+        assert!(matches!(
+            unframe(&bytes[..bytes.len() - 1], b"MSTZTEST", 3, "test"),
+            Err(FrameError::Length { .. })
+        ));
+        assert!(matches!(
+            unframe(&bytes, b"MSTZCACH", 3, "test"),
+            Err(FrameError::Magic { .. })
+        ));
+        for i in HEADER_LEN..bytes.len() {
+            let mut b = bytes.clone();
+            b[i] ^= 0x10;
+            assert_eq!(
+                unframe(&b, b"MSTZTEST", 3, "test"),
+                Err(FrameError::Checksum)
+            );
+        }
+    }
+}
