@@ -197,6 +197,7 @@ fn slow_bar_reactions_balance_and_match_youngs_modulus() {
     let options = RunOptions {
         out_dir: out.clone(),
         progress: false,
+        resume: None,
     };
     let summary = run_scene(
         &scene,

@@ -89,7 +89,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
                 v.set.join(" ")
             }
         );
-        if let Err(e) = super::run::run_loaded(scene, &scene_path, &dir, args.threads, true) {
+        if let Err(e) = super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, None) {
             eprintln!("variant '{}' failed: {e:#}", v.name);
         }
     }

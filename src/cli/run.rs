@@ -6,14 +6,20 @@ use anyhow::{Context, Result};
 
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
 use mstz::scene::Scene;
-use mstz::scene::run::{RunOptions, Summary, run_scene};
+use mstz::scene::checkpoint::Checkpoint;
+use mstz::scene::run::{RunError, RunOptions, Summary, run_scene};
 use mstz::stress::cache::CacheFileError;
 use mstz::stress::{CachedService, ExactService, StressService};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
     /// Scene file (TOML; see docs/scenes.md and configs/).
-    pub scene: PathBuf,
+    #[arg(required_unless_present = "resume")]
+    pub scene: Option<PathBuf>,
+    /// Continue the run in this folder from its checkpoint (same scene, library and cache
+    /// settings as it started with; the result is bitwise that of an uninterrupted run).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["scene", "out", "overrides"])]
+    pub resume: Option<PathBuf>,
     /// Run folder (default: runs/<scene name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -29,9 +35,30 @@ pub struct RunArgs {
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
-    let scene = Scene::load(&args.scene, &args.overrides)?;
-    let stem = args
+    if let Some(dir) = &args.resume {
+        let ck = Checkpoint::load(dir)
+            .context("cannot resume (the run folder needs a valid checkpoint.mstzckpt)")?;
+        eprintln!(
+            "resuming '{}' from its checkpoint at step {}",
+            ck.scene.title, ck.state.step
+        );
+        let scene = ck.scene.clone();
+        let scene_path = ck.scene_path.clone();
+        return finish(run_loaded(
+            &scene,
+            &scene_path,
+            dir,
+            args.threads,
+            !args.quiet,
+            Some(ck),
+        ));
+    }
+    let scene_file = args
         .scene
+        .clone()
+        .expect("clap requires SCENE without --resume");
+    let scene = Scene::load(&scene_file, &args.overrides)?;
+    let stem = scene_file
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "scene".into());
@@ -39,8 +66,47 @@ pub fn run(args: RunArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(stem));
-    run_loaded(&scene, &args.scene, &out, args.threads, !args.quiet)?;
-    Ok(())
+    finish(run_loaded(
+        &scene,
+        &scene_file,
+        &out,
+        args.threads,
+        !args.quiet,
+        None,
+    ))
+}
+
+/// An interrupted run exits with 130 (as after SIGINT) once its checkpoint is written.
+fn finish(result: Result<Summary>) -> Result<()> {
+    match result {
+        Ok(_) => Ok(()),
+        Err(e) => {
+            if let Some(RunError::Interrupted { .. }) = e.downcast_ref::<RunError>() {
+                eprintln!("{e:#}");
+                std::process::exit(130);
+            }
+            Err(e)
+        }
+    }
+}
+
+/// Ctrl-C asks the run to checkpoint and stop at the end of its step; a second Ctrl-C quits
+/// at once.
+fn install_interrupt_handler() {
+    static INSTALLED: std::sync::Once = std::sync::Once::new();
+    INSTALLED.call_once(|| {
+        let result = ctrlc::set_handler(|| {
+            if mstz::scene::run::stop_requested() {
+                eprintln!("\nsecond interrupt: quitting without a checkpoint");
+                std::process::exit(130);
+            }
+            eprintln!("\ninterrupt: writing a checkpoint at the end of this step (Ctrl-C again to quit now)");
+            mstz::scene::run::request_stop();
+        });
+        if let Err(e) = result {
+            eprintln!("warning: cannot install the Ctrl-C handler: {e}");
+        }
+    });
 }
 
 /// Loads the scene's library (building the default one when it is missing).
@@ -78,6 +144,7 @@ pub fn run_loaded(
     out: &Path,
     threads: Option<usize>,
     progress: bool,
+    resume: Option<Checkpoint>,
 ) -> Result<Summary> {
     let library = scene_library(scene)?;
     let settings = scene.relaxation.service_settings()?;
@@ -108,6 +175,13 @@ pub fn run_loaded(
         Some(c) => c,
         None => &exact,
     };
+    if let Some(state) = resume.as_ref().and_then(|c| c.service.as_deref()) {
+        service
+            .restore(state)
+            .map_err(anyhow::Error::msg)
+            .context("cannot restore the stress service from the checkpoint")?;
+    }
+    install_interrupt_handler();
     let pool = {
         let mut b = rayon::ThreadPoolBuilder::new();
         if let Some(t) = threads {
@@ -119,6 +193,7 @@ pub fn run_loaded(
     let options = RunOptions {
         out_dir: out.to_path_buf(),
         progress,
+        resume: resume.map(std::sync::Arc::new),
     };
     eprintln!(
         "running '{}' on {} threads into {}",
@@ -136,6 +211,9 @@ pub fn run_loaded(
             Ok(()) => eprintln!("saved the cache to {file}"),
             Err(e) => eprintln!("warning: cannot save the cache: {e}"),
         }
+    }
+    if let Err(e @ RunError::Interrupted { .. }) = result {
+        return Err(anyhow::Error::new(e));
     }
     let summary = result.with_context(|| {
         format!(
@@ -189,7 +267,7 @@ pub fn default_job() -> Result<()> {
     let name = Path::new("configs/default.toml (embedded)");
     let scene = Scene::parse(DEFAULT_SCENE, name, &[])?;
     let out = Path::new("runs").join("default");
-    run_loaded(&scene, name, &out, None, true)?;
+    run_loaded(&scene, name, &out, None, true, None)?;
     println!(
         "open {}/stress_strain.png for the loop, {}/fields.pvd in ParaView for the fields",
         out.display(),

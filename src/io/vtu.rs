@@ -212,6 +212,15 @@ impl PvdWriter {
         }
     }
 
+    /// A collection that already lists `entries` (a resumed run); nothing is written until
+    /// the next `add`.
+    pub fn resume(path: &Path, entries: Vec<(f64, String)>) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            entries,
+        }
+    }
+
     /// The collection file's path.
     pub fn path(&self) -> &Path {
         &self.path

@@ -5,6 +5,7 @@
 //! they are checked the same way.
 
 pub mod ablation;
+pub mod checkpoint;
 pub mod loading;
 pub mod run;
 
@@ -48,6 +49,32 @@ pub struct Scene {
     /// STZ diagnostics of chosen cells (nothing is computed or kept without this table).
     #[serde(default)]
     pub diagnostics: Option<DiagnosticsSpec>,
+    #[serde(default)]
+    pub checkpoint: CheckpointSpec,
+}
+
+/// When the run writes `checkpoint.mstzckpt` (see docs/scenes.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointSpec {
+    /// Every this many steps (0: not by steps).
+    pub every_steps: usize,
+    /// Every this many minutes of wall time (0: not by time).
+    pub every_minutes: f64,
+    /// Largest total of `newton` Hessian factors (MB) kept in a checkpoint; above it they are
+    /// left out and a resumed run refactorises (close to, not bitwise equal to, the
+    /// uninterrupted run).
+    pub max_factor_mb: f64,
+}
+
+impl Default for CheckpointSpec {
+    fn default() -> Self {
+        Self {
+            every_steps: 0,
+            every_minutes: 10.0,
+            max_factor_mb: 1024.0,
+        }
+    }
 }
 
 fn default_library() -> String {
@@ -469,6 +496,17 @@ impl Scene {
                 "time.damping",
                 &format!("must be finite and >= 0, found {}", self.time.damping),
             ));
+        }
+        for (field, v) in [
+            ("checkpoint.every_minutes", self.checkpoint.every_minutes),
+            ("checkpoint.max_factor_mb", self.checkpoint.max_factor_mb),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(value_error(
+                    field,
+                    &format!("must be finite and >= 0, found {v}"),
+                ));
+            }
         }
         if let Some(d) = &self.diagnostics {
             d.validate(None).map_err(invalid)?;

@@ -9,15 +9,18 @@
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::checkpoint::{Checkpoint, LoopState};
 use super::loading::{Leg, Program};
 use super::{Assignment, DampingReference, Ends, Grips, MeshSpec, Orientation, Scene};
 use crate::diagnostics::report::write_report;
@@ -46,10 +49,25 @@ pub enum RunError {
     Step { step: usize, message: String },
     #[error("{path}: {message}")]
     Output { path: String, message: String },
+    #[error("interrupted at step {step}; {checkpoint}")]
+    Interrupted { step: usize, checkpoint: String },
+}
+
+/// Set by a Ctrl-C handler: the run writes a checkpoint at the end of its step and stops.
+static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+
+/// Asks a running scene to checkpoint and stop (safe to call from a signal handler thread).
+pub fn request_stop() {
+    STOP_REQUESTED.store(true, Ordering::SeqCst);
+}
+
+/// Whether a stop was requested.
+pub fn stop_requested() -> bool {
+    STOP_REQUESTED.load(Ordering::SeqCst)
 }
 
 /// Time spent per phase (s).
-#[derive(Debug, Clone, Copy, Default, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct Phases {
     pub setup: f64,
     pub relaxation: f64,
@@ -93,6 +111,11 @@ pub struct Summary {
     /// The stress service's own counters (the cache's hits and fallbacks by reason).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cache: Option<serde_json::Value>,
+    /// The step of the checkpoint this session resumed from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resumed_from_step: Option<usize>,
+    /// The step of the last checkpoint written (None: none written).
+    pub last_checkpoint_step: Option<usize>,
 }
 
 /// Options that are not part of the scene.
@@ -101,6 +124,9 @@ pub struct RunOptions {
     pub out_dir: PathBuf,
     /// Draw a progress bar (it also hides itself when stderr is not a terminal).
     pub progress: bool,
+    /// Continue from this checkpoint of the run in `out_dir` (the service must already hold
+    /// the checkpoint's service state, see [`StressService::restore`]).
+    pub resume: Option<Arc<Checkpoint>>,
 }
 
 /// Builds the scene's mesh.
@@ -225,11 +251,18 @@ pub fn run_scene(
     let status = match &result {
         Ok(()) if runner.stopped_early => "stopped at time.max_steps".to_string(),
         Ok(()) => "completed".to_string(),
+        Err(e @ RunError::Interrupted { .. }) => format!("{e}"),
         Err(e) => format!("failed: {e}"),
     };
-    let summary = runner.finish(status, wall.elapsed(), service.report());
+    // An interrupted run leaves the final outputs to the session that resumes it.
+    let interrupted = matches!(result, Err(RunError::Interrupted { .. }));
+    let summary = runner.finish(status, wall.elapsed(), service.report(), interrupted);
     match (result, summary) {
-        (Ok(()), Ok(s)) => Ok(s),
+        (Ok(()), Ok(s)) => {
+            // A finished run needs no checkpoint; failed and interrupted runs keep theirs.
+            let _ = std::fs::remove_file(Checkpoint::path_in(out));
+            Ok(s)
+        }
         (Err(e), _) => Err(e),
         (Ok(()), Err(e)) => Err(e),
     }
@@ -278,6 +311,19 @@ struct Runner<'a> {
     program: Option<Program>,
     /// The `[diagnostics]` recorder and the exact service that re-relaxes cached states.
     diagnostics: Option<(Recorder, ExactService)>,
+    scene_path: PathBuf,
+    library_crc: u32,
+    /// Index of the current leg of the loading program.
+    leg: usize,
+    /// Bytes of the CSV written so far.
+    csv_bytes: u64,
+    last_checkpoint: Instant,
+    last_checkpoint_step: Option<usize>,
+    resumed_from: Option<usize>,
+    /// Wall time of earlier sessions of a resumed run (s).
+    wall_before: f64,
+    session_start: Instant,
+    factors_warned: bool,
 }
 
 impl<'a> Runner<'a> {
@@ -357,23 +403,35 @@ impl<'a> Runner<'a> {
             .map_err(|e| RunError::Setup(e.to_string()))?;
         let out = options.out_dir.clone();
         let csv_path = out.join("stress_strain.csv");
-        let file = std::fs::File::create(&csv_path).map_err(|e| RunError::Output {
+        let csv_error = |e: std::io::Error| RunError::Output {
             path: csv_path.display().to_string(),
             message: e.to_string(),
-        })?;
-        let mut csv = std::io::BufWriter::new(file);
-        writeln!(
-            csv,
-            "step,time_s,nominal_strain,nominal_stress_mpa,minus_grip_stress_mpa,kinetic_energy_j,plastic_events,force_evaluations,leg"
-        )
-        .map_err(|e| RunError::Output {
-            path: csv_path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        let program = scene
-            .loading
-            .program()
-            .map_err(|e| RunError::Setup(e.to_string()))?;
+        };
+        let (csv, csv_bytes) = match &options.resume {
+            None => {
+                let mut file = std::fs::File::create(&csv_path).map_err(csv_error)?;
+                let header = "step,time_s,nominal_strain,nominal_stress_mpa,minus_grip_stress_mpa,kinetic_energy_j,plastic_events,force_evaluations,leg\n";
+                file.write_all(header.as_bytes()).map_err(csv_error)?;
+                (std::io::BufWriter::new(file), header.len() as u64)
+            }
+            Some(ck) => {
+                // Rows after the checkpoint are dropped; the resumed run writes them again.
+                let mut file = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(&csv_path)
+                    .map_err(csv_error)?;
+                file.set_len(ck.state.csv_bytes).map_err(csv_error)?;
+                std::io::Seek::seek(&mut file, std::io::SeekFrom::End(0)).map_err(csv_error)?;
+                (std::io::BufWriter::new(file), ck.state.csv_bytes)
+            }
+        };
+        let program = match &options.resume {
+            Some(ck) => ck.program.clone(),
+            None => scene
+                .loading
+                .program()
+                .map_err(|e| RunError::Setup(e.to_string()))?,
+        };
         let estimate = ((program.strain_path_length() / rate + program.hold_time()) / dt)
             .ceil()
             .min(scene.time.max_steps as f64) as u64;
@@ -396,7 +454,10 @@ impl<'a> Runner<'a> {
             None => None,
             Some(spec) => {
                 spec.validate(Some(n_el)).map_err(RunError::Setup)?;
-                let recorder = Recorder::new(spec, &states);
+                let recorder = match options.resume.as_ref().and_then(|c| c.recorder.clone()) {
+                    Some(r) => r,
+                    None => Recorder::new(spec, &states),
+                };
                 let per_record = recorder.bytes_per_record(&states) as f64;
                 let records = 1.0 + 2.0 * spec.at.len() as f64;
                 if per_record * records > 2e9 {
@@ -454,15 +515,178 @@ impl<'a> Runner<'a> {
             stopped_early: false,
             program: Some(program),
             diagnostics,
+            scene_path: scene_path.to_path_buf(),
+            library_crc: library.to_bytes().map(|b| crc32fast::hash(&b)).unwrap_or(0),
+            leg: 0,
+            csv_bytes,
+            last_checkpoint: Instant::now(),
+            last_checkpoint_step: None,
+            resumed_from: None,
+            wall_before: 0.0,
+            session_start: Instant::now(),
+            factors_warned: false,
         })
+        .and_then(|mut runner| {
+            if let Some(ck) = &options.resume {
+                runner.restore(ck)?;
+            }
+            Ok(runner)
+        })
+    }
+
+    /// Puts a checkpoint's state in place (after `new` built the mesh and model).
+    fn restore(&mut self, ck: &Checkpoint) -> Result<(), RunError> {
+        if ck.library_crc != self.library_crc {
+            return Err(RunError::Setup(
+                "the checkpoint was written with a different RS-cell library; resume with the library the run started with".into(),
+            ));
+        }
+        let s = &ck.state;
+        if ck.points.len() != self.states.len() || s.u.len() != self.kin.u.len() {
+            return Err(RunError::Setup(format!(
+                "the checkpoint holds {} elements and {} nodes, the scene's mesh {} and {}",
+                ck.points.len(),
+                s.u.len(),
+                self.states.len(),
+                self.kin.u.len()
+            )));
+        }
+        self.states = ck.points.clone();
+        self.step = s.step;
+        self.time = s.time;
+        self.strain = s.strain;
+        self.stress_mpa = s.stress_mpa;
+        self.peak = s.peak;
+        self.trough = s.trough;
+        self.exact = s.exact;
+        self.force_evals = s.force_evals;
+        self.v_drive = s.v_drive;
+        self.leg = s.leg;
+        self.kin.u = s.u.clone();
+        self.kin.v = s.v.clone();
+        self.f = s.f.clone();
+        self.sigma = s.sigma.clone();
+        self.f_int = s.f_int.clone();
+        self.curve = s.curve.clone();
+        self.outputs = s.outputs.clone();
+        self.pvd = s
+            .pvd
+            .clone()
+            .map(|entries| PvdWriter::resume(&self.out.join("fields.pvd"), entries));
+        self.phases = s.phases;
+        self.wall_before = s.wall_seconds;
+        self.resumed_from = Some(s.step);
+        self.last_checkpoint_step = Some(s.step);
+        self.progress.set_position(s.step as u64);
+        if ck.factors_dropped {
+            self.say(
+                "note: the checkpoint holds no newton Hessian factors (over checkpoint.max_factor_mb): the resumed run refactorises and may differ from an uninterrupted one within the relaxation tolerance".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Writes `checkpoint.mstzckpt` for the state at the end of the current step.
+    fn write_checkpoint(
+        &mut self,
+        program: &Program,
+        service: &dyn StressService,
+    ) -> Result<(), RunError> {
+        let start = Instant::now();
+        let factor_bytes: usize = self
+            .states
+            .iter()
+            .filter_map(|s| s.preconditioner.as_ref().map(|f| f.bytes()))
+            .sum();
+        let drop_factors = factor_bytes as f64 > self.scene.checkpoint.max_factor_mb * 1e6;
+        if drop_factors && !self.factors_warned {
+            self.factors_warned = true;
+            self.say(format!(
+                "warning: the newton Hessian factors ({:.0} MB) exceed checkpoint.max_factor_mb and are left out of checkpoints: a resumed run would refactorise",
+                factor_bytes as f64 / 1e6
+            ));
+        }
+        let points = if drop_factors {
+            self.states
+                .iter()
+                .map(|s| {
+                    let mut p = s.clone();
+                    p.preconditioner = None;
+                    p
+                })
+                .collect()
+        } else {
+            self.states.clone()
+        };
+        let ck = Checkpoint {
+            written_by: env!("CARGO_PKG_VERSION").into(),
+            scene: self.scene.clone(),
+            scene_path: self.scene_path.clone(),
+            library_crc: self.library_crc,
+            state: LoopState {
+                step: self.step,
+                time: self.time,
+                strain: self.strain,
+                stress_mpa: self.stress_mpa,
+                peak: self.peak,
+                trough: self.trough,
+                exact: self.exact,
+                force_evals: self.force_evals,
+                v_drive: self.v_drive,
+                leg: self.leg,
+                u: self.kin.u.clone(),
+                v: self.kin.v.clone(),
+                f: self.f.clone(),
+                sigma: self.sigma.clone(),
+                f_int: self.f_int.clone(),
+                curve: self.curve.clone(),
+                outputs: self.outputs.clone(),
+                pvd: self.pvd.as_ref().map(|p| p.entries().to_vec()),
+                csv_bytes: self.csv_bytes,
+                phases: self.phases,
+                wall_seconds: self.wall_before + self.session_start.elapsed().as_secs_f64(),
+            },
+            points,
+            program: program.clone(),
+            service: service.checkpoint(),
+            recorder: self.diagnostics.as_ref().map(|(r, _)| r.clone()),
+            factors_dropped: drop_factors,
+        };
+        ck.save(&self.out).map_err(|e| RunError::Output {
+            path: Checkpoint::path_in(&self.out).display().to_string(),
+            message: format!("cannot write the checkpoint (the previous one is intact): {e}"),
+        })?;
+        self.last_checkpoint = Instant::now();
+        self.last_checkpoint_step = Some(self.step);
+        self.phases.output += start.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Whether a checkpoint is due after this step.
+    fn checkpoint_due(&self) -> bool {
+        let c = &self.scene.checkpoint;
+        (c.every_steps > 0 && self.step.is_multiple_of(c.every_steps))
+            || (c.every_minutes > 0.0
+                && self.last_checkpoint.elapsed().as_secs_f64() >= 60.0 * c.every_minutes)
     }
 
     fn run(&mut self, service: &dyn StressService) -> Result<(), RunError> {
         let mut program = self.program.take().expect("the program is built in new()");
         let c = self.scene.loading.component.index();
-        let mut leg = 0usize;
-        self.write_row(leg)?;
+        if self.resumed_from.is_none() {
+            self.write_row(self.leg)?;
+        }
         while !program.finished() {
+            if stop_requested() {
+                self.write_checkpoint(&program, service)?;
+                return Err(RunError::Interrupted {
+                    step: self.step,
+                    checkpoint: format!(
+                        "checkpoint written; continue with `mstz run --resume {}`",
+                        self.out.display()
+                    ),
+                });
+            }
             if self.step >= self.scene.time.max_steps {
                 self.say(format!(
                     "stopping at time.max_steps = {} before the loading program ended",
@@ -537,7 +761,7 @@ impl<'a> Runner<'a> {
 
             let out_start = Instant::now();
             if program.advance(self.strain, self.stress_mpa, self.dt) {
-                leg = program.position();
+                self.leg = program.position();
                 if let Some(next) = program.current() {
                     self.say(format!(
                         "step {}: strain {:.5}, stress {:.1} MPa; next leg: {}",
@@ -549,7 +773,7 @@ impl<'a> Runner<'a> {
                 }
             }
             if self.step.is_multiple_of(self.scene.output.every) || program.finished() {
-                self.write_row(leg)?;
+                self.write_row(self.leg)?;
             }
             let now = self.strain;
             let crossed = |v: &f64| (previous - v) * (now - v) <= 0.0 && previous != *v;
@@ -574,6 +798,9 @@ impl<'a> Runner<'a> {
                 let start = Instant::now();
                 recorder.record(self.step, self.strain, &self.states, Some(&self.f));
                 self.phases.diagnostics += start.elapsed().as_secs_f64();
+            }
+            if !program.finished() && self.checkpoint_due() {
+                self.write_checkpoint(&program, service)?;
             }
             self.tick();
         }
@@ -700,6 +927,7 @@ impl<'a> Runner<'a> {
             self.force_evals,
             leg
         );
+        self.csv_bytes += line.len() as u64 + 1;
         writeln!(self.csv, "{line}")
             .and_then(|_| self.csv.flush())
             .map_err(|e| RunError::Output {
@@ -928,21 +1156,24 @@ impl<'a> Runner<'a> {
         status: String,
         wall: Duration,
         cache: Option<serde_json::Value>,
+        interrupted: bool,
     ) -> Result<Summary, RunError> {
         let out_start = Instant::now();
         self.progress.finish_and_clear();
         let mut first_error = None;
-        if self.scene.output.final_fields
-            && self.step > 0
-            && let Err(e) = self.write_fields()
-        {
-            first_error.get_or_insert(e);
-        }
-        if let Err(e) = self.write_final_stress() {
-            first_error.get_or_insert(e);
-        }
-        if let Err(e) = self.write_diagnostics() {
-            first_error.get_or_insert(e);
+        if !interrupted {
+            if self.scene.output.final_fields
+                && self.step > 0
+                && let Err(e) = self.write_fields()
+            {
+                first_error.get_or_insert(e);
+            }
+            if let Err(e) = self.write_final_stress() {
+                first_error.get_or_insert(e);
+            }
+            if let Err(e) = self.write_diagnostics() {
+                first_error.get_or_insert(e);
+            }
         }
         let png = self.out.join("stress_strain.png");
         let (x_label, y_label) = if self.scene.loading.axis == self.scene.loading.component {
@@ -980,7 +1211,7 @@ impl<'a> Runner<'a> {
             dt_seconds: self.dt,
             dt_stable_seconds: self.dt_stable,
             simulated_seconds: self.time,
-            wall_seconds: wall.as_secs_f64() + out_start.elapsed().as_secs_f64(),
+            wall_seconds: self.wall_before + wall.as_secs_f64() + out_start.elapsed().as_secs_f64(),
             exact_relaxations: self.exact,
             cached_answers: (self.step * self.model.elements()) as u64 - self.exact,
             force_evaluations: self.force_evals,
@@ -1001,6 +1232,8 @@ impl<'a> Runner<'a> {
                 o
             },
             cache,
+            resumed_from_step: self.resumed_from,
+            last_checkpoint_step: self.last_checkpoint_step,
         };
         let path = self.out.join("summary.json");
         let json = serde_json::to_vec_pretty(&summary).expect("summary serialises");

@@ -342,6 +342,21 @@ struct CacheFile {
     branches: Vec<((usize, u64), BranchInfo)>,
 }
 
+/// The whole in-memory store, for a run checkpoint: slots, free list and eviction order as
+/// they are, so a resumed run evicts and answers exactly as the uninterrupted one. The
+/// kd-trees are rebuilt from the live slots (nearest-entry queries do not depend on a tree's
+/// internal layout).
+#[derive(Serialize, Deserialize)]
+struct StoreCheckpoint {
+    library_fingerprint: u32,
+    entries: Vec<Option<Entry>>,
+    free: Vec<usize>,
+    order: Vec<usize>,
+    branches: Vec<((usize, u64), BranchInfo)>,
+    stats: CacheStats,
+    recheck_sum: f64,
+}
+
 /// √2-Voigt vector of a symmetric tensor: the Euclidean norm is the Frobenius norm.
 pub fn to_v6(m: &Matrix3<f64>) -> [f64; 6] {
     let r = std::f64::consts::SQRT_2;
@@ -764,7 +779,71 @@ impl CachedService {
     }
 }
 
+impl CachedService {
+    fn checkpoint_bytes(&self) -> Vec<u8> {
+        let store = self.store.read().expect("cache lock");
+        let mut branches: Vec<((usize, u64), BranchInfo)> = store
+            .branches
+            .iter()
+            .map(|(k, v)| (*k, v.clone()))
+            .collect();
+        branches.sort_by_key(|(k, _)| *k);
+        let state = StoreCheckpoint {
+            library_fingerprint: self.library_fingerprint,
+            entries: store.entries.clone(),
+            free: store.free.clone(),
+            order: store.order.iter().copied().collect(),
+            branches,
+            stats: store.stats.clone(),
+            recheck_sum: store.recheck_sum,
+        };
+        rmp_serde::to_vec_named(&state).expect("the cache store serialises")
+    }
+
+    fn restore_bytes(&self, bytes: &[u8]) -> Result<(), String> {
+        let state: StoreCheckpoint = rmp_serde::from_slice(bytes)
+            .map_err(|e| format!("cannot decode the cache state: {e}"))?;
+        if state.library_fingerprint != self.library_fingerprint {
+            return Err("the checkpoint's cache was made with a different RS-cell library".into());
+        }
+        let mut trees: HashMap<(usize, u64), KdTree<f64, 6>> = HashMap::new();
+        for &slot in &state.order {
+            let e = state
+                .entries
+                .get(slot)
+                .and_then(Option::as_ref)
+                .ok_or_else(|| format!("cache state: eviction order names empty slot {slot}"))?;
+            if e.branch.0 >= self.library_cells.len() {
+                return Err(format!(
+                    "cache state: entry for missing library cell {}",
+                    e.branch.0
+                ));
+            }
+            trees.entry(e.branch).or_default().add(&e.e, slot as u64);
+        }
+        let mut store = self.store.write().expect("cache lock");
+        *store = Store {
+            entries: state.entries,
+            free: state.free,
+            order: state.order.into_iter().collect(),
+            trees,
+            branches: state.branches.into_iter().collect(),
+            stats: state.stats,
+            recheck_sum: state.recheck_sum,
+        };
+        Ok(())
+    }
+}
+
 impl StressService for CachedService {
+    fn checkpoint(&self) -> Option<Vec<u8>> {
+        Some(self.checkpoint_bytes())
+    }
+
+    fn restore(&self, state: &[u8]) -> Result<(), String> {
+        self.restore_bytes(state)
+    }
+
     fn evaluate(
         &self,
         state: &mut PointState,

@@ -81,8 +81,9 @@ pub struct PointState {
     /// Queries answered for this point by a caching service (hits and exact).
     #[serde(default)]
     pub cache_queries: u64,
-    /// Hessian factor kept between relaxations by the `newton` minimiser (not saved).
-    #[serde(skip)]
+    /// Hessian factor kept between relaxations by the `newton` minimiser (saved in
+    /// checkpoints so a resumed run relaxes exactly as the uninterrupted one).
+    #[serde(default)]
     pub preconditioner: Option<HessianFactor>,
 }
 
@@ -236,6 +237,16 @@ pub trait StressService: Send + Sync {
     /// Counters worth reporting (a cache's hit rate and fallbacks), as JSON.
     fn report(&self) -> Option<serde_json::Value> {
         None
+    }
+
+    /// The service's own state for a checkpoint (a cache's entries), if it has any.
+    fn checkpoint(&self) -> Option<Vec<u8>> {
+        None
+    }
+
+    /// Restores the state [`StressService::checkpoint`] saved.
+    fn restore(&self, _state: &[u8]) -> Result<(), String> {
+        Ok(())
     }
 
     /// Evaluate many points in parallel; results are independent of the thread count.

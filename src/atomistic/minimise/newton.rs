@@ -77,6 +77,34 @@ impl PartialEq for HessianFactor {
     }
 }
 
+/// Saved as its order and the f32 factor (for checkpoints: a resumed relaxation then uses
+/// the very factor the interrupted one would have).
+impl serde::Serialize for HessianFactor {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        (self.0.n, &self.0.l).serialize(serializer)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for HessianFactor {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let (n, l): (usize, Vec<f32>) = serde::Deserialize::deserialize(deserializer)?;
+        if n.checked_mul(n) != Some(l.len()) {
+            return Err(serde::de::Error::custom(format!(
+                "Hessian factor of order {n} with {} entries",
+                l.len()
+            )));
+        }
+        Ok(Self(Arc::new(LowerFactor { n, l })))
+    }
+}
+
+impl HessianFactor {
+    /// Bytes the factor takes in memory.
+    pub fn bytes(&self) -> usize {
+        self.0.l.len() * 4
+    }
+}
+
 impl std::fmt::Debug for HessianFactor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "HessianFactor({}×{})", self.0.n, self.0.n)

@@ -1,0 +1,142 @@
+//! Run checkpoints: everything a run needs to continue exactly where it was, in one framed
+//! file `checkpoint.mstzckpt` in the run folder (MessagePack with magic, version and CRC-32,
+//! written to a temporary file, fsynced and renamed, so a crash mid-write leaves the previous
+//! checkpoint intact).
+//!
+//! The state saved: the scene as run (overrides applied), the mesh motion (u, v), every
+//! quadrature point's history (relaxed scaled positions, counters, cache record and the
+//! `newton` Hessian factor), the stress service's own state (the cache store), the loading
+//! program, the diagnostics recorder, and the outputs written so far (the CSV's length, the
+//! ParaView collection). `mstz run --resume DIR` truncates the CSV to that length and goes on;
+//! every step after is computed from the same state, so the run ends bitwise as it would have.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::Scene;
+use super::loading::Program;
+use super::run::Phases;
+use crate::diagnostics::snapshots::Recorder;
+use crate::io::framed::{FrameError, frame, unframe};
+use crate::stress::PointState;
+
+const MAGIC: &[u8; 8] = b"MSTZCKPT";
+const VERSION: u32 = 1;
+
+/// The checkpoint's file name in a run folder.
+pub const FILE_NAME: &str = "checkpoint.mstzckpt";
+
+/// The run loop's own variables.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LoopState {
+    pub step: usize,
+    pub time: f64,
+    pub strain: f64,
+    pub stress_mpa: f64,
+    pub peak: f64,
+    pub trough: f64,
+    pub exact: u64,
+    pub force_evals: u64,
+    pub v_drive: f64,
+    pub leg: usize,
+    pub u: Vec<Vector3<f64>>,
+    pub v: Vec<Vector3<f64>>,
+    pub f: Vec<Matrix3<f64>>,
+    pub sigma: Vec<Matrix3<f64>>,
+    pub f_int: Vec<Vector3<f64>>,
+    pub curve: Vec<(f64, f64)>,
+    pub outputs: Vec<String>,
+    /// ParaView collection entries so far (None: no collection yet).
+    pub pvd: Option<Vec<(f64, String)>>,
+    /// Bytes of `stress_strain.csv` written up to this step.
+    pub csv_bytes: u64,
+    pub phases: Phases,
+    /// Wall time of the run before this checkpoint (s), over all its sessions.
+    pub wall_seconds: f64,
+}
+
+/// A whole run's state.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub written_by: String,
+    pub scene: Scene,
+    /// The scene file the run was started from (relative mesh paths resolve against it).
+    pub scene_path: PathBuf,
+    /// CRC-32 of the library file's bytes: a resume with another library is refused.
+    pub library_crc: u32,
+    pub state: LoopState,
+    pub points: Vec<PointState>,
+    pub program: Program,
+    /// The stress service's state ([`crate::stress::StressService::checkpoint`]).
+    pub service: Option<Vec<u8>>,
+    pub recorder: Option<Recorder>,
+    /// The `newton` factors were left out (over `checkpoint.max_factor_mb`).
+    pub factors_dropped: bool,
+}
+
+/// Errors reading a checkpoint; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Frame {
+        path: String,
+        #[source]
+        source: FrameError,
+    },
+    #[error("{path}: {message}")]
+    Decode { path: String, message: String },
+}
+
+impl Checkpoint {
+    /// The checkpoint path of run folder `dir`.
+    pub fn path_in(dir: &Path) -> PathBuf {
+        dir.join(FILE_NAME)
+    }
+
+    /// Encodes the checkpoint (framed).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let payload = rmp_serde::to_vec_named(self).expect("a checkpoint serialises");
+        frame(MAGIC, VERSION, &payload)
+    }
+
+    /// Writes the checkpoint into run folder `dir` atomically.
+    pub fn save(&self, dir: &Path) -> std::io::Result<()> {
+        crate::io::write_atomically(&Self::path_in(dir), &self.to_bytes())
+    }
+
+    /// Reads the checkpoint of run folder `dir`, checking frame and contents.
+    pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
+        let path = Self::path_in(dir);
+        let p = || path.display().to_string();
+        let bytes =
+            std::fs::read(&path).map_err(|source| CheckpointError::Io { path: p(), source })?;
+        let payload = unframe(&bytes, MAGIC, VERSION, "mstz checkpoint")
+            .map_err(|source| CheckpointError::Frame { path: p(), source })?;
+        let c: Checkpoint =
+            rmp_serde::from_slice(payload).map_err(|e| CheckpointError::Decode {
+                path: p(),
+                message: format!("cannot decode: {e}"),
+            })?;
+        let s = &c.state;
+        let n_el = c.points.len();
+        if s.f.len() != n_el
+            || s.sigma.len() != n_el
+            || s.u.len() != s.v.len()
+            || s.u.len() != s.f_int.len()
+        {
+            return Err(CheckpointError::Decode {
+                path: p(),
+                message: "inconsistent array lengths".into(),
+            });
+        }
+        Ok(c)
+    }
+}
