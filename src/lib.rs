@@ -18,6 +18,7 @@ pub mod io;
 pub mod output;
 pub mod rs_cell;
 pub mod scene;
+pub mod stability;
 pub mod stress;
 pub mod units;
 

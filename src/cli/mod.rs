@@ -6,6 +6,7 @@ mod library;
 mod point;
 mod report;
 mod run;
+mod stress_test;
 
 use std::path::PathBuf;
 
@@ -43,6 +44,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run one scene in several variants and compare time against error.
     Ablate(ablate::AblateArgs),
+    /// Numerical-stability stress tests: each case must end in a defined outcome.
+    StressTest(stress_test::StressTestArgs),
     /// Rebuild a run's reports from its saved data.
     Report {
         #[command(subcommand)]
@@ -59,6 +62,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Ablate(args)) => ablate::run(args),
         Some(Command::Report { what }) => report::run(what),
+        Some(Command::StressTest(args)) => stress_test::run(args),
     }
 }
 

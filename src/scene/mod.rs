@@ -155,6 +155,9 @@ pub struct RelaxationSpec {
     /// Starting positions: `cauchy-born` (the paper's) or `extrapolate` (also continue the
     /// last step's non-affine motion; fewer iterations on smooth paths).
     pub guess: Guess,
+    /// Largest change of a component of F relaxed in one go; larger requests are split
+    /// into equal substeps (0: never split).
+    pub max_increment: f64,
 }
 
 impl Default for RelaxationSpec {
@@ -166,6 +169,7 @@ impl Default for RelaxationSpec {
             on_nonconvergence: NonConvergencePolicy::default(),
             plastic_displacement: 0.1,
             guess: Guess::CauchyBorn,
+            max_increment: 0.02,
         }
     }
 }
@@ -192,6 +196,15 @@ impl RelaxationSpec {
             on_nonconvergence: self.on_nonconvergence,
             plastic_displacement: self.plastic_displacement,
             guess: self.guess,
+            max_increment: {
+                if !(self.max_increment >= 0.0 && self.max_increment.is_finite()) {
+                    return Err(value_error(
+                        "relaxation.max_increment",
+                        &format!("must be finite and >= 0, found {}", self.max_increment),
+                    ));
+                }
+                self.max_increment
+            },
         })
     }
 }

@@ -93,6 +93,8 @@ pub struct Summary {
     pub simulated_seconds: f64,
     pub wall_seconds: f64,
     pub exact_relaxations: u64,
+    /// Extra relaxations from splitting large F increments (`relaxation.max_increment`).
+    pub substeps: u64,
     /// Stress answers served by the cache instead of a relaxation.
     pub cached_answers: u64,
     pub force_evaluations: u64,
@@ -378,6 +380,11 @@ impl<'a> Runner<'a> {
         let model = Model::new(mesh, density);
         let dt_stable = 2.0 / model.max_frequency(&lame);
         let dt = scene.time.dt.unwrap_or(scene.time.safety * dt_stable);
+        if dt > dt_stable {
+            return Err(RunError::Setup(format!(
+                "time step {dt:e} s exceeds the stable step 2/ω_max = {dt_stable:e} s of this mesh and its cells (the explicit scheme would blow up); set time.dt <= {dt_stable:e} or time.safety <= 1"
+            )));
+        }
         let (dofs, minus, plus) = grip_dofs(scene, &model.mesh)?;
         let axis = scene.loading.axis.index();
         let gauge =
@@ -1213,6 +1220,7 @@ impl<'a> Runner<'a> {
             simulated_seconds: self.time,
             wall_seconds: self.wall_before + wall.as_secs_f64() + out_start.elapsed().as_secs_f64(),
             exact_relaxations: self.exact,
+            substeps: self.states.iter().map(|s| s.counters.substeps).sum(),
             cached_answers: (self.step * self.model.elements()) as u64 - self.exact,
             force_evaluations: self.force_evals,
             plastic_events: self.states.iter().map(|s| s.counters.plastic_events).sum(),

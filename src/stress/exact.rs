@@ -50,7 +50,15 @@ pub struct ServiceSettings {
     /// ~1e-3–1e-2.
     pub plastic_displacement: f64,
     pub guess: Guess,
+    /// Largest change of any component of F relaxed in one go; a larger request is relaxed
+    /// along the straight path from the last F in equal substeps no larger than this, as a
+    /// quasi-static path would be (0: never substep). FE steps change F by ~1e-4.
+    pub max_increment: f64,
 }
+
+/// Below this det F a cell is too compressed to mean anything (atoms overlap): the request is
+/// refused rather than relaxed into overflow.
+pub const MIN_DET_F: f64 = 0.2;
 
 impl Default for ServiceSettings {
     fn default() -> Self {
@@ -60,6 +68,7 @@ impl Default for ServiceSettings {
             on_nonconvergence: NonConvergencePolicy::default(),
             plastic_displacement: 0.1,
             guess: Guess::CauchyBorn,
+            max_increment: 0.02,
         }
     }
 }
@@ -94,6 +103,43 @@ impl StressService for ExactService {
         if !(det > 0.0) {
             return Err(StressError::Inverted { point, det });
         }
+        if det < MIN_DET_F {
+            return Err(StressError::Degenerate { point, det });
+        }
+        if state.scaled.iter().flatten().any(|x| !x.is_finite())
+            || state.last_f.iter().any(|x| !x.is_finite())
+        {
+            return Err(StressError::CorruptState { point });
+        }
+        let jump = (f - state.last_f).abs().max();
+        let max = self.settings.max_increment;
+        if max > 0.0 && jump > max {
+            // Substeps along the straight path; the last one is the request itself.
+            let n = (jump / max).ceil() as usize;
+            let start = state.last_f;
+            let mut evaluations = 0;
+            let mut plastic = false;
+            for k in 1..n {
+                let fk = start + (f - start) * (k as f64 / n as f64);
+                let r = self.relax(state, &fk)?;
+                evaluations += r.relax.evaluations;
+                plastic |= r.plastic_event;
+            }
+            let mut r = self.relax(state, f)?;
+            r.relax.evaluations += evaluations;
+            r.plastic_event |= plastic;
+            state.counters.substeps += n as u64 - 1;
+            return Ok(r);
+        }
+        self.relax(state, f)
+    }
+}
+
+impl ExactService {
+    /// One relaxation at `f` from the point's last state (inputs already checked).
+    fn relax(&self, state: &mut PointState, f: &Matrix3<f64>) -> Result<StressResult, StressError> {
+        let point = state.point;
+        let det = f.determinant();
         let mut system = state
             .system_at(f)
             .ok_or(StressError::Inverted { point, det })?;

@@ -14,7 +14,7 @@ pub mod cache;
 mod exact;
 
 pub use cache::{CacheSettings, CacheStats, CachedService};
-pub use exact::{ExactService, Guess, NonConvergencePolicy, ServiceSettings};
+pub use exact::{ExactService, Guess, MIN_DET_F, NonConvergencePolicy, ServiceSettings};
 
 use std::sync::Arc;
 
@@ -36,6 +36,13 @@ pub enum StressError {
     Inverted { point: usize, det: f64 },
     #[error("point {point}: non-finite deformation gradient")]
     NonFiniteInput { point: usize },
+    #[error(
+        "point {point}: det F = {det:e} is below {min} (the cell would be crushed); reduce the time step or the loading rate",
+        min = exact::MIN_DET_F
+    )]
+    Degenerate { point: usize, det: f64 },
+    #[error("point {point}: its stored state holds non-finite positions or F (corrupt history)")]
+    CorruptState { point: usize },
     #[error(
         "point {point}: relaxation did not converge ({stop:?} after {evaluations} force evaluations, max force {max_force:e} > ftol {ftol:e})"
     )]
@@ -95,6 +102,9 @@ pub struct PointCounters {
     pub plastic_events: u64,
     pub unconverged: u64,
     pub retries: u64,
+    /// Extra relaxations from splitting large increments (`max_increment`).
+    #[serde(default)]
+    pub substeps: u64,
 }
 
 impl PointState {
