@@ -187,9 +187,9 @@ fn an_inverted_element_stops_the_run_naming_it() {
         &out,
         &[
             "--set",
-            "time.dt=1e-9",
+            "time.dt=1e-11",
             "--set",
-            "loading.rate=1e10",
+            "loading.rate=2e11",
             "--set",
             "loading.program=[{strain=-0.9}]",
         ],

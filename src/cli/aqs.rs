@@ -81,6 +81,8 @@ pub fn run(args: AqsArgs) -> Result<()> {
     let settings = ServiceSettings {
         minimiser: args.minimiser.kind()?,
         minimise: args.minimiser.settings()?,
+        // The user's --step is the path: no substeps.
+        max_increment: 0.0,
         ..Default::default()
     };
     let service = ExactService::new(potential, settings);
