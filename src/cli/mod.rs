@@ -2,6 +2,7 @@
 
 mod ablate;
 mod aqs;
+mod inspect;
 mod library;
 mod point;
 mod report;
@@ -44,6 +45,16 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run one scene in several variants and compare time against error.
     Ablate(ablate::AblateArgs),
+    /// Inspect a Gmsh mesh file.
+    Mesh {
+        #[command(subcommand)]
+        action: inspect::MeshCommand,
+    },
+    /// Inspect a saved stress-cache file.
+    Cache {
+        #[command(subcommand)]
+        action: inspect::CacheCommand,
+    },
     /// Numerical-stability stress tests: each case must end in a defined outcome.
     StressTest(stress_test::StressTestArgs),
     /// Rebuild a run's reports from its saved data.
@@ -63,6 +74,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Ablate(args)) => ablate::run(args),
         Some(Command::Report { what }) => report::run(what),
         Some(Command::StressTest(args)) => stress_test::run(args),
+        Some(Command::Mesh { action }) => inspect::mesh(action),
+        Some(Command::Cache { action }) => inspect::cache(action),
     }
 }
 

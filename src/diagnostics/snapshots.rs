@@ -63,11 +63,7 @@ pub enum SnapshotError {
         source: std::io::Error,
     },
     #[error("{path}: {source}")]
-    Frame {
-        path: String,
-        #[source]
-        source: FrameError,
-    },
+    Frame { path: String, source: FrameError },
     #[error("{path}: cannot decode the snapshots: {message}")]
     Decode { path: String, message: String },
 }

@@ -124,7 +124,7 @@ impl NotchedBar {
         notch_half_width(z, self.notch_width, self.notch_depth)
     }
 
-    fn validate(&self) -> Result<(), MeshError> {
+    pub fn validate(&self) -> Result<(), MeshError> {
         let lengths = [
             self.lx,
             self.ly,

@@ -86,11 +86,7 @@ pub enum CheckpointError {
         source: std::io::Error,
     },
     #[error("{path}: {source}")]
-    Frame {
-        path: String,
-        #[source]
-        source: FrameError,
-    },
+    Frame { path: String, source: FrameError },
     #[error("{path}: {message}")]
     Decode { path: String, message: String },
 }

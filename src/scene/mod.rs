@@ -21,6 +21,10 @@ use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings}
 use crate::units::Units;
 use loading::{Leg, Program};
 
+/// The most elements a scene may ask for: 10 million cells are 2.5 billion atoms, far past
+/// what one machine relaxes; the limit stops a typo from exhausting memory.
+pub const MAX_ELEMENTS: usize = 10_000_000;
+
 /// A whole scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -477,7 +481,22 @@ impl Scene {
                 }
             })?
         };
-        scene.validate(&name)?;
+        if let MeshSpec::Gmsh { file, .. } = &scene.mesh {
+            let resolved = Self::resolve(path, file);
+            if !resolved.is_file() {
+                return Err(ConfigError::Invalid {
+                    path: name,
+                    message: format!("mesh.file: {}: no such file", resolved.display()),
+                });
+            }
+        }
+        scene.validate(&name).map_err(|e| match e {
+            ConfigError::Invalid { .. } | ConfigError::Parse { .. } => e,
+            other => ConfigError::Invalid {
+                path: name.clone(),
+                message: other.to_string(),
+            },
+        })?;
         Ok(scene)
     }
 
@@ -496,8 +515,29 @@ impl Scene {
                 if divisions.contains(&0) {
                     return Err(value_error("mesh.divisions", "every count must be >= 1"));
                 }
+                let tets = divisions.iter().try_fold(6usize, |a, &d| a.checked_mul(d));
+                if tets.is_none_or(|t| t > MAX_ELEMENTS) {
+                    return Err(value_error(
+                        "mesh.divisions",
+                        &format!(
+                            "{divisions:?} gives more than {MAX_ELEMENTS} tetrahedra (each holds a 250-atom cell)"
+                        ),
+                    ));
+                }
             }
-            MeshSpec::NotchedBar(_) => {}
+            MeshSpec::NotchedBar(bar) => {
+                bar.validate()
+                    .map_err(|e| value_error("mesh", &e.to_string()))?;
+                let tets = [bar.nx, bar.ny, bar.nz]
+                    .iter()
+                    .try_fold(6usize, |a, &d| a.checked_mul(d));
+                if tets.is_none_or(|t| t > MAX_ELEMENTS) {
+                    return Err(value_error(
+                        "mesh.nx, mesh.ny, mesh.nz",
+                        &format!("give more than {MAX_ELEMENTS} tetrahedra"),
+                    ));
+                }
+            }
             MeshSpec::Gmsh { scale, .. } => positive("mesh.scale", *scale)?,
         }
         if let Some(dt) = self.time.dt {

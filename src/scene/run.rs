@@ -661,7 +661,7 @@ impl<'a> Runner<'a> {
         };
         ck.save(&self.out).map_err(|e| RunError::Output {
             path: Checkpoint::path_in(&self.out).display().to_string(),
-            message: format!("cannot write the checkpoint (the previous one is intact): {e}"),
+            message: format!("cannot write the checkpoint (any earlier one is intact): {e}"),
         })?;
         self.last_checkpoint = Instant::now();
         self.last_checkpoint_step = Some(self.step);

@@ -357,6 +357,48 @@ struct StoreCheckpoint {
     recheck_sum: f64,
 }
 
+/// What `mstz cache info` prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CacheInfo {
+    pub entries: usize,
+    pub branches: usize,
+    pub library_fingerprint: u32,
+}
+
+/// Reads a cache file and checks magic, version, length, checksum and encoding.
+fn read_cache_file(path: &Path) -> Result<CacheFile, CacheFileError> {
+    let bad = |message: String| CacheFileError::Bad {
+        path: path.display().to_string(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|source| CacheFileError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    if bytes.len() < 24 || &bytes[..8] != MAGIC {
+        return Err(bad("not an mstz cache file (bad magic)".into()));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != VERSION {
+        return Err(bad(format!(
+            "cache format version {version}, this mstz reads version {VERSION}"
+        )));
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    let payload = &bytes[24..];
+    if payload.len() != len {
+        return Err(bad(format!(
+            "truncated or padded: header says {len} payload bytes, file has {}",
+            payload.len()
+        )));
+    }
+    if crc32fast::hash(payload) != crc {
+        return Err(bad("checksum mismatch: the file is corrupt".into()));
+    }
+    rmp_serde::from_slice(payload).map_err(|e| bad(format!("cannot decode: {e}")))
+}
+
 /// √2-Voigt vector of a symmetric tensor: the Euclidean norm is the Frobenius norm.
 pub fn to_v6(m: &Matrix3<f64>) -> [f64; 6] {
     let r = std::f64::consts::SQRT_2;
@@ -723,55 +765,44 @@ impl CachedService {
         })
     }
 
+    /// Reads and checks a saved cache without a library: its size and fingerprint.
+    pub fn inspect(path: &Path) -> Result<CacheInfo, CacheFileError> {
+        let file = read_cache_file(path)?;
+        Ok(CacheInfo {
+            entries: file.entries.len(),
+            branches: file.branches.len(),
+            library_fingerprint: file.library_fingerprint,
+        })
+    }
+
     /// Loads a saved cache. A corrupt or foreign file is an error; a cache made for another
     /// library is refused too (its entries would be wrong for these cells).
     pub fn load(&self, path: &Path) -> Result<usize, CacheFileError> {
-        let bad = |message: String| CacheFileError::Bad {
-            path: path.display().to_string(),
-            message,
-        };
-        let bytes = std::fs::read(path).map_err(|source| CacheFileError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        if bytes.len() < 24 || &bytes[..8] != MAGIC {
-            return Err(bad("not an mstz cache file (bad magic)".into()));
-        }
-        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        if version != VERSION {
-            return Err(bad(format!(
-                "cache format version {version}, this mstz reads version {VERSION}"
-            )));
-        }
-        let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
-        let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
-        let payload = &bytes[24..];
-        if payload.len() != len {
-            return Err(bad(format!(
-                "truncated or padded: header says {len} payload bytes, file has {}",
-                payload.len()
-            )));
-        }
-        if crc32fast::hash(payload) != crc {
-            return Err(bad("checksum mismatch: the file is corrupt".into()));
-        }
-        let file: CacheFile =
-            rmp_serde::from_slice(payload).map_err(|e| bad(format!("cannot decode: {e}")))?;
+        let file = read_cache_file(path)?;
         if file.library_fingerprint != self.library_fingerprint {
             return Err(CacheFileError::Stale {
                 path: path.display().to_string(),
             });
         }
+        // Check everything before storing anything: a bad file leaves the cache as it was.
+        if let Some(e) = file
+            .entries
+            .iter()
+            .find(|e| e.branch.0 >= self.library_cells.len() || e.c.len() != 36)
+        {
+            return Err(CacheFileError::Bad {
+                path: path.display().to_string(),
+                message: format!(
+                    "entry for library cell {} with a {}-value tangent, but the library has {} cells and tangents have 36 values",
+                    e.branch.0,
+                    e.c.len(),
+                    self.library_cells.len()
+                ),
+            });
+        }
         let mut store = self.store.write().expect("cache lock");
         let n = file.entries.len();
         for e in file.entries {
-            if e.branch.0 >= self.library_cells.len() {
-                return Err(bad(format!(
-                    "entry for library cell {} but the library has {} cells",
-                    e.branch.0,
-                    self.library_cells.len()
-                )));
-            }
             store.insert(e, self.settings.capacity);
         }
         store.branches.extend(file.branches);
