@@ -129,3 +129,59 @@ fn minimisation_reaches_the_lammps_minimum() {
         );
     }
 }
+
+/// The LAMMPS dumps of the cluster report (`clusters/dumps/`) are read by LAMMPS's own
+/// `read_dump` as the same configuration: a general cell (rotated into LAMMPS's restricted
+/// triclinic frame by the writer) with unwrapped positions, some atoms several boxes away,
+/// gives the same energy and pressure as mstz's evaluation of the original.
+#[test]
+fn lammps_reads_our_dumps_as_the_same_configuration() {
+    use mstz::io::lammps_dump::{DumpFrame, write_dump};
+    use nalgebra::Vector3;
+    let pot = LennardJones::new(Mixture::kob_andersen(), CutoffKind::Smooth);
+    let base = reference_glass();
+    let mut sys = base.clone();
+    sys.deform(&mat([
+        1.08, 0.21, -0.15, -0.12, 0.93, 0.18, 0.09, -0.07, 1.05,
+    ]))
+    .unwrap();
+    let h = *sys.cell.matrix();
+    let positions: Vec<Vector3<f64>> = sys
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let shift = Vector3::new((i % 3) as f64 - 1.0, (i % 5) as f64 - 2.0, (i % 2) as f64);
+            Vector3::from(*p) + h * shift
+        })
+        .collect();
+    let dir = scratch("dump-parity");
+    let dump = dir.join("frame.dump");
+    let d2 = vec![0.0; sys.len()];
+    write_dump(
+        &dump,
+        &DumpFrame {
+            timestep: 7,
+            h,
+            types: &sys.types,
+            positions: &positions,
+            columns: &[("d2min", d2)],
+        },
+    )
+    .unwrap();
+    // LAMMPS starts from the undeformed glass and replaces box and positions from the dump.
+    let lmp = run_lammps(
+        &base,
+        &pot,
+        &format!("read_dump {} 7 x y z box yes", dump.display()),
+        &dir,
+    );
+    let (e, s) = evaluate(&pot, &sys);
+    let de = (lmp.energy_per_atom - e).abs() / e.abs();
+    assert!(de < 1e-10, "energy {e} vs LAMMPS {}", lmp.energy_per_atom);
+    let (p_mstz, p_lmp) = (-s.trace() / 3.0, -lmp.stress.trace() / 3.0);
+    assert!(
+        (p_mstz - p_lmp).abs() < 1e-9 * s.abs().max(),
+        "pressure {p_mstz} vs LAMMPS {p_lmp}"
+    );
+}
