@@ -30,6 +30,10 @@ pub fn run(args: StressTestArgs) -> Result<()> {
         }
         return Ok(());
     }
+    let filter = args.case.clone().unwrap_or_default();
+    if !CASES.iter().any(|c| c.contains(&filter)) {
+        anyhow::bail!("--case {filter}: no such case (see mstz stress-test --list)");
+    }
     let library: Library = match &args.library {
         Some(p) => Library::load(p)?,
         None => {
@@ -41,10 +45,6 @@ pub fn run(args: StressTestArgs) -> Result<()> {
             super::run::scene_library(&scene)?
         }
     };
-    let filter = args.case.clone().unwrap_or_default();
-    if !CASES.iter().any(|c| c.contains(&filter)) {
-        anyhow::bail!("--case {filter}: no such case (see mstz stress-test --list)");
-    }
     let scratch = default_scratch();
     let results = run_cases(&library, &scratch, &filter);
     let _ = std::fs::remove_dir_all(&scratch);
