@@ -1,6 +1,7 @@
 //! Command-line definitions and their handlers.
 
 mod ablate;
+mod analyse;
 mod aqs;
 mod inspect;
 mod library;
@@ -57,6 +58,11 @@ pub enum Command {
     },
     /// Numerical-stability stress tests: each case must end in a defined outcome.
     StressTest(stress_test::StressTestArgs),
+    /// Measure a run: yield stresses and residual strains per leg, shear-band geometry.
+    Analyse {
+        #[command(subcommand)]
+        what: analyse::AnalyseCommand,
+    },
     /// Rebuild a run's reports from its saved data.
     Report {
         #[command(subcommand)]
@@ -73,6 +79,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Ablate(args)) => ablate::run(args),
         Some(Command::Report { what }) => report::run(what),
+        Some(Command::Analyse { what }) => analyse::run(what),
         Some(Command::StressTest(args)) => stress_test::run(args),
         Some(Command::Mesh { action }) => inspect::mesh(action),
         Some(Command::Cache { action }) => inspect::cache(action),

@@ -5,6 +5,7 @@
 //! they are checked the same way.
 
 pub mod ablation;
+pub mod analysis;
 pub mod checkpoint;
 pub mod loading;
 pub mod run;

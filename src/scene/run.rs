@@ -1155,6 +1155,25 @@ impl<'a> Runner<'a> {
             message: e.to_string(),
         })?;
         self.outputs.push(format!("maps/{name}"));
+        // The map's data beside it (element centroids in the reference X–Z plane), for
+        // `mstz analyse bands`.
+        let csv_name = name.replace(".png", ".csv");
+        let csv_path = dir.join(&csv_name);
+        let mut text = String::from("element,x_m,z_m,equivalent_shear_strain,volume_m3\n");
+        for (e, tet) in self.model.mesh.tets.iter().enumerate() {
+            let c = tet.iter().fold(Vector3::zeros(), |a, &n| {
+                a + self.model.mesh.nodes[n as usize]
+            }) / 4.0;
+            text.push_str(&format!(
+                "{e},{:e},{:e},{:e},{:e}\n",
+                c.x, c.z, eq[e], self.model.geometry[e].volume
+            ));
+        }
+        crate::io::write_atomically(&csv_path, text.as_bytes()).map_err(|e| RunError::Output {
+            path: csv_path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        self.outputs.push(format!("maps/{csv_name}"));
         Ok(())
     }
 

@@ -1,0 +1,347 @@
+//! Quantities the paper's examples are judged by, measured from a run folder: per loading leg
+//! the modulus, 0.2 %-offset yield stress and peak stress, per unloading leg the residual
+//! strain (`stress_strain.csv`); and the geometry of shear bands in an equivalent-shear-strain
+//! map (`maps/*.csv`): the angle between the two bands from a notch and their width in
+//! elements.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+/// One row of `stress_strain.csv` that the analyses use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    pub strain: f64,
+    pub stress_mpa: f64,
+    pub leg: usize,
+}
+
+/// Reads the (strain, stress, leg) columns of a run's `stress_strain.csv`.
+pub fn read_rows(run: &Path) -> Result<Vec<Row>, String> {
+    let path = run.join("stress_strain.csv");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .skip(1)
+        .map(|(i, line)| {
+            let c: Vec<&str> = line.split(',').collect();
+            let f = |k: usize| -> Result<f64, String> {
+                c.get(k)
+                    .and_then(|v| v.parse().ok())
+                    .ok_or_else(|| format!("{}:{}: bad column {}", path.display(), i + 1, k + 1))
+            };
+            Ok(Row {
+                strain: f(2)?,
+                stress_mpa: f(3)?,
+                leg: f(8)? as usize,
+            })
+        })
+        .collect()
+}
+
+/// What one leg of the loading program did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LegSummary {
+    pub leg: usize,
+    /// `load` (moving away from zero stress) or `unload` (towards it).
+    pub kind: &'static str,
+    pub start_strain: f64,
+    pub end_strain: f64,
+    pub end_stress_mpa: f64,
+    /// Stress of largest magnitude in the leg (signed).
+    pub peak_stress_mpa: f64,
+    /// Secant slope between 10 % and 40 % of the leg's peak stress change (MPa), for load
+    /// legs (robust to the start-up transient of a dynamic run).
+    pub modulus_mpa: Option<f64>,
+    /// Stress where the strain first exceeds the elastic line by 0.2 % (load legs).
+    pub offset_yield_mpa: Option<f64>,
+    /// Strain at the end of an unload leg (the residual strain when it ends at zero stress).
+    pub residual_strain: Option<f64>,
+}
+
+/// Stress window of the modulus fit (fractions of the peak stress change), and the offset of
+/// the yield point.
+const FIT_WINDOW: (f64, f64) = (0.1, 0.4);
+const OFFSET: f64 = 0.002;
+
+/// Summaries of every leg in `rows`, in order. The first row of a leg is the last row of the
+/// previous one, so each leg starts where the program switched.
+pub fn leg_summaries(rows: &[Row]) -> Vec<LegSummary> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start < rows.len() {
+        let leg = rows[start].leg;
+        let mut end = start;
+        while end + 1 < rows.len() && rows[end + 1].leg == leg {
+            end += 1;
+        }
+        // Include the switching row before the leg as its start point.
+        let from = start.saturating_sub(1);
+        let part = &rows[from..=end];
+        // The row written after the program ends carries the next leg's number: skip it.
+        if part.len() >= 3 {
+            out.push(summarise(leg, part));
+        }
+        start = end + 1;
+    }
+    out
+}
+
+fn summarise(leg: usize, part: &[Row]) -> LegSummary {
+    let first = part[0];
+    let last = *part.last().expect("non-empty");
+    let peak = part
+        .iter()
+        .map(|r| r.stress_mpa)
+        .fold(0.0f64, |a, s| if s.abs() > a.abs() { s } else { a });
+    let unloading = last.stress_mpa.abs() < first.stress_mpa.abs();
+    let mut s = LegSummary {
+        leg,
+        kind: if unloading { "unload" } else { "load" },
+        start_strain: first.strain,
+        end_strain: last.strain,
+        end_stress_mpa: last.stress_mpa,
+        peak_stress_mpa: peak,
+        modulus_mpa: None,
+        offset_yield_mpa: None,
+        residual_strain: None,
+    };
+    if unloading {
+        s.residual_strain = Some(last.strain);
+        return s;
+    }
+    // Least-squares slope through the rising part between 10 % and 40 % of the peak change,
+    // before the peak (at least 3 points).
+    let rise = peak - first.stress_mpa;
+    let peak_at = part
+        .iter()
+        .position(|r| r.stress_mpa == peak)
+        .unwrap_or(part.len() - 1);
+    let fit: Vec<&Row> = part[..=peak_at]
+        .iter()
+        .filter(|r| {
+            let t = (r.stress_mpa - first.stress_mpa) / rise;
+            t >= FIT_WINDOW.0 && t <= FIT_WINDOW.1
+        })
+        .collect();
+    if fit.len() >= 3 && rise != 0.0 {
+        let n = fit.len() as f64;
+        let mx = fit.iter().map(|r| r.strain).sum::<f64>() / n;
+        let my = fit.iter().map(|r| r.stress_mpa).sum::<f64>() / n;
+        let sxx: f64 = fit.iter().map(|r| (r.strain - mx).powi(2)).sum();
+        let sxy: f64 = fit
+            .iter()
+            .map(|r| (r.strain - mx) * (r.stress_mpa - my))
+            .sum();
+        if sxx > 0.0 {
+            let e = sxy / sxx;
+            s.modulus_mpa = Some(e);
+            // The elastic line through the fit window's centre (the start may lag).
+            let dir = (last.strain - first.strain).signum();
+            s.offset_yield_mpa = part
+                .iter()
+                .skip_while(|r| (r.stress_mpa - first.stress_mpa) / rise < FIT_WINDOW.1)
+                .find(|r| {
+                    let elastic = mx + (r.stress_mpa - my) / e;
+                    dir * (r.strain - elastic) >= OFFSET
+                })
+                .map(|r| r.stress_mpa);
+        }
+    }
+    s
+}
+
+/// Geometry of two shear bands in an X–Z map.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bands {
+    /// Angle of each band's axis to the x axis (degrees, in (−90, 90]), left then right of
+    /// the split.
+    pub angles_deg: [f64; 2],
+    /// Angle between the two band lines (degrees, 0–90).
+    pub angle_between_deg: f64,
+    /// Band widths (full width of a uniform band with the same spread) in element sizes.
+    pub widths_elements: [f64; 2],
+    /// Elements counted in each band.
+    pub elements: [usize; 2],
+}
+
+/// Finds the two bands of the map `(x, z, value)`: the elements strictly above the `quantile` of the
+/// values, split at `x = split_x`, each fitted with a line (principal axis). `element_size`
+/// converts widths to elements. None when either side has fewer than 3 elements.
+pub fn band_geometry(
+    points: &[(f64, f64, f64)],
+    split_x: f64,
+    quantile: f64,
+    element_size: f64,
+) -> Option<Bands> {
+    let mut values: Vec<f64> = points
+        .iter()
+        .map(|p| p.2)
+        .filter(|v| v.is_finite())
+        .collect();
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let threshold = values[((quantile * values.len() as f64) as usize).min(values.len() - 1)];
+    let side = |left: bool| -> Vec<(f64, f64)> {
+        points
+            .iter()
+            .filter(|p| p.2 > threshold && (p.0 < split_x) == left)
+            .map(|p| (p.0, p.1))
+            .collect()
+    };
+    let fit = |pts: &[(f64, f64)]| -> Option<(f64, f64)> {
+        if pts.len() < 3 {
+            return None;
+        }
+        let n = pts.len() as f64;
+        let (mx, mz) = pts
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+        let (mut cxx, mut cxz, mut czz) = (0.0, 0.0, 0.0);
+        for p in pts {
+            let (dx, dz) = (p.0 - mx, p.1 - mz);
+            cxx += dx * dx / n;
+            cxz += dx * dz / n;
+            czz += dz * dz / n;
+        }
+        // Principal axis of the 2×2 covariance; the minor eigenvalue is the spread across.
+        let theta = 0.5 * (2.0 * cxz).atan2(cxx - czz);
+        let mean = 0.5 * (cxx + czz);
+        let diff = (0.25 * (cxx - czz).powi(2) + cxz * cxz).sqrt();
+        let minor = (mean - diff).max(0.0);
+        Some((theta, minor.sqrt() * 12f64.sqrt()))
+    };
+    let (left, right) = (side(true), side(false));
+    let (a, b) = (fit(&left)?, fit(&right)?);
+    let wrap = |t: f64| {
+        let d = t.to_degrees();
+        if d <= -90.0 {
+            d + 180.0
+        } else if d > 90.0 {
+            d - 180.0
+        } else {
+            d
+        }
+    };
+    let (da, db) = (wrap(a.0), wrap(b.0));
+    let mut between = (da - db).abs();
+    if between > 90.0 {
+        between = 180.0 - between;
+    }
+    Some(Bands {
+        angles_deg: [da, db],
+        angle_between_deg: between,
+        widths_elements: [a.1 / element_size, b.1 / element_size],
+        elements: [left.len(), right.len()],
+    })
+}
+
+/// Reads a map CSV (`element,x_m,z_m,value,volume_m3`) written next to each map PNG:
+/// the points and the mean element size (cube root of the mean volume).
+pub fn read_map(path: &Path) -> Result<(Vec<(f64, f64, f64)>, f64), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .skip(1)
+        .map(|(i, line)| {
+            let v: Vec<f64> = line
+                .split(',')
+                .skip(1)
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            match v[..] {
+                [x, z, value, volume] => Ok(((x, z, value), volume)),
+                _ => Err(format!(
+                    "{}:{}: expected element,x,z,value,volume",
+                    path.display(),
+                    i + 1
+                )),
+            }
+        })
+        .collect::<Result<Vec<_>, String>>()
+        .map(|rows| {
+            let n = rows.len().max(1) as f64;
+            let size = (rows.iter().map(|r| r.1).sum::<f64>() / n).cbrt();
+            (rows.into_iter().map(|r| r.0).collect(), size)
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bilinear load to 0.05 (E = 60 GPa, flat at 600 MPa after 0.01), unload elastically to
+    /// zero stress.
+    fn bilinear() -> Vec<Row> {
+        let e = 60_000.0;
+        let mut rows = vec![];
+        let mut strain = 0.0;
+        while strain < 0.05 {
+            rows.push(Row {
+                strain,
+                stress_mpa: (e * strain).min(600.0),
+                leg: 0,
+            });
+            strain += 2.5e-4;
+        }
+        let top = *rows.last().unwrap();
+        let mut s = top.stress_mpa;
+        let mut k = 1.0;
+        while s > 0.0 {
+            s = top.stress_mpa - e * 2.5e-4 * k;
+            rows.push(Row {
+                strain: top.strain - 2.5e-4 * k,
+                stress_mpa: s.max(0.0),
+                leg: 1,
+            });
+            k += 1.0;
+        }
+        rows
+    }
+
+    #[test]
+    fn bilinear_curve_gives_its_modulus_yield_and_residual() {
+        let legs = leg_summaries(&bilinear());
+        assert_eq!(legs.len(), 2);
+        let load = &legs[0];
+        assert_eq!(load.kind, "load");
+        assert!((load.modulus_mpa.unwrap() - 60_000.0).abs() < 1.0);
+        assert_eq!(load.offset_yield_mpa, Some(600.0));
+        assert_eq!(load.peak_stress_mpa, 600.0);
+        let unload = &legs[1];
+        assert_eq!(unload.kind, "unload");
+        // plastic strain = 0.05 − 600/60000 = 0.04 (to one strain step)
+        assert!(
+            (unload.residual_strain.unwrap() - 0.04).abs() < 3e-4,
+            "{unload:?}"
+        );
+    }
+
+    #[test]
+    fn x_shaped_bands_give_their_angle_and_width() {
+        // A 2-D grid of unit elements with two bands of width 3 at ±35° to x through (50, 0).
+        let mut pts = vec![];
+        for i in 0..100 {
+            for k in 0..60 {
+                let (x, z) = (i as f64 + 0.5, k as f64 + 0.5);
+                let dist = |deg: f64| {
+                    let t = (deg as f64).to_radians();
+                    ((x - 50.0) * t.sin() - z * t.cos()).abs()
+                };
+                let v = if dist(35.0) < 1.5 || dist(-35.0) < 1.5 {
+                    1.0
+                } else {
+                    0.01
+                };
+                pts.push((x, z, v));
+            }
+        }
+        let b = band_geometry(&pts, 50.0, 0.9, 1.0).unwrap();
+        assert!((b.angle_between_deg - 70.0).abs() < 2.0, "{b:?}");
+        for w in b.widths_elements {
+            assert!((w - 3.0).abs() < 0.8, "{b:?}");
+        }
+    }
+}
