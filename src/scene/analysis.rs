@@ -238,9 +238,12 @@ pub fn band_geometry(
     })
 }
 
+/// A map's `(x, z, value)` points and its mean element size (m).
+pub type MapData = (Vec<(f64, f64, f64)>, f64);
+
 /// Reads a map CSV (`element,x_m,z_m,value,volume_m3`) written next to each map PNG:
 /// the points and the mean element size (cube root of the mean volume).
-pub fn read_map(path: &Path) -> Result<(Vec<(f64, f64, f64)>, f64), String> {
+pub fn read_map(path: &Path) -> Result<MapData, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     text.lines()
         .enumerate()
@@ -327,7 +330,7 @@ mod tests {
             for k in 0..60 {
                 let (x, z) = (i as f64 + 0.5, k as f64 + 0.5);
                 let dist = |deg: f64| {
-                    let t = (deg as f64).to_radians();
+                    let t = deg.to_radians();
                     ((x - 50.0) * t.sin() - z * t.cos()).abs()
                 };
                 let v = if dist(35.0) < 1.5 || dist(-35.0) < 1.5 {
