@@ -92,6 +92,12 @@ pub fn run(args: AblateArgs) -> Result<()> {
         if let Err(e) = super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, None) {
             eprintln!("variant '{}' failed: {e:#}", v.name);
         }
+        if mstz::scene::run::stop_requested() {
+            anyhow::bail!(
+                "interrupted: variant '{}' kept its checkpoint; the variants after it were not run",
+                v.name
+            );
+        }
     }
     // Compare.
     let reference = spec

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
+use mstz::output::plots::{Series, line_plot};
 use mstz::scene::analysis::{band_geometry, leg_summaries, read_map, read_rows};
 
 #[derive(Debug, clap::Subcommand)]
@@ -29,10 +30,61 @@ pub enum AnalyseCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Draw the stress–strain curves of several runs in one PNG (labelled by folder name).
+    Curves {
+        /// Run folders.
+        #[arg(required = true)]
+        run_dirs: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "")]
+        title: String,
+        /// Labels of the curves, in order (default: the folder names).
+        #[arg(long, value_delimiter = ',')]
+        labels: Vec<String>,
+        /// Axis labels are for a shear (default: uniaxial).
+        #[arg(long)]
+        shear: bool,
+    },
 }
 
 pub fn run(command: AnalyseCommand) -> Result<()> {
     match command {
+        AnalyseCommand::Curves {
+            run_dirs,
+            out,
+            title,
+            labels,
+            shear,
+        } => {
+            anyhow::ensure!(
+                labels.is_empty() || labels.len() == run_dirs.len(),
+                "--labels: {} labels for {} runs",
+                labels.len(),
+                run_dirs.len()
+            );
+            let mut series = Vec::new();
+            for (i, dir) in run_dirs.iter().enumerate() {
+                let rows = read_rows(dir).map_err(anyhow::Error::msg)?;
+                let label = labels.get(i).cloned().unwrap_or_else(|| {
+                    dir.file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default()
+                });
+                series.push(Series {
+                    label,
+                    points: rows.iter().map(|r| (r.strain, r.stress_mpa)).collect(),
+                });
+            }
+            let (x, y) = if shear {
+                ("nominal shear strain", "nominal shear stress (MPa)")
+            } else {
+                ("nominal strain", "nominal stress (MPa)")
+            };
+            line_plot(&out, &title, x, y, &series)?;
+            println!("{}", out.display());
+            Ok(())
+        }
         AnalyseCommand::Curve { run_dir, json } => {
             let legs = leg_summaries(&read_rows(&run_dir).map_err(anyhow::Error::msg)?);
             if json {

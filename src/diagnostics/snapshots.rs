@@ -12,7 +12,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::DiagnosticsSpec;
-use crate::io::framed::{FrameError, frame, unframe};
+use crate::io::framed::{self, FileError};
 use crate::stress::{PointState, StressService};
 
 const MAGIC: &[u8; 8] = b"MSTZSNAP";
@@ -53,52 +53,25 @@ pub struct Snapshots {
     pub cells: Vec<CellHistory>,
 }
 
-/// Errors reading a snapshot file; each names it.
-#[derive(Debug, thiserror::Error)]
-pub enum SnapshotError {
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{path}: {source}")]
-    Frame { path: String, source: FrameError },
-    #[error("{path}: cannot decode the snapshots: {message}")]
-    Decode { path: String, message: String },
-}
+/// Errors reading or writing a snapshot file; each names it.
+pub type SnapshotError = FileError;
 
 impl Snapshots {
     pub fn save(&self, path: &Path) -> Result<(), SnapshotError> {
-        let payload = rmp_serde::to_vec_named(self).map_err(|e| SnapshotError::Decode {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        crate::io::write_atomically(path, &frame(MAGIC, VERSION, &payload)).map_err(|source| {
-            SnapshotError::Io {
-                path: path.display().to_string(),
-                source,
-            }
-        })
+        framed::save(path, MAGIC, VERSION, self)
     }
 
     pub fn load(path: &Path) -> Result<Self, SnapshotError> {
-        let p = || path.display().to_string();
-        let bytes =
-            std::fs::read(path).map_err(|source| SnapshotError::Io { path: p(), source })?;
-        let payload = unframe(&bytes, MAGIC, VERSION, "mstz snapshot")
-            .map_err(|source| SnapshotError::Frame { path: p(), source })?;
-        let s: Snapshots = rmp_serde::from_slice(payload).map_err(|e| SnapshotError::Decode {
-            path: p(),
-            message: e.to_string(),
-        })?;
-        for c in &s.cells {
-            if c.frames.iter().any(|f| f.scaled.len() != c.types.len()) {
-                return Err(SnapshotError::Decode {
-                    path: p(),
-                    message: format!("element {}: frames and types disagree in length", c.element),
-                });
-            }
+        let s: Snapshots = framed::load(path, MAGIC, VERSION, "mstz snapshot")?;
+        if let Some(c) = s
+            .cells
+            .iter()
+            .find(|c| c.frames.iter().any(|f| f.scaled.len() != c.types.len()))
+        {
+            return Err(SnapshotError::Decode {
+                path: path.display().to_string(),
+                message: format!("element {}: frames and types disagree in length", c.element),
+            });
         }
         Ok(s)
     }

@@ -3,6 +3,10 @@
 //! so truncation, a foreign file, another version and flipped bits are all caught before
 //! anything is decoded.
 
+use std::path::Path;
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 /// Bytes before the payload: magic (8), version (4), length (8), CRC-32 (4).
@@ -23,6 +27,65 @@ pub enum FrameError {
     Length { expected: u64, found: u64 },
     #[error("checksum mismatch: the file is corrupt")]
     Checksum,
+}
+
+/// Errors reading or writing a framed file; each names it.
+#[derive(Debug, Error)]
+pub enum FileError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Frame { path: String, source: FrameError },
+    #[error("{path}: {message}")]
+    Decode { path: String, message: String },
+}
+
+impl FileError {
+    /// The error without the path (for messages that name the file themselves).
+    pub fn reason(&self) -> String {
+        match self {
+            FileError::Io { source, .. } => source.to_string(),
+            FileError::Frame { source, .. } => source.to_string(),
+            FileError::Decode { message, .. } => message.clone(),
+        }
+    }
+}
+
+/// Encodes `value` (MessagePack, named fields) and writes it framed to `path` atomically.
+pub fn save<T: Serialize>(
+    path: &Path,
+    magic: &[u8; 8],
+    version: u32,
+    value: &T,
+) -> Result<(), FileError> {
+    let p = || path.display().to_string();
+    let payload = rmp_serde::to_vec_named(value).map_err(|e| FileError::Decode {
+        path: p(),
+        message: format!("cannot encode: {e}"),
+    })?;
+    super::write_atomically(path, &frame(magic, version, &payload))
+        .map_err(|source| FileError::Io { path: p(), source })
+}
+
+/// Reads `path`, checks its frame and decodes the payload.
+pub fn load<T: DeserializeOwned>(
+    path: &Path,
+    magic: &[u8; 8],
+    version: u32,
+    kind: &'static str,
+) -> Result<T, FileError> {
+    let p = || path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| FileError::Io { path: p(), source })?;
+    let payload = unframe(&bytes, magic, version, kind)
+        .map_err(|source| FileError::Frame { path: p(), source })?;
+    rmp_serde::from_slice(payload).map_err(|e| FileError::Decode {
+        path: p(),
+        message: format!("cannot decode: {e}"),
+    })
 }
 
 /// Frames `payload`.

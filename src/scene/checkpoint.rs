@@ -19,7 +19,7 @@ use super::Scene;
 use super::loading::Program;
 use super::run::Phases;
 use crate::diagnostics::snapshots::Recorder;
-use crate::io::framed::{FrameError, frame, unframe};
+use crate::io::framed::{self, FileError};
 use crate::stress::PointState;
 
 const MAGIC: &[u8; 8] = b"MSTZCKPT";
@@ -77,19 +77,7 @@ pub struct Checkpoint {
 }
 
 /// Errors reading a checkpoint; each names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum CheckpointError {
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{path}: {source}")]
-    Frame { path: String, source: FrameError },
-    #[error("{path}: {message}")]
-    Decode { path: String, message: String },
-}
+pub type CheckpointError = FileError;
 
 impl Checkpoint {
     /// The checkpoint path of run folder `dir`.
@@ -97,30 +85,15 @@ impl Checkpoint {
         dir.join(FILE_NAME)
     }
 
-    /// Encodes the checkpoint (framed).
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let payload = rmp_serde::to_vec_named(self).expect("a checkpoint serialises");
-        frame(MAGIC, VERSION, &payload)
-    }
-
-    /// Writes the checkpoint into run folder `dir` atomically.
-    pub fn save(&self, dir: &Path) -> std::io::Result<()> {
-        crate::io::write_atomically(&Self::path_in(dir), &self.to_bytes())
+    /// Writes the checkpoint into run folder `dir` atomically (temporary file, fsync, rename).
+    pub fn save(&self, dir: &Path) -> Result<(), CheckpointError> {
+        framed::save(&Self::path_in(dir), MAGIC, VERSION, self)
     }
 
     /// Reads the checkpoint of run folder `dir`, checking frame and contents.
     pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
         let path = Self::path_in(dir);
-        let p = || path.display().to_string();
-        let bytes =
-            std::fs::read(&path).map_err(|source| CheckpointError::Io { path: p(), source })?;
-        let payload = unframe(&bytes, MAGIC, VERSION, "mstz checkpoint")
-            .map_err(|source| CheckpointError::Frame { path: p(), source })?;
-        let c: Checkpoint =
-            rmp_serde::from_slice(payload).map_err(|e| CheckpointError::Decode {
-                path: p(),
-                message: format!("cannot decode: {e}"),
-            })?;
+        let c: Checkpoint = framed::load(&path, MAGIC, VERSION, "mstz checkpoint")?;
         let s = &c.state;
         let n_el = c.points.len();
         if s.f.len() != n_el
@@ -129,7 +102,7 @@ impl Checkpoint {
             || s.u.len() != s.f_int.len()
         {
             return Err(CheckpointError::Decode {
-                path: p(),
+                path: path.display().to_string(),
                 message: "inconsistent array lengths".into(),
             });
         }

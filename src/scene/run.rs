@@ -661,7 +661,10 @@ impl<'a> Runner<'a> {
         };
         ck.save(&self.out).map_err(|e| RunError::Output {
             path: Checkpoint::path_in(&self.out).display().to_string(),
-            message: format!("cannot write the checkpoint (any earlier one is intact): {e}"),
+            message: format!(
+                "cannot write the checkpoint (any earlier one is intact): {}",
+                e.reason()
+            ),
         })?;
         self.last_checkpoint = Instant::now();
         self.last_checkpoint_step = Some(self.step);
@@ -984,7 +987,7 @@ impl<'a> Runner<'a> {
         let path = self.out.join("clusters").join("snapshots.mstzsnap");
         snapshots.save(&path).map_err(|e| RunError::Output {
             path: path.display().to_string(),
-            message: e.to_string(),
+            message: e.reason(),
         })?;
         self.outputs.push("clusters/snapshots.mstzsnap".into());
         self.say(format!(

@@ -1,0 +1,250 @@
+#!/usr/bin/env bash
+# Reproduces the paper's four examples from the shipped scenes and regenerates
+# docs/validation.md with its figures (docs/validation/*.png).
+#
+#   scripts/reproduce-paper.sh [--quick] [I|II|III|IV|all]
+#
+# Default mode runs the shipped scenes (108-element cubes, Gmsh notched bars to 10 % with the
+# cache). --quick runs the same examples on 48-element cubes with shorter programs and the
+# 720-element structured notched bar to 4 %, in about 20 minutes on 2 cores. Each run shows
+# mstz's progress; finished runs are kept and skipped when the script is run again, and an
+# interrupted run (Ctrl-C) is resumed from its checkpoint. Run folders: runs/paper-<mode>/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode=full
+only=all
+for a in "$@"; do
+    case "$a" in
+        --quick) mode=quick ;;
+        I | II | III | IV | all) only="$a" ;;
+        -h | --help) sed -n '2,12p' "$0"; exit 0 ;;
+        *) echo "unknown argument '$a' (see --help)" >&2; exit 2 ;;
+    esac
+done
+
+cargo build --release -q
+M=./target/release/mstz
+OUT=runs/paper-$mode
+FIG=docs/validation
+mkdir -p "$OUT" "$FIG"
+say() { echo "[reproduce-paper $(date +%H:%M:%S)] $*" >&2; }
+
+# run NAME SCENE [--set ...]: one run, skipped when completed earlier, resumed when a
+# checkpoint is there.
+run() {
+    local name=$1 scene=$2
+    shift 2
+    local dir=$OUT/$name
+    if [ -f "$dir/summary.json" ] && grep -q '"status": "completed"' "$dir/summary.json"; then
+        say "$name: completed earlier, kept"
+        return
+    fi
+    if [ -f "$dir/checkpoint.mstzckpt" ]; then
+        say "$name: resuming from its checkpoint"
+        "$M" run --resume "$dir"
+    else
+        say "$name: running $scene $*"
+        "$M" run "configs/$scene" --out "$dir" "$@"
+    fi
+}
+
+wants() { [ "$only" = all ] || [ "$only" = "$1" ]; }
+
+if [ "$mode" = quick ]; then
+    CUBE=(--set 'mesh.divisions=[2,2,2]')
+    I_PROGRAM='loading.program=[{strain=0.06},{stress_mpa=0.0},{strain=-0.06},{stress_mpa=0.0}]'
+    I_RATES=(2e8 1e9)
+    FIG5_PROGRAM='loading.program=[{strain=0.08},{stress_mpa=0.0}]'
+    BIG_DIVISIONS='mesh.divisions=[2,2,2]'
+    II_PROGRAM='loading.program=[{strain=0.10},{stress_mpa=0.0}]'
+    II_RATES=(1e9 3e8)
+    III=(--set 'loading.repeat=2' --set 'loading.program=[{strain=0.06},{strain=-0.06}]')
+    IIIS=(--set 'loading.repeat=2' --set 'loading.program=[{strain=0.08},{strain=-0.08}]')
+    IV_RUNS=(bar-720)
+    IV_SETS=(--set mesh.nx=20 --set mesh.nz=6 --set 'loading.program=[{strain=0.04}]'
+        --set 'output.maps_at=[0.02,0.03,0.04]' --set 'output.fields_at=[0.04]'
+        --set cache.enabled=true --set cache.tolerance=0.02 --set cache.trust_radius=4e-3
+        --set cache.max_radius=1.6e-2 --set cache.marker_radius=2e-3)
+else
+    CUBE=()
+    I_PROGRAM=''
+    I_RATES=(2e8 1e9)
+    FIG5_PROGRAM='loading.program=[{strain=0.10},{stress_mpa=0.0}]'
+    BIG_DIVISIONS='mesh.divisions=[4,4,3]'
+    II_PROGRAM=''
+    II_RATES=(1e9 3e8 1e8)
+    III=()
+    IIIS=()
+    IV_RUNS=(coarse fine)
+    IV_SETS=(--set cache.enabled=true --set cache.tolerance=0.02 --set cache.trust_radius=4e-3
+        --set cache.max_radius=1.6e-2 --set cache.marker_radius=2e-3)
+fi
+sets() { [ -n "$1" ] && printf -- '--set\n%s\n' "$1"; return 0; }
+
+if wants I; then
+    for r in "${I_RATES[@]}"; do
+        mapfile -t extra < <(sets "$I_PROGRAM")
+        run "I-uniaxial-rate-$r" cube-uniaxial.toml "${CUBE[@]}" --set "loading.rate=$r" "${extra[@]}"
+    done
+    # Fig. 5: one cell with random orientations, library cells, and a 1000x larger cube.
+    run I-fig5-one-cell cube-uniaxial.toml "${CUBE[@]}" --set cells.assignment=\"single\" --set "$FIG5_PROGRAM"
+    run I-fig5-library cube-uniaxial.toml "${CUBE[@]}" --set "$FIG5_PROGRAM"
+    # The paper's (C): 1000x larger at a 1000x lower rate, so the grips move at the same speed.
+    run I-fig5-100um cube-uniaxial.toml --set 'mesh.size=[1e-4,1e-4,1e-4]' --set "$BIG_DIVISIONS" \
+        --set "$FIG5_PROGRAM" --set loading.rate=2e5 --set loading.ramp_seconds=2e-7
+fi
+if wants II; then
+    for r in "${II_RATES[@]}"; do
+        mapfile -t extra < <(sets "$II_PROGRAM")
+        run "II-shear-rate-$r" cube-shear.toml "${CUBE[@]}" --set "loading.rate=$r" "${extra[@]}"
+    done
+    run II-clusters cube-shear-clusters.toml
+fi
+if wants III; then
+    run III-cyclic-uniaxial cube-cyclic.toml "${CUBE[@]}" "${III[@]}"
+    run III-cyclic-shear cube-cyclic-shear.toml "${CUBE[@]}" "${IIIS[@]}"
+fi
+if wants IV; then
+    for b in "${IV_RUNS[@]}"; do
+        case $b in
+            bar-720) run IV-bar-720 notched-bar-generated.toml "${IV_SETS[@]}" ;;
+            *) run "IV-$b" "notched-bar-$b.toml" "${IV_SETS[@]}" ;;
+        esac
+    done
+fi
+
+# ---- docs/validation.md from whatever runs exist ----
+say "writing docs/validation.md"
+have() { [ -f "$OUT/$1/summary.json" ]; }
+table() { "$M" analyse curve "$OUT/$1"; }
+field() { python3 -c "import json,sys; print(json.load(open('$OUT/$1/summary.json'))['$2'])"; }
+curves() { # out title [--shear] runs...
+    local out=$1 title=$2
+    shift 2
+    local flag=()
+    if [ "${1:-}" = --shear ]; then flag=(--shear); shift; fi
+    local dirs=() labels=()
+    for r in "$@"; do
+        if have "$r"; then dirs+=("$OUT/$r"); labels+=("$r"); fi
+    done
+    [ ${#dirs[@]} -gt 0 ] || return 0
+    "$M" analyse curves "${dirs[@]}" --out "$FIG/$out" --title "$title" "${flag[@]}" \
+        --labels "$(IFS=,; echo "${labels[*]}")" >/dev/null
+    echo "![$title](validation/$out)"
+}
+{
+    echo "# Validation: the paper's four examples"
+    echo
+    flag=""
+    [ "$mode" = quick ] && flag=" --quick"
+    echo "Generated by \`scripts/reproduce-paper.sh$flag\` on $(date -u +%Y-%m-%d) ($(nproc) cores); runs in \`$OUT/\`."
+    echo "Mode: **$mode**. Units: nominal stress in MPa (σ = 3.385 Å, ε = 2.4503 kJ/mol, stress unit 104.9 MPa)."
+    echo
+    cat <<'TEXT'
+How to read this page: every number below is measured by `mstz analyse` from the run folders
+(modulus: secant between 10 % and 40 % of a load leg's peak; yield: 0.2 % offset from that
+line; residual strain: strain where an unload leg reaches zero stress). Where we differ from
+the paper, the reason is given under each example.
+
+## Example I — uniaxial load–unload (paper Figs. 4, 5)
+
+Paper: 100 nm cube, 100 elements, one RS-cell per element, loops unloaded at ±0.04 … 0.2 at
+2e8 and 2e7 /s (Fig. 4); yield stress lower at the lower rate, residual strain larger at the
+*higher* rate; tension and compression not symmetric. Fig. 5: one cell with random
+orientations, 100 library cells, and a 100 µm cube (288 elements) at a 1000× lower rate give
+similar curves.
+
+Ours: the cube is 6 tetrahedra per box cell (108 for the shipped scene, 48 in quick mode). The
+second rate is 1e9 /s instead of 2e7 /s: our relaxations are converged to 1e-8, so there is no
+thermal activation and the rate enters only through inertia and wave transit; a 10× slower
+rate is 10× more steps, beyond this machine's budget for the whole script. The 100 µm cube
+runs at 2e5 /s so its grips move at the same 20 m/s as the 100 nm cube at 2e8 /s.
+TEXT
+    echo
+    curves fig4-uniaxial.png "uniaxial load-unload, two strain rates" $(for r in "${I_RATES[@]}"; do echo "I-uniaxial-rate-$r"; done)
+    echo
+    for r in "${I_RATES[@]}"; do
+        if have "I-uniaxial-rate-$r"; then
+            echo "Rate $r /s ($(field "I-uniaxial-rate-$r" elements) elements, $(field "I-uniaxial-rate-$r" steps) steps, $(field "I-uniaxial-rate-$r" wall_seconds | cut -c1-6) s):"
+            echo
+            table "I-uniaxial-rate-$r"
+            echo
+        fi
+    done
+    curves fig5-comparison.png "Fig. 5: one cell vs library cells vs 100 um cube" I-fig5-one-cell I-fig5-library I-fig5-100um
+    echo
+    for r in I-fig5-one-cell I-fig5-library I-fig5-100um; do
+        if have "$r"; then echo "$r:"; echo; table "$r"; echo; fi
+    done
+    cat <<'TEXT'
+## Example II — simple shear at several rates (paper Figs. 6, 7, 8)
+
+Paper: shear loops at 1e8, 1e7, 1e6 /s; yield stress lower at lower rates, residual strain
+larger at lower rates; clusters rearrange (Fig. 7); per-atom F13 spreads with strain (Fig. 8).
+
+Ours: rates 1e9, 3e8 (and 1e8 in full mode); for the reason above (converged relaxation, no
+thermal activation) we expect and find a weak rate dependence, from inertia only. The F13
+distributions and cluster images come from `configs/cube-shear-clusters.toml`.
+TEXT
+    echo
+    curves fig6-shear.png "simple shear load-unload" --shear $(for r in "${II_RATES[@]}"; do echo "II-shear-rate-$r"; done)
+    echo
+    for r in "${II_RATES[@]}"; do
+        if have "II-shear-rate-$r"; then echo "Rate $r /s:"; echo; table "II-shear-rate-$r"; echo; fi
+    done
+    if have II-clusters; then
+        cp "$OUT/II-clusters/clusters/img/f13_all_cells.png" "$FIG/fig8-f13.png"
+        echo "Per-atom F13 of the followed cells (paper Fig. 8); the full cluster report is"
+        echo "\`$OUT/II-clusters/clusters/index.html\`:"
+        echo
+        echo "![per-atom F13](validation/fig8-f13.png)"
+        echo
+    fi
+    cat <<'TEXT'
+## Example III — cyclic loading (paper Fig. 9)
+
+Paper: three cycles of uniaxial (±) and shear loading; loops become "curly" after the second
+cycle; both tension and compression yield stresses fall from cycle to cycle (a shrinking yield
+surface rather than a metal's Bauschinger effect). The tables list the 0.2 % yield stress of
+every load leg, so the change per cycle can be read off (alternate legs are tension and
+compression).
+TEXT
+    echo
+    curves fig9-cyclic-uniaxial.png "cyclic uniaxial" III-cyclic-uniaxial
+    echo
+    curves fig9-cyclic-shear.png "cyclic simple shear" --shear III-cyclic-shear
+    echo
+    for r in III-cyclic-uniaxial III-cyclic-shear; do
+        if have "$r"; then echo "$r (yield per load leg):"; echo; table "$r"; echo; fi
+    done
+    cat <<'TEXT'
+## Example IV — shear bands in the notched bar (paper Fig. 10)
+
+Paper: 3 mm × 0.1 mm × 1 mm single-notched bar, 3,396 and 9,344 elements, ends pulled at
+30 m/s (2e5 /s), time step 0.1 ns; a V-shaped band grows from the notch to the top side by
+8 % strain; the fine mesh gives a narrower band. We use the stable explicit step (4.5 ns on the
+coarse mesh, 45× the paper's 0.1 ns) and the history-aware cache (tolerance 0.02). Band
+geometry: elements above the 90th percentile of the equivalent shear strain, split at the
+notch, a line fitted to each side; widths are in mean element sizes. Quick mode uses the
+720-element structured bar to 4 %.
+TEXT
+    echo
+    for b in "${IV_RUNS[@]}"; do
+        r=IV-$b
+        if have "$r"; then
+            echo "$r: $(field "$r" elements) elements, $(field "$r" steps) steps, $(field "$r" wall_seconds | cut -c1-7) s wall, $(field "$r" exact_relaxations) exact relaxations, $(field "$r" cached_answers) cached answers."
+            echo
+            "$M" analyse bands "$OUT/$r"
+            echo
+            for png in "$OUT/$r"/maps/*.png; do
+                [ -f "$png" ] || continue
+                cp "$png" "$FIG/${r}-$(basename "$png")"
+                echo "![map](validation/${r}-$(basename "$png"))"
+            done
+            echo
+        fi
+    done
+} > docs/validation.md.tmp
+mv docs/validation.md.tmp docs/validation.md
+say "done: docs/validation.md"
