@@ -80,7 +80,27 @@ pub fn leg_summaries(rows: &[Row]) -> Vec<LegSummary> {
         let part = &rows[from..=end];
         // The row written after the program ends carries the next leg's number: skip it.
         if part.len() >= 3 {
-            out.push(summarise(leg, part));
+            // A strain leg that reverses through zero stress (cyclic loading) is an unload
+            // to the crossing, then a load in the other direction.
+            let scale = part.iter().map(|r| r.stress_mpa.abs()).fold(0.0, f64::max);
+            let s0 = part[0].stress_mpa;
+            let cross = (s0.abs() > 0.05 * scale)
+                .then(|| part.iter().position(|r| r.stress_mpa * s0 < 0.0))
+                .flatten();
+            match cross {
+                Some(c) if c >= 2 && part.len() - c >= 2 => {
+                    let mut unload = summarise(leg, &part[..=c]);
+                    let (a, b) = (part[c - 1], part[c]);
+                    let t = a.stress_mpa / (a.stress_mpa - b.stress_mpa);
+                    unload.kind = "unload";
+                    unload.residual_strain = Some(a.strain + t * (b.strain - a.strain));
+                    unload.modulus_mpa = None;
+                    unload.offset_yield_mpa = None;
+                    out.push(unload);
+                    out.push(summarise(leg, &part[c - 1..]));
+                }
+                _ => out.push(summarise(leg, part)),
+            }
         }
         start = end + 1;
     }
@@ -320,6 +340,46 @@ mod tests {
             (unload.residual_strain.unwrap() - 0.04).abs() < 3e-4,
             "{unload:?}"
         );
+    }
+
+    #[test]
+    fn a_reversal_through_zero_stress_is_an_unload_then_a_load() {
+        // Strain leg 0 → 0.05, then one strain leg straight to −0.05 (no stress leg between).
+        let e = 60_000.0;
+        let mut rows = vec![];
+        let mut strain = 0.0;
+        while strain < 0.05 {
+            rows.push(Row {
+                strain,
+                stress_mpa: (e * strain).min(600.0),
+                leg: 0,
+            });
+            strain += 2.5e-4;
+        }
+        let plastic = 0.05 - 600.0 / e;
+        let top = rows.last().unwrap().strain;
+        let mut k = 1.0;
+        loop {
+            let x = top - 2.5e-4 * k;
+            if x < -0.05 {
+                break;
+            }
+            rows.push(Row {
+                strain: x,
+                stress_mpa: (e * (x - plastic)).clamp(-600.0, 600.0),
+                leg: 1,
+            });
+            k += 1.0;
+        }
+        let legs = leg_summaries(&rows);
+        let kinds: Vec<&str> = legs.iter().map(|l| l.kind).collect();
+        assert_eq!(kinds, ["load", "unload", "load"], "{legs:?}");
+        assert!(
+            (legs[1].residual_strain.unwrap() - plastic).abs() < 3e-4,
+            "{legs:?}"
+        );
+        assert!((legs[2].modulus_mpa.unwrap() - e).abs() < 1.0);
+        assert_eq!(legs[2].offset_yield_mpa, Some(-600.0));
     }
 
     #[test]
