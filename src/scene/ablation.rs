@@ -110,19 +110,10 @@ impl AblationSpec {
 
 /// A run's nominal stress history: (time, stress) rows of `stress_strain.csv`.
 pub fn read_curve(run: &Path) -> Result<Vec<(f64, f64)>, String> {
-    let path = run.join("stress_strain.csv");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut rows = Vec::new();
-    for (i, line) in text.lines().enumerate().skip(1) {
-        let cols: Vec<&str> = line.split(',').collect();
-        let parse = |k: usize| -> Result<f64, String> {
-            cols.get(k)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| format!("{}:{}: bad column {}", path.display(), i + 1, k + 1))
-        };
-        rows.push((parse(1)?, parse(3)?));
-    }
-    Ok(rows)
+    Ok(super::analysis::read_rows(run)?
+        .into_iter()
+        .map(|r| (r.time_s, r.stress_mpa))
+        .collect())
 }
 
 /// Final element stresses (MPa, Voigt) of `final_stress.csv`.

@@ -11,12 +11,13 @@ use serde::Serialize;
 /// One row of `stress_strain.csv` that the analyses use.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Row {
+    pub time_s: f64,
     pub strain: f64,
     pub stress_mpa: f64,
     pub leg: usize,
 }
 
-/// Reads the (strain, stress, leg) columns of a run's `stress_strain.csv`.
+/// Reads the (time, strain, stress, leg) columns of a run's `stress_strain.csv`.
 pub fn read_rows(run: &Path) -> Result<Vec<Row>, String> {
     let path = run.join("stress_strain.csv");
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -31,6 +32,7 @@ pub fn read_rows(run: &Path) -> Result<Vec<Row>, String> {
                     .ok_or_else(|| format!("{}:{}: bad column {}", path.display(), i + 1, k + 1))
             };
             Ok(Row {
+                time_s: f(1)?,
                 strain: f(2)?,
                 stress_mpa: f(3)?,
                 leg: f(8)? as usize,
@@ -303,6 +305,7 @@ mod tests {
         let mut strain = 0.0;
         while strain < 0.05 {
             rows.push(Row {
+                time_s: 0.0,
                 strain,
                 stress_mpa: (e * strain).min(600.0),
                 leg: 0,
@@ -315,6 +318,7 @@ mod tests {
         while s > 0.0 {
             s = top.stress_mpa - e * 2.5e-4 * k;
             rows.push(Row {
+                time_s: 0.0,
                 strain: top.strain - 2.5e-4 * k,
                 stress_mpa: s.max(0.0),
                 leg: 1,
@@ -350,6 +354,7 @@ mod tests {
         let mut strain = 0.0;
         while strain < 0.05 {
             rows.push(Row {
+                time_s: 0.0,
                 strain,
                 stress_mpa: (e * strain).min(600.0),
                 leg: 0,
@@ -365,6 +370,7 @@ mod tests {
                 break;
             }
             rows.push(Row {
+                time_s: 0.0,
                 strain: x,
                 stress_mpa: (e * (x - plastic)).clamp(-600.0, 600.0),
                 leg: 1,
