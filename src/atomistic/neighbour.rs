@@ -15,6 +15,27 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::cell::Cell;
 
+/// `x.round()` (half away from zero) without the library call it is on baseline x86-64;
+/// scaled separations are far below 2⁶³.
+#[inline(always)]
+fn round_away(x: f64) -> f64 {
+    (x + 0.5f64.copysign(x)) as i64 as f64
+}
+
+/// `x.floor()` as an integer, for |x| well inside i32 (no library call).
+#[inline(always)]
+fn floor_i32(x: f64) -> i32 {
+    let t = x as i32;
+    t - i32::from(x < t as f64)
+}
+
+/// `x.ceil()` as an integer, for |x| well inside i32.
+#[inline(always)]
+fn ceil_i32(x: f64) -> i32 {
+    let t = x as i32;
+    t + i32::from(x > t as f64)
+}
+
 /// A half neighbour list in compressed-row form: pairs (i, j, image) with i ≤ j.
 #[derive(Debug, Clone)]
 pub struct NeighbourList {
@@ -114,7 +135,8 @@ impl NeighbourList {
         self.images.clear();
         self.images.push([0, 0, 0]);
 
-        // Offsets to scan, as Cartesian vectors h·k, in a fixed order.
+        // Offsets to scan, as Cartesian vectors h·k, in a fixed (lexicographic) order.
+        let side: [usize; 3] = std::array::from_fn(|k| 2 * m[k] as usize + 1);
         let mut offsets: Vec<([i32; 3], Vector3<f64>)> = Vec::new();
         for a in -m[0]..=m[0] {
             for b in -m[1]..=m[1] {
@@ -124,6 +146,15 @@ impl NeighbourList {
                 }
             }
         }
+        // A pair at scaled separation s + k is at least |s_a + k_a|·w_a away (the spacing of
+        // the lattice planes normal to axis a), so offsets with |s_a + k_a| ≥ range/w_a are
+        // skipped without computing them; the margin keeps that exact under round-off.
+        let reach: [f64; 3] = std::array::from_fn(|k| range * (1.0 + 1e-9) / widths[k]);
+        let axis_range = |s: f64, k: usize| -> (i32, i32) {
+            let lo = ceil_i32(-reach[k] - s).max(-m[k]);
+            let hi = floor_i32(reach[k] - s).min(m[k]);
+            (lo, hi)
+        };
 
         self.start.clear();
         self.neighbours.clear();
@@ -153,19 +184,29 @@ impl NeighbourList {
             }
             for j in (i + 1)..n {
                 let ds = scaled[j] - scaled[i];
-                let wrap = ds.map(|x| x.round());
-                let base = h * (ds - wrap);
-                for (k, dk) in &offsets {
-                    let d = base + dk;
-                    if d.norm_squared() < range_sq {
-                        let shift = [
-                            k[0] - wrap.x as i32,
-                            k[1] - wrap.y as i32,
-                            k[2] - wrap.z as i32,
-                        ];
-                        let id = image_id(shift, &mut self.images);
-                        self.neighbours.push(j as u32);
-                        self.image_index.push(id);
+                let wrap = ds.map(round_away);
+                let sw = ds - wrap;
+                let base = h * sw;
+                let (a0, a1) = axis_range(sw.x, 0);
+                let (b0, b1) = axis_range(sw.y, 1);
+                let (c0, c1) = axis_range(sw.z, 2);
+                for a in a0..=a1 {
+                    for b in b0..=b1 {
+                        let row = ((a + m[0]) as usize * side[1] + (b + m[1]) as usize) * side[2];
+                        for c in c0..=c1 {
+                            let (k, dk) = &offsets[row + (c + m[2]) as usize];
+                            let d = base + dk;
+                            if d.norm_squared() < range_sq {
+                                let shift = [
+                                    k[0] - wrap.x as i32,
+                                    k[1] - wrap.y as i32,
+                                    k[2] - wrap.z as i32,
+                                ];
+                                let id = image_id(shift, &mut self.images);
+                                self.neighbours.push(j as u32);
+                                self.image_index.push(id);
+                            }
+                        }
                     }
                 }
             }

@@ -147,7 +147,11 @@ impl ExactService {
             extrapolate(state, f, &mut system);
         }
         let guess = system.positions.clone();
-        let mut ws = Workspace::new(self.potential.cutoff(), DEFAULT_SKIN);
+        let cutoff = self.potential.cutoff();
+        let mut ws = match state.kept_list.0.take() {
+            Some(ws) if ws.list.cutoff() == cutoff => ws,
+            _ => Box::new(Workspace::new(cutoff, DEFAULT_SKIN)),
+        };
         let s = &self.settings;
         let mut report = if s.minimiser == MinimiserKind::Newton {
             let mut m = StaleNewton::with_factor(state.preconditioner.take());
@@ -211,6 +215,7 @@ impl ExactService {
         }
         let mut forces = vec![[0.0; 3]; system.len()];
         let ev = ws.evaluate_system(&self.potential, &system, &mut forces, Request::ALL);
+        state.kept_list.0 = Some(ws);
         let sigma = ev.cauchy_stress(&system.cell);
         let p = first_piola_kirchhoff(&sigma, f).ok_or(StressError::Inverted { point, det })?;
         if p.iter().any(|v| !v.is_finite()) {

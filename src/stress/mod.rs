@@ -92,6 +92,32 @@ pub struct PointState {
     /// checkpoints so a resumed run relaxes exactly as the uninterrupted one).
     #[serde(default)]
     pub preconditioner: Option<HessianFactor>,
+    /// The neighbour list of the last relaxation, reused while it stays valid (not saved:
+    /// a list only decides which pairs are looked at, never the forces, so a rebuilt one
+    /// gives bitwise the same relaxation).
+    #[serde(skip)]
+    pub kept_list: KeptList,
+}
+
+/// A neighbour list kept between a point's relaxations. It is a cache: two states are equal
+/// whatever their kept lists are.
+#[derive(Clone, Default)]
+pub struct KeptList(pub Option<Box<crate::atomistic::Workspace>>);
+
+impl PartialEq for KeptList {
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for KeptList {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "KeptList(kept)"
+        } else {
+            "KeptList(none)"
+        })
+    }
 }
 
 /// Running totals of one point.
@@ -127,6 +153,7 @@ impl PointState {
             cache: cache::CacheTrack::default(),
             cache_queries: 0,
             preconditioner: None,
+            kept_list: KeptList::default(),
         }
     }
 
@@ -147,6 +174,7 @@ impl PointState {
             cache: cache::CacheTrack::default(),
             cache_queries: 0,
             preconditioner: None,
+            kept_list: KeptList::default(),
         }
     }
 
@@ -168,6 +196,7 @@ impl PointState {
             cache: cache::CacheTrack::default(),
             cache_queries: 0,
             preconditioner: None,
+            kept_list: KeptList::default(),
         }
     }
 

@@ -10,8 +10,6 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Cholesky, Dyn};
-
 use super::line_search::{LineSearch, LineSearchFailure, alpha_limit};
 use super::{Lbfgs, MinState, MinimiseSettings, Minimiser, Objective, StopReason, dot};
 
@@ -19,55 +17,99 @@ use super::{Lbfgs, MinState, MinimiseSettings, Minimiser, Objective, StopReason,
 #[derive(Clone)]
 pub struct HessianFactor(pub Arc<LowerFactor>);
 
-/// Dense lower-triangular factor with its own cache-friendly solves (both sweeps walk
-/// contiguous columns). Stored in single precision: it only preconditions — the gradient,
-/// the line search and the convergence test stay in double precision, so the minimum found
-/// is the same — and half the bytes make the memory-bound solves twice as fast.
+/// Lower-triangular factor, packed by columns (column j holds rows j..n, contiguous), in
+/// single precision: it only preconditions — the gradient, the line search and the
+/// convergence test stay in double precision, so the minimum found is the same. Packing halves
+/// the memory a point keeps (750 unknowns: 1.1 MB), and the solves, which are memory-bound,
+/// run in f32 with AVX2 where the CPU has it.
 pub struct LowerFactor {
     n: usize,
     l: Vec<f32>,
 }
 
 impl LowerFactor {
-    fn from_cholesky(c: &Cholesky<f32, Dyn>) -> Self {
-        let l = c.l();
-        Self {
-            n: l.nrows(),
-            l: l.as_slice().to_vec(),
+    /// Factorise a symmetric matrix (f64, only its lower triangle is read) in single
+    /// precision; `None` if it is not positive definite.
+    fn factorise(h: &nalgebra::DMatrix<f64>) -> Option<Self> {
+        let n = h.nrows();
+        let a = faer::Mat::<f32>::from_fn(n, n, |i, j| h[(i, j)] as f32);
+        let llt = faer::linalg::solvers::Llt::new(a.as_ref(), faer::Side::Lower).ok()?;
+        let lf = llt.L();
+        let mut l = Vec::with_capacity(n * (n + 1) / 2);
+        for j in 0..n {
+            l.extend((j..n).map(|i| lf[(i, j)]));
         }
+        let f = Self { n, l };
+        f.l.iter().all(|v| v.is_finite()).then_some(f)
+    }
+
+    fn column(&self, j: usize) -> &[f32] {
+        let a = packed_offset(self.n, j);
+        &self.l[a..a + self.n - j]
     }
 
     /// Solve `L·Lᵀ·x = b` in place.
     pub fn solve_in_place(&self, x: &mut [f64]) {
-        let n = self.n;
-        // forward: L y = b, column by column (axpy)
-        for j in 0..n {
-            let col = &self.l[j * n..(j + 1) * n];
-            let yj = x[j] / col[j] as f64;
-            x[j] = yj;
-            for (xi, lij) in x[j + 1..].iter_mut().zip(&col[j + 1..]) {
-                *xi -= *lij as f64 * yj;
+        assert_eq!(x.len(), self.n, "right-hand side of the wrong length");
+        let mut y: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU was just checked to support AVX2.
+                unsafe { self.solve_avx2(&mut y) };
+            } else {
+                self.solve_f32(&mut y);
             }
         }
-        // backward: Lᵀ x = y, one dot product per column (four partial sums vectorise)
+        #[cfg(not(target_arch = "x86_64"))]
+        self.solve_f32(&mut y);
+        x.iter_mut().zip(&y).for_each(|(a, b)| *a = *b as f64);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn solve_avx2(&self, y: &mut [f32]) {
+        self.solve_f32(y)
+    }
+
+    #[inline(always)]
+    fn solve_f32(&self, y: &mut [f32]) {
+        let n = self.n;
+        // forward: L z = b, column by column (axpy over a contiguous column)
+        for j in 0..n {
+            let col = self.column(j);
+            let zj = y[j] / col[0];
+            y[j] = zj;
+            for (yi, lij) in y[j + 1..].iter_mut().zip(&col[1..]) {
+                *yi -= *lij * zj;
+            }
+        }
+        // backward: Lᵀ x = z, one dot product per column (eight partial sums vectorise)
         for j in (0..n).rev() {
-            let col = &self.l[j * n..(j + 1) * n];
-            let mut acc = [0.0f64; 4];
-            let (xs, ls) = (&x[j + 1..], &col[j + 1..]);
-            let mut xc = xs.chunks_exact(4);
-            let mut lc = ls.chunks_exact(4);
-            for (a, b) in (&mut xc).zip(&mut lc) {
-                for k in 0..4 {
-                    acc[k] += a[k] * b[k] as f64;
+            let col = self.column(j);
+            let mut acc = [0.0f32; 8];
+            let (ys, ls) = (&y[j + 1..], &col[1..]);
+            let mut yc = ys.chunks_exact(8);
+            let mut lc = ls.chunks_exact(8);
+            for (a, b) in (&mut yc).zip(&mut lc) {
+                for k in 0..8 {
+                    acc[k] += a[k] * b[k];
                 }
             }
-            let mut s = acc[0] + acc[1] + acc[2] + acc[3];
-            for (a, b) in xc.remainder().iter().zip(lc.remainder()) {
-                s += a * *b as f64;
+            let mut s = acc.iter().sum::<f32>();
+            for (a, b) in yc.remainder().iter().zip(lc.remainder()) {
+                s += a * b;
             }
-            x[j] = (x[j] - s) / col[j] as f64;
+            y[j] = (y[j] - s) / col[0];
         }
     }
+}
+
+/// Offset of column `j` in a packed lower factor of order `n`: the columns before it hold
+/// `n + (n−1) + … + (n−j+1)` entries.
+#[inline]
+fn packed_offset(n: usize, j: usize) -> usize {
+    j * n - j * j.saturating_sub(1) / 2
 }
 
 /// Two factors are equal when they are the same factor.
@@ -88,7 +130,7 @@ impl serde::Serialize for HessianFactor {
 impl<'de> serde::Deserialize<'de> for HessianFactor {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let (n, l): (usize, Vec<f32>) = serde::Deserialize::deserialize(deserializer)?;
-        if n.checked_mul(n) != Some(l.len()) {
+        if n.checked_mul(n + 1).map(|m| m / 2) != Some(l.len()) {
             return Err(serde::de::Error::custom(format!(
                 "Hessian factor of order {n} with {} entries",
                 l.len()
@@ -162,9 +204,9 @@ impl StaleNewton {
             return false;
         };
         self.factorisations += 1;
-        match h.map(|v| v as f32).cholesky() {
+        match LowerFactor::factorise(&h) {
             Some(c) => {
-                self.factor = Some(HessianFactor(Arc::new(LowerFactor::from_cholesky(&c))));
+                self.factor = Some(HessianFactor(Arc::new(c)));
                 self.fallback = None;
                 true
             }
@@ -251,17 +293,24 @@ mod tests {
 
     #[test]
     fn factor_solve_matches_nalgebra() {
-        let n = 7;
+        // 37: the eight-wide loops and their remainders both run
+        let n = 37;
         let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0);
         let h = &a * a.transpose() + DMatrix::identity(n, n) * 3.0;
         let c = h.clone().cholesky().unwrap();
         let b = DVector::from_fn(n, |i, _| i as f64 - 1.5);
         let expect = c.solve(&b);
         let mut x: Vec<f64> = b.iter().copied().collect();
-        let c32 = h.map(|v| v as f32).cholesky().unwrap();
-        LowerFactor::from_cholesky(&c32).solve_in_place(&mut x);
+        LowerFactor::factorise(&h).unwrap().solve_in_place(&mut x);
         for k in 0..n {
             assert!((x[k] - expect[k]).abs() < 1e-5 * expect.amax(), "{k}");
         }
+    }
+
+    #[test]
+    fn indefinite_matrix_has_no_factor() {
+        let mut h = DMatrix::<f64>::identity(9, 9);
+        h[(4, 4)] = -1.0;
+        assert!(LowerFactor::factorise(&h).is_none());
     }
 }
