@@ -369,10 +369,19 @@ impl<'a> Runner<'a> {
             .collect();
         let lame: Vec<(f64, f64)> = states.iter().map(|s| moduli[&s.cell_id]).collect();
         if scene.relaxation.minimiser == "newton" {
-            let gib = states.len() as f64 * 3.0 / 1024.0;
-            if gib > 2.0 {
+            // packed f32 lower triangle of the 3N×3N Hessian
+            let bytes: f64 = states
+                .iter()
+                .map(|s| {
+                    let n = 3 * s.types.len() as u64;
+                    (2 * n * (n + 1)) as f64
+                })
+                .sum();
+            let gib = bytes / (1u64 << 30) as f64;
+            if gib > 4.0 {
                 eprintln!(
-                    "warning: relaxation.minimiser = \"newton\" keeps a Hessian factor of about 3 MB per point: {} points need about {gib:.1} GiB (lbfgs needs almost none)",
+                    "warning: relaxation.minimiser = \"newton\" keeps a Hessian factor of {:.1} MB per point: {} points need about {gib:.1} GiB (lbfgs needs almost none)",
+                    bytes / states.len() as f64 / 1e6,
                     states.len()
                 );
             }

@@ -60,6 +60,8 @@ pub struct CacheSettings {
     /// Queries this close (strain distance) to a point where the branch was seen to become
     /// unstable (a plastic event) are always relaxed exactly.
     pub marker_radius: f64,
+    /// Trust radius a point restarts with after a plastic event (its new basin is unknown).
+    pub event_radius: f64,
     /// Fraction of would-be hits relaxed exactly anyway, to measure the served error.
     pub recheck_fraction: f64,
     /// Seed of the re-check draw.
@@ -85,7 +87,8 @@ impl Default for CacheSettings {
             min_radius: 1e-4,
             max_radius: 4e-3,
             marker_radius: 1e-3,
-            recheck_fraction: 0.01,
+            event_radius: 1e-3,
+            recheck_fraction: 0.002,
             recheck_seed: 7,
             capacity: 500_000,
             file: None,
@@ -112,6 +115,12 @@ impl CacheSettings {
             return Err(format!(
                 "cache: need min_radius <= trust_radius <= max_radius, found {} {} {}",
                 self.min_radius, self.trust_radius, self.max_radius
+            ));
+        }
+        if !(self.min_radius <= self.event_radius && self.event_radius <= self.max_radius) {
+            return Err(format!(
+                "cache: need min_radius <= event_radius <= max_radius, found {} {} {}",
+                self.min_radius, self.event_radius, self.max_radius
             ));
         }
         if !(self.marker_radius >= 0.0 && self.marker_radius.is_finite()) {
@@ -665,7 +674,7 @@ impl CachedService {
                     },
                 );
             }
-            radius = s.min_radius;
+            radius = s.event_radius;
             state.cache.last_error = 0.0;
             state.cache.last_error_distance = 0.0;
         } else {

@@ -154,8 +154,7 @@ pub enum MinimiserKind {
     Lbfgs,
     /// Newton steps with a factorised Hessian that is reused while it keeps contracting
     /// (refactorised when not); L-BFGS where the Hessian is indefinite. Keeps a 3N×3N factor
-    /// per point (2.3 MB in single precision at 250 atoms): for single cells and AQS, not large
-    /// meshes.
+    /// per point (packed single precision: 1.1 MB at 250 atoms, 3.8 GB for 3,395 points).
     Newton,
 }
 
