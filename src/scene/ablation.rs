@@ -119,18 +119,11 @@ pub fn read_curve(run: &Path) -> Result<Vec<(f64, f64)>, String> {
 /// Final element stresses (MPa, Voigt) of `final_stress.csv`.
 pub fn read_final_stress(run: &Path) -> Result<Vec<[f64; 6]>, String> {
     let path = run.join("final_stress.csv");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    text.lines()
-        .enumerate()
-        .skip(1)
-        .map(|(i, line)| {
-            let v: Vec<f64> = line
-                .split(',')
-                .skip(1)
-                .filter_map(|x| x.parse().ok())
-                .collect();
+    super::analysis::numeric_rows(&path)?
+        .into_iter()
+        .map(|(line, v)| {
             <[f64; 6]>::try_from(v)
-                .map_err(|_| format!("{}:{}: expected 6 stresses", path.display(), i + 1))
+                .map_err(|_| format!("{}:{line}: expected 6 stresses", path.display()))
         })
         .collect()
 }

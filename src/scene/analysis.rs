@@ -263,27 +263,37 @@ pub fn band_geometry(
 /// A map's `(x, z, value)` points and its mean element size (m).
 pub type MapData = (Vec<(f64, f64, f64)>, f64);
 
-/// Reads a map CSV (`element,x_m,z_m,value,volume_m3`) written next to each map PNG:
-/// the points and the mean element size (cube root of the mean volume).
-pub fn read_map(path: &Path) -> Result<MapData, String> {
+/// The rows of a CSV file after its header, as (1-based line number, the numbers of every
+/// column after the first — an id column); fields that are not numbers are left out, so the
+/// caller's length check names the line.
+pub fn numeric_rows(path: &Path) -> Result<Vec<(usize, Vec<f64>)>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    text.lines()
+    Ok(text
+        .lines()
         .enumerate()
         .skip(1)
         .map(|(i, line)| {
-            let v: Vec<f64> = line
+            let v = line
                 .split(',')
                 .skip(1)
                 .filter_map(|x| x.parse().ok())
                 .collect();
-            match v[..] {
-                [x, z, value, volume] => Ok(((x, z, value), volume)),
-                _ => Err(format!(
-                    "{}:{}: expected element,x,z,value,volume",
-                    path.display(),
-                    i + 1
-                )),
-            }
+            (i + 1, v)
+        })
+        .collect())
+}
+
+/// Reads a map CSV (`element,x_m,z_m,value,volume_m3`) written next to each map PNG:
+/// the points and the mean element size (cube root of the mean volume).
+pub fn read_map(path: &Path) -> Result<MapData, String> {
+    numeric_rows(path)?
+        .into_iter()
+        .map(|(line, v)| match v[..] {
+            [x, z, value, volume] => Ok(((x, z, value), volume)),
+            _ => Err(format!(
+                "{}:{line}: expected element,x,z,value,volume",
+                path.display()
+            )),
         })
         .collect::<Result<Vec<_>, String>>()
         .map(|rows| {
@@ -297,10 +307,8 @@ pub fn read_map(path: &Path) -> Result<MapData, String> {
 mod tests {
     use super::*;
 
-    /// Bilinear load to 0.05 (E = 60 GPa, flat at 600 MPa after 0.01), unload elastically to
-    /// zero stress.
-    fn bilinear() -> Vec<Row> {
-        let e = 60_000.0;
+    /// Leg 0: bilinear load to 0.05 in steps of 2.5e-4, modulus `e`, flat at 600 MPa.
+    fn bilinear_load(e: f64) -> Vec<Row> {
         let mut rows = vec![];
         let mut strain = 0.0;
         while strain < 0.05 {
@@ -312,6 +320,14 @@ mod tests {
             });
             strain += 2.5e-4;
         }
+        rows
+    }
+
+    /// Bilinear load to 0.05 (E = 60 GPa, flat at 600 MPa after 0.01), unload elastically to
+    /// zero stress.
+    fn bilinear() -> Vec<Row> {
+        let e = 60_000.0;
+        let mut rows = bilinear_load(e);
         let top = *rows.last().unwrap();
         let mut s = top.stress_mpa;
         let mut k = 1.0;
@@ -350,17 +366,7 @@ mod tests {
     fn a_reversal_through_zero_stress_is_an_unload_then_a_load() {
         // Strain leg 0 → 0.05, then one strain leg straight to −0.05 (no stress leg between).
         let e = 60_000.0;
-        let mut rows = vec![];
-        let mut strain = 0.0;
-        while strain < 0.05 {
-            rows.push(Row {
-                time_s: 0.0,
-                strain,
-                stress_mpa: (e * strain).min(600.0),
-                leg: 0,
-            });
-            strain += 2.5e-4;
-        }
+        let mut rows = bilinear_load(e);
         let plastic = 0.05 - 600.0 / e;
         let top = rows.last().unwrap().strain;
         let mut k = 1.0;
