@@ -260,3 +260,56 @@ fn nonconvergence_is_reported() {
         assert!(report.max_force > 1e-10);
     }
 }
+
+#[test]
+fn workspace_hessian_is_the_force_derivative_with_a_reused_list() {
+    use mstz::atomistic::elastic::lifted_hessian;
+    let mut sys = reference_glass();
+    sys.deform(&mat([1.01, 0.03, 0.0, -0.02, 0.99, 0.01, 0.0, 0.02, 1.0]))
+        .unwrap();
+    let pot = LennardJones::new(Mixture::kob_andersen(), CutoffKind::Smooth);
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let mut f = vec![[0.0; 3]; sys.len()];
+    // build the list, then move the atoms a little: the Hessian must use the kept list
+    ws.evaluate_system(&pot, &sys, &mut f, Request::ALL);
+    for (i, r) in sys.positions.iter_mut().enumerate() {
+        r[i % 3] += 0.02 * ((i % 7) as f64 / 7.0 - 0.5);
+    }
+    let evaluations = ws.evaluations;
+    let h = ws.lifted_hessian(&pot, &sys.cell, &sys.types, &sys.positions);
+    assert_eq!(
+        ws.evaluations, evaluations,
+        "a Hessian is not a force evaluation"
+    );
+    let fresh = lifted_hessian(&pot, &sys.cell, &sys.types, &sys.positions);
+    let scale = fresh.amax();
+    assert!(
+        (&h - &fresh).amax() <= 1e-12 * scale,
+        "kept-list Hessian differs from a fresh one by {}",
+        (&h - &fresh).amax()
+    );
+    // columns against central differences of the forces (the lift adds λ/N per block)
+    let n = sys.len();
+    let lambda = fresh.diagonal().mean().abs().max(1.0) / n as f64;
+    let step = 1e-6;
+    for &(atom, c) in &[(0usize, 0usize), (77, 1), (249, 2)] {
+        let mut p = sys.clone();
+        p.positions[atom][c] += step;
+        let mut m = sys.clone();
+        m.positions[atom][c] -= step;
+        let (mut fp, mut fm) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+        ws.evaluate_system(&pot, &p, &mut fp, Request::ALL);
+        ws.evaluate_system(&pot, &m, &mut fm, Request::ALL);
+        for b in 0..n {
+            for q in 0..3 {
+                let fd = -(fp[b][q] - fm[b][q]) / (2.0 * step);
+                let lift = if q == c { lambda } else { 0.0 };
+                let an = h[(3 * b + q, 3 * atom + c)] - lift;
+                assert!(
+                    (fd - an).abs() < 1e-5 * scale,
+                    "H[{b}.{q}, {atom}.{c}] = {an}, finite difference {fd}"
+                );
+            }
+        }
+    }
+}

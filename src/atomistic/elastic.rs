@@ -63,12 +63,24 @@ pub fn lifted_hessian<P: PairPotential>(
     types: &[u8],
     positions: &[[f64; 3]],
 ) -> DMatrix<f64> {
-    let n = positions.len();
-    let rc_sq = potential.cutoff() * potential.cutoff();
     let mut list = NeighbourList::new(potential.cutoff(), 0.0);
     list.build(cell, positions);
     let mut shifts = Vec::new();
     list.populate_shifts(cell, &mut shifts);
+    lifted_hessian_with_list(potential, &list, &shifts, types, positions)
+}
+
+/// [`lifted_hessian`] from a neighbour list valid for `positions` (any skin: pairs beyond
+/// the cutoff are skipped), `shifts[k]` the Cartesian vector of the list's image `k`.
+pub fn lifted_hessian_with_list<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+) -> DMatrix<f64> {
+    let n = positions.len();
+    let rc_sq = potential.cutoff() * potential.cutoff();
     let mut hess = DMatrix::<f64>::zeros(3 * n, 3 * n);
     for a in 0..n {
         let (js, imgs) = list.neighbours_of(a);

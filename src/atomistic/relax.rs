@@ -57,12 +57,10 @@ impl<P: PairPotential> Objective for FixedCellProblem<'_, P> {
 
     fn hessian(&mut self, x: &[f64]) -> Option<nalgebra::DMatrix<f64>> {
         let (positions, _) = x.as_chunks::<3>();
-        Some(crate::atomistic::elastic::lifted_hessian(
-            self.potential,
-            self.cell,
-            self.types,
-            positions,
-        ))
+        Some(
+            self.workspace
+                .lifted_hessian(self.potential, self.cell, self.types, positions),
+        )
     }
 }
 

@@ -177,6 +177,27 @@ impl Workspace {
         )
     }
 
+    /// The translation-lifted Hessian at `positions` from this workspace's neighbour list
+    /// (rebuilt only if no longer valid): [`crate::atomistic::elastic::lifted_hessian`]
+    /// without building a list of its own.
+    pub fn lifted_hessian<P: PairPotential>(
+        &mut self,
+        potential: &P,
+        cell: &Cell,
+        types: &[u8],
+        positions: &[[f64; 3]],
+    ) -> nalgebra::DMatrix<f64> {
+        self.list.ensure(cell, positions);
+        self.list.populate_shifts(cell, &mut self.shifts);
+        crate::atomistic::elastic::lifted_hessian_with_list(
+            potential,
+            &self.list,
+            &self.shifts,
+            types,
+            positions,
+        )
+    }
+
     /// Convenience: evaluate a [`System`].
     pub fn evaluate_system<P: PairPotential>(
         &mut self,

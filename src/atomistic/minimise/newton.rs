@@ -6,7 +6,9 @@
 //! gradient stops contracting quickly. Across the small strain increments of an AQS path the
 //! Hessian barely changes, so one factor serves many steps and each relaxation takes a few
 //! iterations. Where the Hessian is not positive definite (at an instability) the minimiser
-//! continues with L-BFGS until the next successful factorisation.
+//! continues with L-BFGS and tries to factorise again each time the gradient has fallen by
+//! [`StaleNewton::retry_drop`]: past the saddle, in the new basin, Newton finishes the
+//! relaxation in a few steps.
 
 use std::sync::Arc;
 
@@ -159,9 +161,14 @@ pub struct StaleNewton {
     pub line_search: LineSearch,
     /// Refactorise when `|g_new| > contraction · |g_old|`.
     pub contraction: f64,
+    /// In the L-BFGS fallback, try a factorisation again once the gradient norm has fallen
+    /// by this factor since the last failed one.
+    pub retry_drop: f64,
     factor: Option<HessianFactor>,
     refactor: bool,
     fallback: Option<Lbfgs>,
+    /// Gradient norm below which the fallback tries to factorise again.
+    retry_below: f64,
     pub factorisations: usize,
     dir: Vec<f64>,
     x_trial: Vec<f64>,
@@ -173,9 +180,11 @@ impl Default for StaleNewton {
         Self {
             line_search: LineSearch::with_curvature(0.9),
             contraction: 0.7,
+            retry_drop: 1e-3,
             factor: None,
             refactor: false,
             fallback: None,
+            retry_below: 0.0,
             factorisations: 0,
             dir: Vec::new(),
             x_trial: Vec::new(),
@@ -235,11 +244,17 @@ impl Minimiser for StaleNewton {
         settings: &MinimiseSettings,
     ) -> Result<(), StopReason> {
         if let Some(lbfgs) = &mut self.fallback {
-            // An indefinite Hessian was met in this relaxation: finish it with L-BFGS; the
-            // next relaxation factorises afresh.
-            return lbfgs.iterate(problem, state, settings);
+            // An indefinite Hessian was met in this relaxation: continue with L-BFGS, and
+            // go back to Newton once a factorisation succeeds (it clears the fallback).
+            lbfgs.iterate(problem, state, settings)?;
+            let g = dot(&state.grad, &state.grad).sqrt();
+            if g < self.retry_below && !self.factorise(problem, &state.x) {
+                self.retry_below = self.retry_drop * g;
+            }
+            return Ok(());
         }
         if (self.factor.is_none() || self.refactor) && !self.factorise(problem, &state.x) {
+            self.retry_below = self.retry_drop * dot(&state.grad, &state.grad).sqrt();
             let mut lbfgs = Lbfgs::default();
             lbfgs.reset(state);
             lbfgs.iterate(problem, state, settings)?;
@@ -312,5 +327,58 @@ mod tests {
         let mut h = DMatrix::<f64>::identity(9, 9);
         h[(4, 4)] = -1.0;
         assert!(LowerFactor::factorise(&h).is_none());
+    }
+
+    /// A separable double well in three variables, `Σ (x² − 1)² + (y² − 1)²/4 + z²`, with
+    /// its exact Hessian: indefinite near x = 0, convex near the minima.
+    struct DoubleWell {
+        hessians: usize,
+    }
+
+    impl Objective for DoubleWell {
+        fn dim(&self) -> usize {
+            3
+        }
+        fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
+            grad[0] = 4.0 * x[0] * (x[0] * x[0] - 1.0);
+            grad[1] = x[1] * (x[1] * x[1] - 1.0);
+            grad[2] = 2.0 * x[2];
+            (x[0] * x[0] - 1.0).powi(2) + 0.25 * (x[1] * x[1] - 1.0).powi(2) + x[2] * x[2]
+        }
+        fn hessian(&mut self, x: &[f64]) -> Option<DMatrix<f64>> {
+            self.hessians += 1;
+            Some(DMatrix::from_diagonal(&DVector::from_vec(vec![
+                12.0 * x[0] * x[0] - 4.0,
+                3.0 * x[1] * x[1] - 1.0,
+                2.0,
+            ])))
+        }
+    }
+
+    #[test]
+    fn newton_comes_back_after_the_lbfgs_fallback() {
+        // From near the barrier top the Hessian is indefinite: L-BFGS takes over, and once the
+        // gradient has fallen by `retry_drop` Newton factorises again and finishes.
+        let mut problem = DoubleWell { hessians: 0 };
+        let settings = MinimiseSettings {
+            ftol: 1e-12,
+            ..Default::default()
+        };
+        let mut m = StaleNewton::default();
+        let (state, report) =
+            super::super::minimise(&mut m, &mut problem, vec![0.05, 0.1, 0.3], &settings);
+        assert!(report.stop.is_converged(), "{report:?}");
+        assert!((state.x[0].abs() - 1.0).abs() < 1e-9, "{:?}", state.x);
+        assert!((state.x[1].abs() - 1.0).abs() < 1e-9, "{:?}", state.x);
+        assert!(state.x[2].abs() < 1e-9);
+        assert!(
+            m.factorisations >= 2,
+            "one failed, one kept: {}",
+            m.factorisations
+        );
+        assert!(
+            m.into_factor().is_some(),
+            "the relaxation ended on Newton, with a factor"
+        );
     }
 }
