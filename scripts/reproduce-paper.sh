@@ -77,9 +77,12 @@ else
     III=()
     IIIS=()
     IV_RUNS=(coarse fine)
-    IV_SETS=(--set cache.enabled=true --set cache.tolerance=0.02 --set cache.trust_radius=4e-3
-        --set cache.max_radius=1.6e-2 --set cache.marker_radius=2e-3)
+    # the headline settings (README): tolerance 0.04, starts extrapolated along the path
+    IV_SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set cache.tolerance=0.04
+        --set cache.trust_radius=8e-3 --set cache.max_radius=3.2e-2 --set cache.marker_radius=2e-3)
 fi
+# the cache tolerance of example IV, for the text
+IV_TOL=$(printf '%s\n' "${IV_SETS[@]}" | sed -n 's/^cache.tolerance=//p')
 sets() { [ -n "$1" ] && printf -- '--set\n%s\n' "$1"; return 0; }
 
 if wants I; then
@@ -116,9 +119,19 @@ fi
 
 # ---- docs/validation.md from whatever runs exist ----
 say "writing docs/validation.md"
-have() { [ -f "$OUT/$1/summary.json" ]; }
-table() { "$M" analyse curve "$OUT/$1"; }
-field() { python3 -c "import json,sys; print(json.load(open('$OUT/$1/summary.json'))['$2'])"; }
+# A run's folder: this mode's; in full mode the quick mode's where the full run is missing
+# (its label then says "quick").
+run_dir() {
+    if [ -f "$OUT/$1/summary.json" ]; then
+        echo "$OUT/$1"
+    elif [ "$mode" = full ] && [ -f "runs/paper-quick/$1/summary.json" ]; then
+        echo "runs/paper-quick/$1"
+    fi
+}
+have() { [ -n "$(run_dir "$1")" ]; }
+label() { if [ "$(run_dir "$1")" = "$OUT/$1" ]; then echo "$1"; else echo "$1 (quick mode)"; fi; }
+table() { "$M" analyse curve "$(run_dir "$1")"; }
+field() { python3 -c "import json,sys; print(json.load(open('$(run_dir "$1")/summary.json'))['$2'])"; }
 curves() { # out title [--shear] runs...
     local out=$1 title=$2
     shift 2
@@ -126,12 +139,57 @@ curves() { # out title [--shear] runs...
     if [ "${1:-}" = --shear ]; then flag=(--shear); shift; fi
     local dirs=() labels=()
     for r in "$@"; do
-        if have "$r"; then dirs+=("$OUT/$r"); labels+=("$r"); fi
+        if have "$r"; then dirs+=("$(run_dir "$r")"); labels+=("$(label "$r")"); fi
     done
     [ ${#dirs[@]} -gt 0 ] || return 0
     "$M" analyse curves "${dirs[@]}" --out "$FIG/$out" --title "$title" "${flag[@]}" \
         --labels "$(IFS=,; echo "${labels[*]}")" >/dev/null
     echo "![$title](validation/$out)"
+}
+# The headline table: the bar runs of example IV, and the accuracy of the same cache settings
+# against an exact run, measured on the 720-element bar (`mstz ablate
+# configs/ablation-notched-bar.toml`; the exact Gmsh-mesh references take hours here).
+headline() {
+    local runs=()
+    for b in "${IV_RUNS[@]}"; do if have "IV-$b"; then runs+=("$(run_dir "IV-$b")"); fi; done
+    [ ${#runs[@]} -gt 0 ] || return 0
+    echo "## Headline: the notched bar to 10 % with the cache ($(nproc) cores)"
+    echo
+    python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
+import csv, json, os, sys
+tol, ablation, runs = sys.argv[1], sys.argv[2], sys.argv[3:]
+print("| run | elements | atoms | steps | wall | exact relaxations | answers | fewer exact | hit rate | peak stress | final strain |")
+print("|---|---|---|---|---|---|---|---|---|---|---|")
+for r in runs:
+    s = json.load(open(os.path.join(r, "summary.json")))
+    c = s.get("cache") or {}
+    answers = s["exact_relaxations"] + s["cached_answers"]
+    fewer = answers / max(s["exact_relaxations"], 1)
+    print(f"| {os.path.basename(r)} | {s['elements']:,} | {s['atoms_total']:,} | {s['steps']:,} "
+          f"| {s['wall_seconds']:,.0f} s ({s['wall_seconds'] / 60:.1f} min) | {s['exact_relaxations']:,} "
+          f"| {answers:,} | {fewer:.1f}x | {100 * c.get('hit_rate', 0):.1f} % "
+          f"| {s['peak_nominal_stress_mpa']:.1f} MPa | {s['final_nominal_strain']:.3f} |")
+print()
+rows = list(csv.DictReader(open(ablation))) if os.path.exists(ablation) else []
+ref = next((r for r in rows if r["role"] == "reference"), None)
+match = next((r for r in rows if r["variant"] == f"cache-tol-{tol}"), None)
+floor = next((r for r in rows if r["role"] == "noise-floor"), None)
+if ref and match:
+    print(f"Curve error of the same cache settings against an exact run, measured on the 720-element "
+          f"bar to 10 % (`{ablation}`, docs/ablation/notched-bar.md): "
+          + (f"{100 * float(match['curve_error_to_peak']):.1f} % up to the exact run's peak stress"
+             + (f" (noise floor {100 * float(floor['curve_error_to_peak']):.2f} %), " if floor else ", ")
+             if match.get("curve_error_to_peak") else "")
+          + f"{100 * float(match['curve_error']):.1f} % over the whole run"
+          + (f" (noise floor {100 * float(floor['curve_error']):.1f} %)" if floor else "")
+          + f"; {float(match['speedup']):.2f}x less wall time and {float(match['exact_reduction']):.1f}x "
+          f"fewer exact relaxations than the exact run ({float(ref['wall_seconds']):,.0f} s). "
+          "The exact runs of the Gmsh meshes were not run: a few hours each on this machine.")
+else:
+    print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}`: run "
+          "`mstz ablate configs/ablation-notched-bar.toml` for the curve error against an exact run.")
+print()
+PY
 }
 {
     echo "# Validation: the paper's four examples"
@@ -166,7 +224,7 @@ TEXT
     echo
     for r in "${I_RATES[@]}"; do
         if have "I-uniaxial-rate-$r"; then
-            echo "Rate $r /s ($(field "I-uniaxial-rate-$r" elements) elements, $(field "I-uniaxial-rate-$r" steps) steps, $(field "I-uniaxial-rate-$r" wall_seconds | cut -c1-6) s):"
+            echo "$(label "I-uniaxial-rate-$r"), rate $r /s ($(field "I-uniaxial-rate-$r" elements) elements, $(field "I-uniaxial-rate-$r" steps) steps, $(field "I-uniaxial-rate-$r" wall_seconds | cut -c1-6) s):"
             echo
             table "I-uniaxial-rate-$r"
             echo
@@ -175,7 +233,7 @@ TEXT
     curves fig5-comparison.png "Fig. 5: one cell vs library cells vs 100 um cube" I-fig5-one-cell I-fig5-library I-fig5-100um
     echo
     for r in I-fig5-one-cell I-fig5-library I-fig5-100um; do
-        if have "$r"; then echo "$r:"; echo; table "$r"; echo; fi
+        if have "$r"; then echo "$(label "$r"):"; echo; table "$r"; echo; fi
     done
     cat <<'TEXT'
 ## Example II — simple shear at several rates (paper Figs. 6, 7, 8)
@@ -191,12 +249,12 @@ TEXT
     curves fig6-shear.png "simple shear load-unload" --shear $(for r in "${II_RATES[@]}"; do echo "II-shear-rate-$r"; done)
     echo
     for r in "${II_RATES[@]}"; do
-        if have "II-shear-rate-$r"; then echo "Rate $r /s:"; echo; table "II-shear-rate-$r"; echo; fi
+        if have "II-shear-rate-$r"; then echo "$(label "II-shear-rate-$r"), rate $r /s:"; echo; table "II-shear-rate-$r"; echo; fi
     done
     if have II-clusters; then
-        cp "$OUT/II-clusters/clusters/img/f13_all_cells.png" "$FIG/fig8-f13.png"
+        cp "$(run_dir II-clusters)/clusters/img/f13_all_cells.png" "$FIG/fig8-f13.png"
         echo "Per-atom F13 of the followed cells (paper Fig. 8); the full cluster report is"
-        echo "\`$OUT/II-clusters/clusters/index.html\`:"
+        echo "\`$(run_dir II-clusters)/clusters/index.html\`:"
         echo
         echo "![per-atom F13](validation/fig8-f13.png)"
         echo
@@ -216,7 +274,7 @@ TEXT
     curves fig9-cyclic-shear.png "cyclic simple shear" --shear III-cyclic-shear
     echo
     for r in III-cyclic-uniaxial III-cyclic-shear; do
-        if have "$r"; then echo "$r (yield per load leg):"; echo; table "$r"; echo; fi
+        if have "$r"; then echo "$(label "$r") (yield per load leg):"; echo; table "$r"; echo; fi
     done
     cat <<'TEXT'
 ## Example IV — shear bands in the notched bar (paper Fig. 10)
@@ -224,20 +282,24 @@ TEXT
 Paper: 3 mm × 0.1 mm × 1 mm single-notched bar, 3,396 and 9,344 elements, ends pulled at
 30 m/s (2e5 /s), time step 0.1 ns; a V-shaped band grows from the notch to the top side by
 8 % strain; the fine mesh gives a narrower band. We use the stable explicit step (4.5 ns on the
-coarse mesh, 45× the paper's 0.1 ns) and the history-aware cache (tolerance 0.02). Band
-geometry: elements above the 90th percentile of the equivalent shear strain, split at the
-notch, a line fitted to each side; widths are in mean element sizes. Quick mode uses the
-720-element structured bar to 4 %.
+coarse mesh, 45× the paper's 0.1 ns) and the history-aware cache. Band geometry: elements
+above the 90th percentile of the equivalent shear strain, split at the notch, a line fitted to
+each side; widths are in mean element sizes. Quick mode uses the 720-element structured bar
+to 4 %.
 TEXT
+    echo
+    echo "Cache tolerance in these runs: $IV_TOL (reduced stress units; docs/cache.md)."
+    echo
+    curves fig10-bar-curves.png "notched bar: nominal stress-strain" $(for b in "${IV_RUNS[@]}"; do echo "IV-$b"; done)
     echo
     for b in "${IV_RUNS[@]}"; do
         r=IV-$b
         if have "$r"; then
             echo "$r: $(field "$r" elements) elements, $(field "$r" steps) steps, $(field "$r" wall_seconds | cut -c1-7) s wall, $(field "$r" exact_relaxations) exact relaxations, $(field "$r" cached_answers) cached answers."
             echo
-            "$M" analyse bands "$OUT/$r"
+            "$M" analyse bands "$(run_dir "$r")" | tee "$FIG/.bands-$b.md.tmp"
             echo
-            for png in "$OUT/$r"/maps/*.png; do
+            for png in "$(run_dir "$r")"/maps/*.png; do
                 [ -f "$png" ] || continue
                 cp "$png" "$FIG/${r}-$(basename "$png")"
                 echo "![map](validation/${r}-$(basename "$png"))"
@@ -245,6 +307,31 @@ TEXT
             echo
         fi
     done
+    # The angle between the two bands, compared across meshes at each map's strain.
+    python3 - "$FIG" "${IV_RUNS[@]}" <<'PY'
+import glob, os, re, sys
+fig, meshes = sys.argv[1], sys.argv[2:]
+angles = {}
+for m in meshes:
+    path = os.path.join(fig, f".bands-{m}.md.tmp")
+    if not os.path.exists(path):
+        continue
+    for line in open(path):
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        hit = re.search(r"_(\d\.\d+)_step", cells[0]) if cells else None
+        if hit and len(cells) >= 3:
+            angles.setdefault(hit.group(1), {})[m] = cells[2]
+    os.remove(path)
+if len([m for m in meshes if any(m in a for a in angles.values())]) > 1:
+    print("Angle between the two bands (°) by mesh, at each map's nominal strain:")
+    print()
+    print("| strain | " + " | ".join(meshes) + " |")
+    print("|---" * (len(meshes) + 1) + "|")
+    for strain in sorted(angles):
+        print(f"| {strain} | " + " | ".join(angles[strain].get(m, "–") for m in meshes) + " |")
+    print()
+PY
+    headline
 } > docs/validation.md.tmp
 mv docs/validation.md.tmp docs/validation.md
 say "done: docs/validation.md"

@@ -8,7 +8,8 @@ use anyhow::{Context, Result};
 use mstz::output::plots::{Labelled, Series, line_plot, scatter_plot};
 use mstz::scene::Scene;
 use mstz::scene::ablation::{
-    AblationSpec, Role, curve_error, field_error, read_curve, read_final_stress,
+    AblationSpec, Role, curve_error, curve_error_until, field_error, peak_time, read_curve,
+    read_final_stress,
 };
 
 #[derive(Debug, Clone, clap::Args)]
@@ -40,6 +41,8 @@ struct Row {
     exact: u64,
     hit_rate: f64,
     curve: f64,
+    /// Curve error up to the reference's peak stress.
+    curve_to_peak: f64,
     field: f64,
     status: String,
 }
@@ -108,6 +111,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
     let ref_dir = out.join(&reference.name);
     let ref_curve = read_curve(&ref_dir).map_err(anyhow::Error::msg)?;
     let ref_field = read_final_stress(&ref_dir).map_err(anyhow::Error::msg)?;
+    let t_peak = peak_time(&ref_curve);
     let mut rows = Vec::new();
     let mut curves = Vec::new();
     for v in &spec.variants {
@@ -132,6 +136,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
             exact: summary["exact_relaxations"].as_u64().unwrap_or(0),
             hit_rate: summary["cache"]["hit_rate"].as_f64().unwrap_or(0.0),
             curve: curve_error(&ref_curve, &curve),
+            curve_to_peak: curve_error_until(&ref_curve, &curve, t_peak),
             field: field_error(&ref_field, &field),
             status: summary["status"].as_str().unwrap_or("?").to_string(),
         });
@@ -141,17 +146,20 @@ pub fn run(args: AblateArgs) -> Result<()> {
         });
     }
     let noise = rows.iter().find(|r| r.role == Role::NoiseFloor);
-    let (noise_curve, noise_field) = noise.map_or((f64::NAN, f64::NAN), |r| (r.curve, r.field));
+    let (noise_curve, noise_field, noise_to_peak) = noise
+        .map_or((f64::NAN, f64::NAN, f64::NAN), |r| {
+            (r.curve, r.field, r.curve_to_peak)
+        });
     let ref_row = rows.iter().find(|r| r.role == Role::Reference);
     let (ref_wall, ref_exact) = ref_row.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
 
     let mut csv = String::from(
-        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status\n",
+        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak\n",
     );
     for r in &rows {
         writeln!(
             csv,
-            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{}",
+            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e}",
             r.name,
             role_name(r.role),
             r.wall,
@@ -162,7 +170,9 @@ pub fn run(args: AblateArgs) -> Result<()> {
             noise_curve,
             ref_wall / r.wall,
             ref_exact as f64 / r.exact.max(1) as f64,
-            r.status.replace(',', ";")
+            r.status.replace(',', ";"),
+            r.curve_to_peak,
+            noise_to_peak
         )?;
     }
     std::fs::create_dir_all(&out)?;
@@ -214,14 +224,15 @@ pub fn run(args: AblateArgs) -> Result<()> {
                 None => "none".to_string(),
             },
             |r| format!(
-                "`{}` (curve {:.3} %, field {:.3} %)",
+                "`{}` (curve {:.3} %, to the peak {:.3} %, field {:.3} %)",
                 r.name,
                 100.0 * noise_curve,
+                100.0 * noise_to_peak,
                 100.0 * noise_field
             )
         )
     );
-    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | field error | within noise floor |\n|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
         let within = if noise_curve.is_finite() {
             if r.curve <= noise_curve { "yes" } else { "no" }
@@ -230,7 +241,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
         };
         writeln!(
             md,
-            "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {} |",
+            "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} |",
             r.name,
             r.wall,
             ref_wall / r.wall,
@@ -238,11 +249,12 @@ pub fn run(args: AblateArgs) -> Result<()> {
             ref_exact as f64 / r.exact.max(1) as f64,
             100.0 * r.hit_rate,
             100.0 * r.curve,
+            100.0 * r.curve_to_peak,
             100.0 * r.field,
             within
         )?;
     }
-    md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time. Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves.\n");
+    md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves.\n");
     mstz::io::write_atomically(&out.join("ablation.md"), md.as_bytes())?;
     println!("{md}");
     println!(

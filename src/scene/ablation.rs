@@ -130,11 +130,28 @@ pub fn read_final_stress(run: &Path) -> Result<Vec<[f64; 6]>, String> {
 
 /// max |σ_v − σ_ref| / max |σ_ref| over the common time range.
 pub fn curve_error(reference: &[(f64, f64)], variant: &[(f64, f64)]) -> f64 {
+    curve_error_until(reference, variant, f64::INFINITY)
+}
+
+/// Time of the reference's largest |σ| (its peak stress); NaN for an empty curve.
+pub fn peak_time(reference: &[(f64, f64)]) -> f64 {
+    reference
+        .iter()
+        .fold((f64::NAN, 0.0f64), |(tp, sp), &(t, s)| {
+            if s.abs() > sp { (t, s.abs()) } else { (tp, sp) }
+        })
+        .0
+}
+
+/// [`curve_error`] over times up to `t_limit` only (the scale is still the whole reference's
+/// max |σ|). Up to the peak, before a band localises, trajectories are not yet chaotic: the
+/// error there is the cache's own.
+pub fn curve_error_until(reference: &[(f64, f64)], variant: &[(f64, f64)], t_limit: f64) -> f64 {
     let scale = reference.iter().map(|r| r.1.abs()).fold(0.0, f64::max);
     if reference.len() < 2 || !(scale > 0.0) {
         return f64::NAN;
     }
-    let t_end = reference.last().expect("non-empty").0;
+    let t_end = reference.last().expect("non-empty").0.min(t_limit);
     let mut worst: f64 = 0.0;
     let mut k = 0;
     for &(t, s) in variant.iter().filter(|(t, _)| *t <= t_end) {
@@ -188,6 +205,15 @@ mod tests {
         let lin: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, 2.0 * i as f64)).collect();
         let half: Vec<(f64, f64)> = (0..9).map(|i| (0.5 * i as f64, i as f64)).collect();
         assert!(curve_error(&lin, &half) < 1e-12);
+        // A variant that leaves the reference only after its peak has no error up to it.
+        let peak = peak_time(&a);
+        assert_eq!(peak, 8.0, "sin(8) is the largest of sin(0..10)");
+        let late: Vec<(f64, f64)> = a
+            .iter()
+            .map(|&(t, s)| (t, if t > peak { s + 3.0 } else { s }))
+            .collect();
+        assert_eq!(curve_error_until(&a, &late, peak), 0.0);
+        assert!((curve_error(&a, &late) - 3.0 / scale).abs() < 1e-12);
         let f = vec![[1.0, 0.0, 0.0, 0.0, 0.0, 1.0]; 3];
         assert_eq!(field_error(&f, &f), 0.0);
         let g = vec![[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]; 3];

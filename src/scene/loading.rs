@@ -167,6 +167,18 @@ impl Program {
     }
 
     /// Total hold time (s).
+    /// Legs that move the grips (strain and stress targets), over all repeats: each one
+    /// spends about one ramp time more than at full speed (half speeding up, half slowing
+    /// down onto its target).
+    pub fn moving_legs(&self) -> usize {
+        self.repeat
+            * self
+                .legs
+                .iter()
+                .filter(|l| !matches!(l, Leg::Hold { .. }))
+                .count()
+    }
+
     pub fn hold_time(&self) -> f64 {
         self.repeat as f64
             * self

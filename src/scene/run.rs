@@ -448,7 +448,8 @@ impl<'a> Runner<'a> {
                 .program()
                 .map_err(|e| RunError::Setup(e.to_string()))?,
         };
-        let estimate = ((program.strain_path_length() / rate + program.hold_time()) / dt)
+        let ramps = scene.loading.ramp_seconds * program.moving_legs() as f64;
+        let estimate = ((program.strain_path_length() / rate + program.hold_time() + ramps) / dt)
             .ceil()
             .min(scene.time.max_steps as f64) as u64;
         let progress = if options.progress && scene.output.progress {
