@@ -331,9 +331,7 @@ mod tests {
 
     /// A separable double well in three variables, `Σ (x² − 1)² + (y² − 1)²/4 + z²`, with
     /// its exact Hessian: indefinite near x = 0, convex near the minima.
-    struct DoubleWell {
-        hessians: usize,
-    }
+    struct DoubleWell;
 
     impl Objective for DoubleWell {
         fn dim(&self) -> usize {
@@ -346,7 +344,6 @@ mod tests {
             (x[0] * x[0] - 1.0).powi(2) + 0.25 * (x[1] * x[1] - 1.0).powi(2) + x[2] * x[2]
         }
         fn hessian(&mut self, x: &[f64]) -> Option<DMatrix<f64>> {
-            self.hessians += 1;
             Some(DMatrix::from_diagonal(&DVector::from_vec(vec![
                 12.0 * x[0] * x[0] - 4.0,
                 3.0 * x[1] * x[1] - 1.0,
@@ -359,7 +356,7 @@ mod tests {
     fn newton_comes_back_after_the_lbfgs_fallback() {
         // From near the barrier top the Hessian is indefinite: L-BFGS takes over, and once the
         // gradient has fallen by `retry_drop` Newton factorises again and finishes.
-        let mut problem = DoubleWell { hessians: 0 };
+        let mut problem = DoubleWell;
         let settings = MinimiseSettings {
             ftol: 1e-12,
             ..Default::default()
