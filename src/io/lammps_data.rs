@@ -160,6 +160,16 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     let cell = Cell::new(h).map_err(|e| err(path, k, e.to_string()))?;
     let origin = Vector3::new(lohi[0].0, lohi[1].0, lohi[2].0);
 
+    // Each atom takes a line of its own: a count the rest of the file cannot hold is refused
+    // before anything is allocated for it.
+    let remaining = lines.len() - k.min(lines.len());
+    if natoms > remaining {
+        return Err(err(
+            path,
+            k,
+            format!("header says {natoms} atoms, but only {remaining} lines follow the header"),
+        ));
+    }
     let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; natoms];
     let mut seen_atoms = false;
     while k < lines.len() {
@@ -416,6 +426,10 @@ mod tests {
             ),
             (good.replace("2 1 1 1 1", "2 1 1 x 1"), ":12:"),
             (good.replace("2 atoms", "two atoms"), ":3:"),
+            (
+                good.replace("2 atoms", "5504538195551781160 atoms"),
+                "lines follow the header",
+            ),
         ];
         for (text, needle) in cases {
             let e = parse_data(&text, Path::new("bad.data"), 2)
