@@ -167,7 +167,7 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
         return Err(err(
             path,
             k,
-            format!("header says {natoms} atoms, but only {remaining} lines follow the header"),
+            format!("Atoms section has at most {remaining} lines, header says {natoms} atoms"),
         ));
     }
     let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; natoms];
@@ -428,7 +428,7 @@ mod tests {
             (good.replace("2 atoms", "two atoms"), ":3:"),
             (
                 good.replace("2 atoms", "5504538195551781160 atoms"),
-                "lines follow the header",
+                "header says 5504538195551781160 atoms",
             ),
         ];
         for (text, needle) in cases {
