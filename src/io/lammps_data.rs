@@ -160,17 +160,11 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     let cell = Cell::new(h).map_err(|e| err(path, k, e.to_string()))?;
     let origin = Vector3::new(lohi[0].0, lohi[1].0, lohi[2].0);
 
-    // Each atom takes a line of its own: a count the rest of the file cannot hold is refused
-    // before anything is allocated for it.
-    let remaining = lines.len() - k.min(lines.len());
-    if natoms > remaining {
-        return Err(err(
-            path,
-            k,
-            format!("Atoms section has at most {remaining} lines, header says {natoms} atoms"),
-        ));
-    }
-    let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; natoms];
+    // Each atom takes a line of its own: slots beyond the lines left in the file are never
+    // allocated (a corrupt header may claim 10^18 atoms); such a file fails below, with the
+    // count of atoms it does have.
+    let slots = natoms.min(lines.len() - k.min(lines.len()));
+    let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; slots];
     let mut seen_atoms = false;
     while k < lines.len() {
         let l = strip(lines[k]);
@@ -234,7 +228,13 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
                         );
                         r += h * n;
                     }
-                    let slot = &mut atoms[id as usize - 1];
+                    let Some(slot) = atoms.get_mut(id as usize - 1) else {
+                        return Err(err(
+                            path,
+                            lineno,
+                            format!("atom id {id}: the file has lines for at most {slots} atoms"),
+                        ));
+                    };
                     if slot.is_some() {
                         return Err(err(path, lineno, format!("atom id {id} appears twice")));
                     }
@@ -428,7 +428,7 @@ mod tests {
             (good.replace("2 atoms", "two atoms"), ":3:"),
             (
                 good.replace("2 atoms", "5504538195551781160 atoms"),
-                "header says 5504538195551781160 atoms",
+                "header says 5504538195551781160",
             ),
         ];
         for (text, needle) in cases {
