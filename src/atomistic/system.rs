@@ -152,6 +152,13 @@ impl Workspace {
         }
     }
 
+    /// Make the list valid for `positions` (rebuilding only if needed) and its image shifts
+    /// those of `cell`.
+    fn prepare(&mut self, cell: &Cell, positions: &[[f64; 3]]) {
+        self.list.ensure(cell, positions);
+        self.list.populate_shifts(cell, &mut self.shifts);
+    }
+
     /// Evaluate the requested quantities for atoms at `positions` in `cell`, rebuilding the
     /// neighbour list when needed. `forces` (length N) is overwritten when requested.
     pub fn evaluate<P: PairPotential>(
@@ -163,8 +170,7 @@ impl Workspace {
         forces: &mut [[f64; 3]],
         request: Request,
     ) -> Evaluation {
-        self.list.ensure(cell, positions);
-        self.list.populate_shifts(cell, &mut self.shifts);
+        self.prepare(cell, positions);
         self.evaluations += 1;
         compute_with_list(
             potential,
@@ -187,8 +193,7 @@ impl Workspace {
         types: &[u8],
         positions: &[[f64; 3]],
     ) -> nalgebra::DMatrix<f64> {
-        self.list.ensure(cell, positions);
-        self.list.populate_shifts(cell, &mut self.shifts);
+        self.prepare(cell, positions);
         crate::atomistic::elastic::lifted_hessian_with_list(
             potential,
             &self.list,
