@@ -313,3 +313,73 @@ fn workspace_hessian_is_the_force_derivative_with_a_reused_list() {
         }
     }
 }
+
+#[test]
+fn single_precision_lower_hessian_is_the_double_one() {
+    use mstz::atomistic::elastic::lifted_hessian;
+    let mut sys = reference_glass();
+    sys.deform(&mat([1.02, 0.01, 0.0, 0.0, 0.99, -0.03, 0.01, 0.0, 1.0]))
+        .unwrap();
+    let pot = LennardJones::new(Mixture::kob_andersen(), CutoffKind::Smooth);
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let lower = ws.lifted_hessian_lower_f32(&pot, &sys.cell, &sys.types, &sys.positions);
+    let full = lifted_hessian(&pot, &sys.cell, &sys.types, &sys.positions);
+    let scale = full.amax();
+    let dim = full.nrows();
+    assert_eq!((lower.nrows(), lower.ncols()), (dim, dim));
+    let mut worst: f64 = 0.0;
+    for j in 0..dim {
+        for i in 0..dim {
+            let v = lower[(i, j)] as f64;
+            if i >= j {
+                worst = worst.max((v - full[(i, j)]).abs());
+            } else {
+                assert_eq!(v, 0.0, "upper triangle entry ({i}, {j}) written");
+            }
+        }
+    }
+    assert!(
+        worst <= 1e-6 * scale,
+        "single-precision lower triangle differs by {worst} (scale {scale})"
+    );
+}
+
+#[test]
+fn stale_newton_beats_lbfgs_from_a_stale_factor() {
+    use mstz::atomistic::minimise::{Lbfgs, StaleNewton};
+    // A factor made at one strain and reused 1 % of shear later, as a point's kept factor is
+    // after a served gap (far enough that the Hessian on the way may be indefinite): the
+    // preconditioned steps must reach a minimum in fewer evaluations than L-BFGS.
+    let pot = LennardJones::new(Mixture::kob_andersen(), CutoffKind::Smooth);
+    let settings = MinimiseSettings {
+        ftol: 1e-9,
+        ..Default::default()
+    };
+    let mut sys = reference_glass();
+    sys.deform(&mat([1.0, 0.0, 0.0, 0.0, 1.005, 0.0, 0.0, 0.0, 1.0]))
+        .unwrap();
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let mut first = StaleNewton::default();
+    let r = relax_fixed_cell(&pot, &mut sys, &mut ws, &mut first, &settings);
+    assert!(r.stop.is_converged(), "{r:?}");
+    let factor = first.into_factor().expect("a factor at the minimum");
+    for shear in [3e-3, 1e-2] {
+        let mut start = sys.clone();
+        start
+            .deform(&mat([1.0, shear, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+            .unwrap();
+        let mut a = start.clone();
+        let mut newton = StaleNewton::with_factor(Some(factor.clone()));
+        let rn = relax_fixed_cell(&pot, &mut a, &mut ws, &mut newton, &settings);
+        let mut b = start.clone();
+        let rl = relax_fixed_cell(&pot, &mut b, &mut ws, &mut Lbfgs::default(), &settings);
+        assert!(rn.stop.is_converged(), "shear {shear}: {rn:?}");
+        assert!(rl.stop.is_converged(), "shear {shear}: {rl:?}");
+        assert!(
+            rn.evaluations < rl.evaluations,
+            "shear {shear}: newton {} evaluations, lbfgs {}",
+            rn.evaluations,
+            rl.evaluations
+        );
+    }
+}

@@ -118,6 +118,75 @@ pub fn lifted_hessian_with_list<P: PairPotential>(
     hess
 }
 
+/// The lower triangle of [`lifted_hessian_with_list`] in single precision (column-major,
+/// the upper triangle left zero): what a single-precision Cholesky factor needs, assembled
+/// without the double-precision matrix, its copy and its full translation update.
+pub fn lifted_hessian_lower_f32<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+) -> faer::Mat<f32> {
+    let n = positions.len();
+    let dim = 3 * n;
+    let rc_sq = potential.cutoff() * potential.cutoff();
+    let mut hess = faer::Mat::<f32>::zeros(dim, dim);
+    // Diagonal blocks sum many pairs: accumulate them in double precision.
+    let mut diag = vec![[0.0f64; 9]; n];
+    for a in 0..n {
+        let (js, imgs) = list.neighbours_of(a);
+        let ra = Vector3::from(positions[a]);
+        for (&b, &img) in js.iter().zip(imgs) {
+            let b = b as usize;
+            if a == b {
+                continue;
+            }
+            let d = Vector3::from(positions[b]) - ra + Vector3::from(shifts[img as usize]);
+            let r_sq = d.norm_squared();
+            if r_sq >= rc_sq {
+                continue;
+            }
+            let pair = potential.pair_index(types[a] as usize, types[b] as usize);
+            let (_, fpair) = potential.energy_fpair(pair, r_sq);
+            let r = r_sq.sqrt();
+            let phi = -fpair;
+            let dphi_over_r = (potential.second_derivative(pair, r_sq) / r - phi / r) / r;
+            // the off-diagonal block (symmetric) goes where it lies in the lower triangle
+            let (hi, lo) = if a > b { (a, b) } else { (b, a) };
+            for q in 0..3 {
+                let col = hess.col_as_slice_mut(3 * lo + q);
+                for p in 0..3 {
+                    let mut k = dphi_over_r * d[p] * d[q];
+                    if p == q {
+                        k += phi;
+                    }
+                    diag[a][3 * p + q] += k;
+                    diag[b][3 * p + q] += k;
+                    col[3 * hi + p] -= k as f32;
+                }
+            }
+        }
+    }
+    let lambda = (diag.iter().map(|k| k[0] + k[4] + k[8]).sum::<f64>() / dim as f64)
+        .abs()
+        .max(1.0);
+    let lift = (lambda / n as f64) as f32;
+    for b in 0..n {
+        for q in 0..3 {
+            let col = hess.col_as_slice_mut(3 * b + q);
+            for p in q..3 {
+                let own = if p == q { lambda / n as f64 } else { 0.0 };
+                col[3 * b + p] = (diag[b][3 * p + q] + own) as f32;
+            }
+            for a in b + 1..n {
+                col[3 * a + q] += lift;
+            }
+        }
+    }
+    hess
+}
+
 fn lift_translations(hess: &mut DMatrix<f64>) {
     let n = hess.nrows() / 3;
     let lambda = hess.diagonal().mean().abs().max(1.0);

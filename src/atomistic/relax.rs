@@ -62,6 +62,16 @@ impl<P: PairPotential> Objective for FixedCellProblem<'_, P> {
                 .lifted_hessian(self.potential, self.cell, self.types, positions),
         )
     }
+
+    fn hessian_lower_f32(&mut self, x: &[f64]) -> Option<faer::Mat<f32>> {
+        let (positions, _) = x.as_chunks::<3>();
+        Some(self.workspace.lifted_hessian_lower_f32(
+            self.potential,
+            self.cell,
+            self.types,
+            positions,
+        ))
+    }
 }
 
 /// Relax the atoms of `system` at fixed cell; positions are updated in place (not wrapped).

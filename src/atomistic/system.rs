@@ -203,6 +203,25 @@ impl Workspace {
         )
     }
 
+    /// [`Workspace::lifted_hessian`]'s lower triangle in single precision
+    /// ([`crate::atomistic::elastic::lifted_hessian_lower_f32`]), for a Cholesky factor.
+    pub fn lifted_hessian_lower_f32<P: PairPotential>(
+        &mut self,
+        potential: &P,
+        cell: &Cell,
+        types: &[u8],
+        positions: &[[f64; 3]],
+    ) -> faer::Mat<f32> {
+        self.prepare(cell, positions);
+        crate::atomistic::elastic::lifted_hessian_lower_f32(
+            potential,
+            &self.list,
+            &self.shifts,
+            types,
+            positions,
+        )
+    }
+
     /// Convenience: evaluate a [`System`].
     pub fn evaluate_system<P: PairPotential>(
         &mut self,

@@ -4,6 +4,7 @@
 use std::collections::VecDeque;
 
 use super::line_search::{LineSearch, LineSearchFailure, alpha_limit};
+use super::newton::LowerFactor;
 use super::{MinState, MinimiseSettings, Minimiser, Objective, StopReason, dot};
 
 /// L-BFGS with `memory` correction pairs.
@@ -37,8 +38,14 @@ impl Default for Lbfgs {
 }
 
 impl Lbfgs {
-    /// `dir = −H·g` by the two-loop recursion.
+    /// `dir = −H·g` by the two-loop recursion, with the scaled identity as `H₀`.
     fn compute_direction(&mut self, g: &[f64]) {
+        self.direction_with(g, None);
+    }
+
+    /// `dir = −H·g` by the two-loop recursion. With a preconditioner, `H₀` is its inverse
+    /// (a Hessian factor's solve); without one, the scaled identity `(s·y / y·y)·I`.
+    pub(super) fn direction_with(&mut self, g: &[f64], preconditioner: Option<&LowerFactor>) {
         self.dir.clear();
         self.dir.extend(g.iter().map(|v| -v));
         let m = self.pairs.len();
@@ -48,7 +55,9 @@ impl Lbfgs {
             self.alpha_buf[k] = a;
             self.dir.iter_mut().zip(y).for_each(|(d, yi)| *d -= a * yi);
         }
-        if let Some((s, y, _)) = self.pairs.back() {
+        if let Some(factor) = preconditioner {
+            factor.solve_in_place(&mut self.dir);
+        } else if let Some((s, y, _)) = self.pairs.back() {
             let gamma = dot(s, y) / dot(y, y);
             self.dir.iter_mut().for_each(|d| *d *= gamma);
         } else {
@@ -65,6 +74,49 @@ impl Lbfgs {
                 .iter_mut()
                 .zip(s)
                 .for_each(|(d, si)| *d += (a - b) * si);
+        }
+    }
+
+    /// The last direction computed.
+    pub(super) fn direction(&self) -> &[f64] {
+        &self.dir
+    }
+
+    /// Whether any correction pair is held.
+    pub(super) fn has_pairs(&self) -> bool {
+        !self.pairs.is_empty()
+    }
+
+    /// Forget the correction pairs.
+    pub(super) fn clear_pairs(&mut self) {
+        self.pairs.clear();
+    }
+
+    /// Remember the start of a step (before the line search moves `state`).
+    pub(super) fn mark(&mut self, state: &MinState) {
+        self.x_old.clone_from(&state.x);
+        self.g_old.clone_from(&state.grad);
+    }
+
+    /// Add the pair of the step from the last [`Lbfgs::mark`] to `state`, if its curvature
+    /// `s·y` is positive (it always is after a strong-Wolfe step on a smooth function).
+    pub(super) fn record_pair(&mut self, state: &MinState) {
+        if self.memory == 0 {
+            return;
+        }
+        let (mut s, mut y) = if self.pairs.len() == self.memory {
+            let (s, y, _) = self.pairs.pop_front().unwrap();
+            (s, y)
+        } else {
+            (vec![0.0; state.x.len()], vec![0.0; state.x.len()])
+        };
+        for k in 0..state.x.len() {
+            s[k] = state.x[k] - self.x_old[k];
+            y[k] = state.grad[k] - self.g_old[k];
+        }
+        let sy = dot(&s, &y);
+        if sy > 1e-16 * dot(&y, &y).sqrt() * dot(&s, &s).sqrt() && sy > 0.0 {
+            self.pairs.push_back((s, y, 1.0 / sy));
         }
     }
 }
@@ -91,8 +143,7 @@ impl Minimiser for Lbfgs {
             self.pairs.clear();
             self.compute_direction(&state.grad.clone());
         }
-        self.x_old.clone_from(&state.x);
-        self.g_old.clone_from(&state.grad);
+        self.mark(state);
         let alpha_max = alpha_limit(&self.dir, settings.max_step);
         match self.line_search.search(
             problem,
@@ -112,20 +163,7 @@ impl Minimiser for Lbfgs {
             }
             Err(_) => return Err(StopReason::LineSearchFailed),
         }
-        let (mut s, mut y) = if self.pairs.len() == self.memory {
-            let (s, y, _) = self.pairs.pop_front().unwrap();
-            (s, y)
-        } else {
-            (vec![0.0; state.x.len()], vec![0.0; state.x.len()])
-        };
-        for k in 0..state.x.len() {
-            s[k] = state.x[k] - self.x_old[k];
-            y[k] = state.grad[k] - self.g_old[k];
-        }
-        let sy = dot(&s, &y);
-        if sy > 1e-16 * dot(&y, &y).sqrt() * dot(&s, &s).sqrt() && sy > 0.0 {
-            self.pairs.push_back((s, y, 1.0 / sy));
-        }
+        self.record_pair(state);
         Ok(())
     }
 }

@@ -35,6 +35,15 @@ pub trait Objective {
     fn hessian(&mut self, _x: &[f64]) -> Option<nalgebra::DMatrix<f64>> {
         None
     }
+    /// The lower triangle of [`Objective::hessian`] in single precision (column-major; the
+    /// upper triangle is not read), for a single-precision factor. A problem that can
+    /// assemble it directly should: this default converts the full matrix.
+    fn hessian_lower_f32(&mut self, x: &[f64]) -> Option<faer::Mat<f32>> {
+        let h = self.hessian(x)?;
+        Some(faer::Mat::from_fn(h.nrows(), h.ncols(), |i, j| {
+            if i >= j { h[(i, j)] as f32 } else { 0.0 }
+        }))
+    }
 }
 
 /// Current iterate of a minimisation.

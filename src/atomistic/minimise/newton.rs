@@ -2,13 +2,15 @@
 //! in the spirit of the paper's eq. (9).
 //!
 //! A Cholesky factor of the (translation-lifted) Hessian is computed once and used for many
-//! steps `d = −H⁻¹·g`, each checked by the strong-Wolfe line search; it is recomputed when the
-//! gradient stops contracting quickly. Across the small strain increments of an AQS path the
-//! Hessian barely changes, so one factor serves many steps and each relaxation takes a few
-//! iterations. Where the Hessian is not positive definite (at an instability) the minimiser
-//! continues with L-BFGS and tries to factorise again each time the gradient has fallen by
-//! [`StaleNewton::retry_drop`]: past the saddle, in the new basin, Newton finishes the
-//! relaxation in a few steps.
+//! steps, each checked by the strong-Wolfe line search; it is recomputed when the gradient
+//! stops contracting quickly. Across the small strain increments of an AQS path the Hessian
+//! barely changes, so one factor serves many relaxations. The steps are L-BFGS steps with the
+//! factor as the initial inverse Hessian: the secant pairs of the relaxation correct the
+//! stale factor, so the gradient contracts by orders of magnitude a step instead of the
+//! chord method's fixed ratio. Where the Hessian is not positive definite (at an
+//! instability) the old factor stays as the preconditioner and a factorisation is tried
+//! again each time the gradient has fallen by [`StaleNewton::retry_drop`]: past the saddle,
+//! in the new basin, a fresh factor finishes the relaxation in a few steps.
 
 use std::sync::Arc;
 
@@ -32,14 +34,33 @@ pub struct LowerFactor {
 impl LowerFactor {
     /// Factorise a symmetric matrix (f64, only its lower triangle is read) in single
     /// precision; `None` if it is not positive definite.
+    #[cfg(test)]
     fn factorise(h: &nalgebra::DMatrix<f64>) -> Option<Self> {
         let n = h.nrows();
-        let a = faer::Mat::<f32>::from_fn(n, n, |i, j| h[(i, j)] as f32);
-        let llt = faer::linalg::solvers::Llt::new(a.as_ref(), faer::Side::Lower).ok()?;
-        let lf = llt.L();
+        Self::factorise_lower(faer::Mat::<f32>::from_fn(n, n, |i, j| h[(i, j)] as f32))
+    }
+
+    /// Factorise in place a symmetric matrix of which only the lower triangle is read;
+    /// `None` if it is not positive definite.
+    pub fn factorise_lower(mut a: faer::Mat<f32>) -> Option<Self> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::cholesky::llt::factor::{
+            LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
+        };
+        let n = a.nrows();
+        let par = faer::Par::Seq;
+        let mut buf = MemBuffer::new(cholesky_in_place_scratch::<f32>(n, par, Default::default()));
+        cholesky_in_place(
+            a.as_mut(),
+            LltRegularization::default(),
+            par,
+            MemStack::new(&mut buf),
+            Default::default(),
+        )
+        .ok()?;
         let mut l = Vec::with_capacity(n * (n + 1) / 2);
         for j in 0..n {
-            l.extend((j..n).map(|i| lf[(i, j)]));
+            l.extend_from_slice(&a.col_as_slice(j)[j..]);
         }
         let f = Self { n, l };
         f.l.iter().all(|v| v.is_finite()).then_some(f)
@@ -155,22 +176,32 @@ impl std::fmt::Debug for HessianFactor {
     }
 }
 
-/// Modified Newton with a stale factor.
+/// Modified Newton with a stale factor, accelerated by L-BFGS corrections.
+///
+/// Each step is the L-BFGS two-loop direction with the kept factor's inverse as the initial
+/// Hessian: with a fresh factor that is Newton's step; with a stale one the secant pairs of
+/// this relaxation correct it where the Hessian has changed, so the gradient contracts much
+/// faster than the bare chord method's (≈ 0.25 a step on the glass cells). Where a
+/// factorisation fails (an indefinite Hessian at an instability) the last positive-definite
+/// factor stays as the preconditioner — or the scaled identity if there is none — and a new
+/// factorisation is tried each time the gradient has fallen by [`StaleNewton::retry_drop`].
 #[derive(Debug)]
 pub struct StaleNewton {
     pub line_search: LineSearch,
     /// Refactorise when `|g_new| > contraction · |g_old|`.
     pub contraction: f64,
-    /// In the L-BFGS fallback, try a factorisation again once the gradient norm has fallen
-    /// by this factor since the last failed one.
+    /// After a failed factorisation, try again once the gradient norm has fallen by this
+    /// factor.
     pub retry_drop: f64,
     factor: Option<HessianFactor>,
     refactor: bool,
-    fallback: Option<Lbfgs>,
-    /// Gradient norm below which the fallback tries to factorise again.
+    /// A factorisation failed in this relaxation: the next try waits for the gradient norm
+    /// to fall below `retry_below`.
+    failed: bool,
     retry_below: f64,
+    /// The correction pairs and the direction.
+    corrections: Lbfgs,
     pub factorisations: usize,
-    dir: Vec<f64>,
     x_trial: Vec<f64>,
     g_trial: Vec<f64>,
 }
@@ -180,13 +211,13 @@ impl Default for StaleNewton {
         Self {
             line_search: LineSearch::with_curvature(0.9),
             contraction: 0.7,
-            retry_drop: 1e-3,
+            retry_drop: 0.1,
             factor: None,
             refactor: false,
-            fallback: None,
+            failed: false,
             retry_below: 0.0,
+            corrections: Lbfgs::default(),
             factorisations: 0,
-            dir: Vec::new(),
             x_trial: Vec::new(),
             g_trial: Vec::new(),
         }
@@ -207,23 +238,31 @@ impl StaleNewton {
         self.factor
     }
 
-    fn factorise(&mut self, problem: &mut dyn Objective, x: &[f64]) -> bool {
+    /// Factorise at `x`; on failure keep the old factor and schedule the next try.
+    fn factorise(&mut self, problem: &mut dyn Objective, x: &[f64], g_norm: f64) -> bool {
         self.refactor = false;
-        let Some(h) = problem.hessian(x) else {
+        let Some(h) = problem.hessian_lower_f32(x) else {
             return false;
         };
         self.factorisations += 1;
-        match LowerFactor::factorise(&h) {
+        match LowerFactor::factorise_lower(h) {
             Some(c) => {
                 self.factor = Some(HessianFactor(Arc::new(c)));
-                self.fallback = None;
+                self.failed = false;
+                self.corrections.clear_pairs();
                 true
             }
             None => {
-                self.factor = None;
+                self.failed = true;
+                self.retry_below = self.retry_drop * g_norm;
                 false
             }
         }
+    }
+
+    fn compute_direction(&mut self, g: &[f64]) {
+        let factor = self.factor.as_ref().map(|f| &*f.0);
+        self.corrections.direction_with(g, factor);
     }
 }
 
@@ -234,7 +273,8 @@ impl Minimiser for StaleNewton {
 
     fn reset(&mut self, _state: &MinState) {
         self.refactor = false;
-        self.fallback = None;
+        self.failed = false;
+        self.corrections.clear_pairs();
     }
 
     fn iterate(
@@ -243,38 +283,32 @@ impl Minimiser for StaleNewton {
         state: &mut MinState,
         settings: &MinimiseSettings,
     ) -> Result<(), StopReason> {
-        if let Some(lbfgs) = &mut self.fallback {
-            // An indefinite Hessian was met in this relaxation: continue with L-BFGS, and
-            // go back to Newton once a factorisation succeeds (it clears the fallback).
-            lbfgs.iterate(problem, state, settings)?;
-            let g = dot(&state.grad, &state.grad).sqrt();
-            if g < self.retry_below && !self.factorise(problem, &state.x) {
-                self.retry_below = self.retry_drop * g;
-            }
-            return Ok(());
-        }
-        if (self.factor.is_none() || self.refactor) && !self.factorise(problem, &state.x) {
-            self.retry_below = self.retry_drop * dot(&state.grad, &state.grad).sqrt();
-            let mut lbfgs = Lbfgs::default();
-            lbfgs.reset(state);
-            lbfgs.iterate(problem, state, settings)?;
-            self.fallback = Some(lbfgs);
-            return Ok(());
-        }
-        let factor = self.factor.as_ref().expect("factor present").clone();
-        self.dir.clear();
-        self.dir.extend(state.grad.iter().map(|g| -g));
-        factor.0.solve_in_place(&mut self.dir);
-        if dot(&self.dir, &state.grad) >= 0.0 {
-            self.refactor = true;
-            return Ok(());
-        }
         let g_norm = dot(&state.grad, &state.grad).sqrt();
-        let alpha_max = alpha_limit(&self.dir, settings.max_step);
+        let mut fresh = false;
+        if (self.factor.is_none() || self.refactor || self.failed)
+            && (!self.failed || g_norm < self.retry_below)
+        {
+            fresh = self.factorise(problem, &state.x, g_norm);
+        }
+        self.compute_direction(&state.grad);
+        if dot(self.corrections.direction(), &state.grad) >= 0.0 {
+            // The pairs spoiled the direction (or round-off did): the preconditioner alone.
+            self.corrections.clear_pairs();
+            self.compute_direction(&state.grad);
+            if dot(self.corrections.direction(), &state.grad) >= 0.0 {
+                if fresh {
+                    return Err(StopReason::LineSearchFailed);
+                }
+                self.refactor = true;
+                return Ok(());
+            }
+        }
+        self.corrections.mark(state);
+        let alpha_max = alpha_limit(self.corrections.direction(), settings.max_step);
         match self.line_search.search(
             problem,
             state,
-            &self.dir,
+            self.corrections.direction(),
             1.0,
             alpha_max,
             &mut self.x_trial,
@@ -282,14 +316,24 @@ impl Minimiser for StaleNewton {
         ) {
             Ok(_) => {}
             Err(LineSearchFailure::NonFinite) => return Err(StopReason::NonFinite),
-            Err(_) => {
-                if self.refactor {
+            Err(_) if self.corrections.has_pairs() => {
+                self.corrections.clear_pairs();
+                return Ok(());
+            }
+            Err(_) if fresh => return Err(StopReason::LineSearchFailed),
+            Err(_) if self.failed => {
+                // No new factor to be had here: go on with the scaled identity.
+                if self.factor.take().is_none() {
                     return Err(StopReason::LineSearchFailed);
                 }
+                return Ok(());
+            }
+            Err(_) => {
                 self.refactor = true;
                 return Ok(());
             }
         }
+        self.corrections.record_pair(state);
         let g_new = dot(&state.grad, &state.grad).sqrt();
         // Slow contraction means the factor is stale — unless the gradient is already near
         // the round-off floor, where the ratio says nothing about the factor.
