@@ -1,10 +1,10 @@
 //! One fixed-cell relaxation after a simple-shear increment of 1e-3 (ftol 1e-10), per
-//! minimiser, from the committed 250-atom glass.
+//! minimiser, from the committed 250-atom glass; and the pieces of a `newton` step.
 
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use mstz::atomistic::minimise::{MinimiseSettings, MinimiserKind};
+use mstz::atomistic::minimise::{LowerFactor, MinimiseSettings, MinimiserKind};
 use mstz::atomistic::relax::relax_fixed_cell;
 use mstz::atomistic::system::DEFAULT_SKIN;
 use mstz::atomistic::{LennardJones, PairPotential, Workspace};
@@ -44,6 +44,31 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    g.finish();
+
+    // The pieces of a `newton` step at 750 unknowns: the single-precision Hessian (lower
+    // triangle, from a kept neighbour list), its factorisation, one solve with the factor.
+    let mut g = c.benchmark_group("newton");
+    g.sample_size(20);
+    let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+    let h = ws.lifted_hessian_lower_f32(&pot, &start.cell, &start.types, &start.positions);
+    g.bench_function("hessian_lower_f32_750", |b| {
+        b.iter(|| ws.lifted_hessian_lower_f32(&pot, &start.cell, &start.types, &start.positions))
+    });
+    g.bench_function("factorise_750", |b| {
+        b.iter(|| LowerFactor::factorise_lower(h.clone()).expect("positive definite"))
+    });
+    let factor = LowerFactor::factorise_lower(h.clone()).expect("positive definite");
+    let rhs: Vec<f64> = (0..h.nrows())
+        .map(|i| ((i * 37) % 11) as f64 - 5.0)
+        .collect();
+    g.bench_function("solve_750", |b| {
+        b.iter(|| {
+            let mut x = rhs.clone();
+            factor.solve_in_place(&mut x);
+            x
+        })
+    });
     g.finish();
 }
 

@@ -157,22 +157,24 @@ pub fn run(command: AnalyseCommand) -> Result<()> {
                 return Ok(());
             }
             println!(
-                "| map | band angles to x (°) | angle between (°) | widths (elements) | elements |"
+                "| map | band angles to x (°) | angle between (°) | widths (elements) | widths (µm) | elements |"
             );
-            println!("|---|---|---|---|---|");
+            println!("|---|---|---|---|---|---|");
             for (n, b) in rows {
                 match b {
                     Some(b) => println!(
-                        "| {n} | {:.1}, {:.1} | {:.1} | {:.1}, {:.1} | {}, {} |",
+                        "| {n} | {:.1}, {:.1} | {:.1} | {:.1}, {:.1} | {:.1}, {:.1} | {}, {} |",
                         b.angles_deg[0],
                         b.angles_deg[1],
                         b.angle_between_deg,
                         b.widths_elements[0],
                         b.widths_elements[1],
+                        1e6 * b.widths[0],
+                        1e6 * b.widths[1],
                         b.elements[0],
                         b.elements[1]
                     ),
-                    None => println!("| {n} | no two bands found | | | |"),
+                    None => println!("| {n} | no two bands found | | | | |"),
                 }
             }
             Ok(())

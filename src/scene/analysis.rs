@@ -183,6 +183,8 @@ pub struct Bands {
     pub angle_between_deg: f64,
     /// Band widths (full width of a uniform band with the same spread) in element sizes.
     pub widths_elements: [f64; 2],
+    /// The same widths in the map's length unit (metres for mstz maps), for comparing meshes.
+    pub widths: [f64; 2],
     /// Elements counted in each band.
     pub elements: [usize; 2],
 }
@@ -256,6 +258,7 @@ pub fn band_geometry(
         angles_deg: [da, db],
         angle_between_deg: between,
         widths_elements: [a.1 / element_size, b.1 / element_size],
+        widths: [a.1, b.1],
         elements: [left.len(), right.len()],
     })
 }
@@ -417,6 +420,17 @@ mod tests {
         assert!((b.angle_between_deg - 70.0).abs() < 2.0, "{b:?}");
         for w in b.widths_elements {
             assert!((w - 3.0).abs() < 0.8, "{b:?}");
+        }
+        // the same map in units where an element is 2e-6 long: widths in length scale, in
+        // elements not
+        let scaled: Vec<_> = pts.iter().map(|p| (2e-6 * p.0, 2e-6 * p.1, p.2)).collect();
+        let c = band_geometry(&scaled, 1e-4, 0.9, 2e-6).unwrap();
+        for k in 0..2 {
+            assert!((c.widths[k] - 2e-6 * b.widths[k]).abs() < 1e-12, "{c:?}");
+            assert!(
+                (c.widths_elements[k] - b.widths_elements[k]).abs() < 1e-9,
+                "{c:?}"
+            );
         }
     }
 }

@@ -20,7 +20,7 @@ pub use cg::ConjugateGradient;
 pub use fire::Fire;
 pub use lbfgs::Lbfgs;
 pub use line_search::{LineSearch, LineSearchFailure};
-pub use newton::{HessianFactor, StaleNewton};
+pub use newton::{HessianFactor, LowerFactor, StaleNewton};
 
 use serde::{Deserialize, Serialize};
 
@@ -161,8 +161,9 @@ pub enum MinimiserKind {
     /// Limited-memory BFGS.
     #[default]
     Lbfgs,
-    /// Newton steps with a factorised Hessian that is reused while it keeps contracting
-    /// (refactorised when not); L-BFGS where the Hessian is indefinite. Keeps a 3N×3N factor
+    /// L-BFGS steps preconditioned by a factorised Hessian that is reused while it keeps
+    /// contracting (refactorised when not; kept as the preconditioner where the Hessian is
+    /// indefinite). Keeps a 3N×3N factor
     /// per point (packed single precision: 1.1 MB at 250 atoms, 3.8 GB for 3,395 points).
     Newton,
 }

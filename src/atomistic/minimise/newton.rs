@@ -299,7 +299,13 @@ impl Minimiser for StaleNewton {
                 if fresh {
                     return Err(StopReason::LineSearchFailed);
                 }
-                self.refactor = true;
+                if self.failed {
+                    // No new factor to be had here: go on with the scaled identity (always
+                    // a descent direction).
+                    self.factor = None;
+                } else {
+                    self.refactor = true;
+                }
                 return Ok(());
             }
         }
@@ -398,8 +404,9 @@ mod tests {
 
     #[test]
     fn newton_comes_back_after_the_lbfgs_fallback() {
-        // From near the barrier top the Hessian is indefinite: L-BFGS takes over, and once the
-        // gradient has fallen by `retry_drop` Newton factorises again and finishes.
+        // From near the barrier top the Hessian is indefinite and there is no factor yet:
+        // L-BFGS steps take over, and once the gradient has fallen by `retry_drop` a
+        // factorisation succeeds and finishes the relaxation.
         let mut problem = DoubleWell;
         let settings = MinimiseSettings {
             ftol: 1e-12,
