@@ -162,8 +162,8 @@ pub enum MinimiserKind {
     #[default]
     Lbfgs,
     /// L-BFGS steps preconditioned by a factorised Hessian that is reused while it keeps
-    /// contracting (refactorised when not; kept as the preconditioner where the Hessian is
-    /// indefinite). Keeps a 3N×3N factor
+    /// contracting (refactorised when not); plain L-BFGS where the Hessian is indefinite.
+    /// Keeps a 3N×3N factor
     /// per point (packed single precision: 1.1 MB at 250 atoms, 3.8 GB for 3,395 points).
     Newton,
 }

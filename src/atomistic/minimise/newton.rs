@@ -8,9 +8,10 @@
 //! factor as the initial inverse Hessian: the secant pairs of the relaxation correct the
 //! stale factor, so the gradient contracts by orders of magnitude a step instead of the
 //! chord method's fixed ratio. Where the Hessian is not positive definite (at an
-//! instability) the old factor stays as the preconditioner and a factorisation is tried
-//! again each time the gradient has fallen by [`StaleNewton::retry_drop`]: past the saddle,
-//! in the new basin, a fresh factor finishes the relaxation in a few steps.
+//! instability) the steps are plain L-BFGS steps — the path CG and L-BFGS take, so AQS
+//! curves stay in the same basins as theirs — and a factorisation is tried again each time
+//! the gradient has fallen by [`StaleNewton::retry_drop`]: past the saddle, in the new basin,
+//! a fresh factor finishes the relaxation in a few steps.
 
 use std::sync::Arc;
 
@@ -182,9 +183,10 @@ impl std::fmt::Debug for HessianFactor {
 /// Hessian: with a fresh factor that is Newton's step; with a stale one the secant pairs of
 /// this relaxation correct it where the Hessian has changed, so the gradient contracts much
 /// faster than the bare chord method's (≈ 0.25 a step on the glass cells). Where a
-/// factorisation fails (an indefinite Hessian at an instability) the last positive-definite
-/// factor stays as the preconditioner — or the scaled identity if there is none — and a new
-/// factorisation is tried each time the gradient has fallen by [`StaleNewton::retry_drop`].
+/// factorisation fails (an indefinite Hessian at an instability) the steps are plain L-BFGS
+/// steps (the scaled identity as the initial Hessian) until a new factorisation, tried each
+/// time the gradient has fallen by [`StaleNewton::retry_drop`], succeeds; the old factor is
+/// kept for the next relaxation.
 #[derive(Debug)]
 pub struct StaleNewton {
     pub line_search: LineSearch,
@@ -261,7 +263,13 @@ impl StaleNewton {
     }
 
     fn compute_direction(&mut self, g: &[f64]) {
-        let factor = self.factor.as_ref().map(|f| &*f.0);
+        // After a failed factorisation the old factor is a poor guide across the instability
+        // (and leads into other basins than steepest-descent-like paths): the scaled identity.
+        let factor = if self.failed {
+            None
+        } else {
+            self.factor.as_ref().map(|f| &*f.0)
+        };
         self.corrections.direction_with(g, factor);
     }
 }
@@ -300,12 +308,9 @@ impl Minimiser for StaleNewton {
                     return Err(StopReason::LineSearchFailed);
                 }
                 if self.failed {
-                    // No new factor to be had here: go on with the scaled identity (always
-                    // a descent direction).
-                    self.factor = None;
-                } else {
-                    self.refactor = true;
+                    return Err(StopReason::LineSearchFailed);
                 }
+                self.refactor = true;
                 return Ok(());
             }
         }
@@ -326,14 +331,7 @@ impl Minimiser for StaleNewton {
                 self.corrections.clear_pairs();
                 return Ok(());
             }
-            Err(_) if fresh => return Err(StopReason::LineSearchFailed),
-            Err(_) if self.failed => {
-                // No new factor to be had here: go on with the scaled identity.
-                if self.factor.take().is_none() {
-                    return Err(StopReason::LineSearchFailed);
-                }
-                return Ok(());
-            }
+            Err(_) if fresh || self.failed => return Err(StopReason::LineSearchFailed),
             Err(_) => {
                 self.refactor = true;
                 return Ok(());
