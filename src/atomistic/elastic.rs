@@ -80,40 +80,17 @@ pub fn lifted_hessian_with_list<P: PairPotential>(
     positions: &[[f64; 3]],
 ) -> DMatrix<f64> {
     let n = positions.len();
-    let rc_sq = potential.cutoff() * potential.cutoff();
     let mut hess = DMatrix::<f64>::zeros(3 * n, 3 * n);
-    for a in 0..n {
-        let (js, imgs) = list.neighbours_of(a);
-        let ra = Vector3::from(positions[a]);
-        for (&b, &img) in js.iter().zip(imgs) {
-            let b = b as usize;
-            if a == b {
-                continue;
-            }
-            let d = Vector3::from(positions[b]) - ra + Vector3::from(shifts[img as usize]);
-            let r_sq = d.norm_squared();
-            if r_sq >= rc_sq {
-                continue;
-            }
-            let pair = potential.pair_index(types[a] as usize, types[b] as usize);
-            let (_, fpair) = potential.energy_fpair(pair, r_sq);
-            let r = r_sq.sqrt();
-            let phi = -fpair;
-            let dphi_over_r = (potential.second_derivative(pair, r_sq) / r - phi / r) / r;
-            for p in 0..3 {
-                for q in 0..3 {
-                    let mut k = dphi_over_r * d[p] * d[q];
-                    if p == q {
-                        k += phi;
-                    }
-                    hess[(3 * a + p, 3 * a + q)] += k;
-                    hess[(3 * b + p, 3 * b + q)] += k;
-                    hess[(3 * a + p, 3 * b + q)] -= k;
-                    hess[(3 * b + p, 3 * a + q)] -= k;
-                }
+    for_each_pair_block(potential, list, shifts, types, positions, |a, b, k| {
+        for p in 0..3 {
+            for q in 0..3 {
+                hess[(3 * a + p, 3 * a + q)] += k[p][q];
+                hess[(3 * b + p, 3 * b + q)] += k[p][q];
+                hess[(3 * a + p, 3 * b + q)] -= k[p][q];
+                hess[(3 * b + p, 3 * a + q)] -= k[p][q];
             }
         }
-    }
+    });
     lift_translations(&mut hess);
     hess
 }
@@ -130,11 +107,56 @@ pub fn lifted_hessian_lower_f32<P: PairPotential>(
 ) -> faer::Mat<f32> {
     let n = positions.len();
     let dim = 3 * n;
-    let rc_sq = potential.cutoff() * potential.cutoff();
     let mut hess = faer::Mat::<f32>::zeros(dim, dim);
     // Diagonal blocks sum many pairs: accumulate them in double precision.
-    let mut diag = vec![[0.0f64; 9]; n];
-    for a in 0..n {
+    let mut diag = vec![[[0.0f64; 3]; 3]; n];
+    for_each_pair_block(potential, list, shifts, types, positions, |a, b, k| {
+        // the off-diagonal block (symmetric) goes where it lies in the lower triangle
+        let (hi, lo) = if a > b { (a, b) } else { (b, a) };
+        for q in 0..3 {
+            let col = hess.col_as_slice_mut(3 * lo + q);
+            for p in 0..3 {
+                diag[a][p][q] += k[p][q];
+                diag[b][p][q] += k[p][q];
+                col[3 * hi + p] -= k[p][q] as f32;
+            }
+        }
+    });
+    let lambda = (diag
+        .iter()
+        .map(|k| k[0][0] + k[1][1] + k[2][2])
+        .sum::<f64>()
+        / dim as f64)
+        .abs()
+        .max(1.0);
+    let lift = (lambda / n as f64) as f32;
+    for b in 0..n {
+        for q in 0..3 {
+            let col = hess.col_as_slice_mut(3 * b + q);
+            for p in q..3 {
+                let own = if p == q { lambda / n as f64 } else { 0.0 };
+                col[3 * b + p] = (diag[b][p][q] + own) as f32;
+            }
+            for a in b + 1..n {
+                col[3 * a + q] += lift;
+            }
+        }
+    }
+    hess
+}
+
+/// Calls `f(a, b, k)` for every pair of the list within the cutoff, `k` the pair's 3×3
+/// Hessian block `∂²V/∂r_a∂r_a` (the `(a, b)` block is `−k`).
+fn for_each_pair_block<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+    mut f: impl FnMut(usize, usize, &[[f64; 3]; 3]),
+) {
+    let rc_sq = potential.cutoff() * potential.cutoff();
+    for a in 0..positions.len() {
         let (js, imgs) = list.neighbours_of(a);
         let ra = Vector3::from(positions[a]);
         for (&b, &img) in js.iter().zip(imgs) {
@@ -152,39 +174,16 @@ pub fn lifted_hessian_lower_f32<P: PairPotential>(
             let r = r_sq.sqrt();
             let phi = -fpair;
             let dphi_over_r = (potential.second_derivative(pair, r_sq) / r - phi / r) / r;
-            // the off-diagonal block (symmetric) goes where it lies in the lower triangle
-            let (hi, lo) = if a > b { (a, b) } else { (b, a) };
-            for q in 0..3 {
-                let col = hess.col_as_slice_mut(3 * lo + q);
-                for p in 0..3 {
-                    let mut k = dphi_over_r * d[p] * d[q];
-                    if p == q {
-                        k += phi;
-                    }
-                    diag[a][3 * p + q] += k;
-                    diag[b][3 * p + q] += k;
-                    col[3 * hi + p] -= k as f32;
+            let mut k = [[0.0; 3]; 3];
+            for p in 0..3 {
+                for q in 0..3 {
+                    k[p][q] = dphi_over_r * d[p] * d[q];
                 }
+                k[p][p] += phi;
             }
+            f(a, b, &k);
         }
     }
-    let lambda = (diag.iter().map(|k| k[0] + k[4] + k[8]).sum::<f64>() / dim as f64)
-        .abs()
-        .max(1.0);
-    let lift = (lambda / n as f64) as f32;
-    for b in 0..n {
-        for q in 0..3 {
-            let col = hess.col_as_slice_mut(3 * b + q);
-            for p in q..3 {
-                let own = if p == q { lambda / n as f64 } else { 0.0 };
-                col[3 * b + p] = (diag[b][3 * p + q] + own) as f32;
-            }
-            for a in b + 1..n {
-                col[3 * a + q] += lift;
-            }
-        }
-    }
-    hess
 }
 
 fn lift_translations(hess: &mut DMatrix<f64>) {
