@@ -336,22 +336,19 @@ for m in meshes:
         if hit and len(cells) >= 5:
             widths.setdefault(hit.group(1), {})[m] = cells[4]
     os.remove(path)
-if len([m for m in meshes if any(m in a for a in angles.values())]) > 1:
-    print("Angle between the two bands (°) by mesh, at each map's nominal strain:")
+def by_mesh(title, table):
+    """One row per map strain, one column per mesh; only when two meshes have values."""
+    if len([m for m in meshes if any(m in row for row in table.values())]) < 2:
+        return
+    print(f"{title} by mesh, at each map's nominal strain:")
     print()
     print("| strain | " + " | ".join(meshes) + " |")
     print("|---" * (len(meshes) + 1) + "|")
-    for strain in sorted(angles):
-        print(f"| {strain} | " + " | ".join(angles[strain].get(m, "–") for m in meshes) + " |")
+    for strain in sorted(table):
+        print(f"| {strain} | " + " | ".join(table[strain].get(m, "–") for m in meshes) + " |")
     print()
-if len([m for m in meshes if any(m in w for w in widths.values())]) > 1:
-    print("Band widths (µm, left and right band) by mesh, at each map's nominal strain:")
-    print()
-    print("| strain | " + " | ".join(meshes) + " |")
-    print("|---" * (len(meshes) + 1) + "|")
-    for strain in sorted(widths):
-        print(f"| {strain} | " + " | ".join(widths[strain].get(m, "–") for m in meshes) + " |")
-    print()
+by_mesh("Angle between the two bands (°)", angles)
+by_mesh("Band widths (µm, left and right band)", widths)
 PY
     headline
 } > docs/validation.md.tmp
