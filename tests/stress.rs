@@ -366,3 +366,32 @@ fn nonconvergence_follows_the_policy() {
     assert!(matches!(e, StressError::NotConverged { .. }));
     assert_eq!(state.counters.retries, 1);
 }
+
+/// A point's state keeps continuous (unwrapped) coordinates, so elastic steps reuse the
+/// neighbour list of the first relaxation: an atom wrapped back into the box after crossing a
+/// face would jump by a box vector and force a rebuild.
+#[test]
+fn elastic_steps_reuse_the_kept_neighbour_list() {
+    let svc = service(1e-10);
+    let mut state = PointState::from_system(0, 0, &reference_glass());
+    let mut crossed = 0;
+    for k in 1..=15 {
+        let r = svc.evaluate(&mut state, &shear(k as f64 * 1e-3)).unwrap();
+        assert!(!r.plastic_event, "step {k}: a plastic event");
+        crossed += state
+            .scaled
+            .iter()
+            .filter(|s| s.iter().any(|x| !(0.0..1.0).contains(x)))
+            .count();
+    }
+    let builds = state.kept_list.0.as_ref().map(|w| w.list.builds());
+    assert_eq!(
+        builds,
+        Some(1),
+        "the list was rebuilt along an elastic path"
+    );
+    assert!(
+        crossed > 0,
+        "no atom ever left the box: the test shows nothing"
+    );
+}

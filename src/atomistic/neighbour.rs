@@ -119,7 +119,6 @@ impl NeighbourList {
 
     /// Rebuild from scratch for `positions` in `cell`.
     pub fn build(&mut self, cell: &Cell, positions: &[[f64; 3]]) {
-        let n = positions.len();
         let range = self.cutoff + self.skin;
         let range_sq = range * range;
         let h = *cell.matrix();
@@ -134,6 +133,112 @@ impl NeighbourList {
 
         self.images.clear();
         self.images.push([0, 0, 0]);
+        self.start.clear();
+        self.neighbours.clear();
+        self.image_index.clear();
+        self.start.push(0);
+
+        if m == [0, 0, 0] {
+            self.build_nearest_image(&h, &scaled, range_sq);
+        } else {
+            self.build_general(&h, &scaled, m, widths, range, range_sq);
+        }
+        self.ref_positions.clear();
+        self.ref_positions.extend_from_slice(positions);
+        self.ref_h_inv = h_inv;
+        self.builds += 1;
+        self.built = true;
+    }
+
+    /// The common case: the range is below half of every perpendicular width, so a pair has
+    /// at most one image in range, the one nearest in scaled coordinates (`|s_a + k_a| <
+    /// range/w_a < ½` fixes k), and no atom sees itself. Same pairs in the same order as
+    /// [`Self::build_general`] gives for `m = 0`, at a fraction of its cost: the distances of
+    /// atom i to every j > i are computed in one branch-free (vectorisable) pass.
+    fn build_nearest_image(&mut self, h: &Matrix3<f64>, scaled: &[Vector3<f64>], range_sq: f64) {
+        // x + 1.5·2⁵² − 1.5·2⁵² rounds |x| < 2⁵¹ to the nearest integer without a library call.
+        const ROUND: f64 = 6_755_399_441_055_744.0;
+        let n = scaled.len();
+        let sx: Vec<f64> = scaled.iter().map(|v| v.x).collect();
+        let sy: Vec<f64> = scaled.iter().map(|v| v.y).collect();
+        let sz: Vec<f64> = scaled.iter().map(|v| v.z).collect();
+        let mut r_sq = vec![0.0f64; n];
+        let mut wraps = vec![[0.0f64; 3]; n];
+        // Shift → image id for shifts in [-3, 3]³ (u16::MAX: not seen yet); others searched.
+        const SPAN: i32 = 3;
+        const SIDE: usize = 2 * SPAN as usize + 1;
+        let mut table = [u16::MAX; SIDE * SIDE * SIDE];
+        table[(SPAN as usize * SIDE + SPAN as usize) * SIDE + SPAN as usize] = 0;
+        let (h00, h01, h02) = (h[(0, 0)], h[(0, 1)], h[(0, 2)]);
+        let (h10, h11, h12) = (h[(1, 0)], h[(1, 1)], h[(1, 2)]);
+        let (h20, h21, h22) = (h[(2, 0)], h[(2, 1)], h[(2, 2)]);
+        for i in 0..n {
+            let (xi, yi, zi) = (sx[i], sy[i], sz[i]);
+            let js = i + 1..n;
+            for (((d, w), ((&x, &y), &z)), _) in r_sq[js.clone()]
+                .iter_mut()
+                .zip(&mut wraps[js.clone()])
+                .zip(
+                    sx[js.clone()]
+                        .iter()
+                        .zip(&sy[js.clone()])
+                        .zip(&sz[js.clone()]),
+                )
+                .zip(js.clone())
+            {
+                let (dx, dy, dz) = (x - xi, y - yi, z - zi);
+                let (wx, wy, wz) = (
+                    (dx + ROUND) - ROUND,
+                    (dy + ROUND) - ROUND,
+                    (dz + ROUND) - ROUND,
+                );
+                let (ux, uy, uz) = (dx - wx, dy - wy, dz - wz);
+                let cx = h00 * ux + h01 * uy + h02 * uz;
+                let cy = h10 * ux + h11 * uy + h12 * uz;
+                let cz = h20 * ux + h21 * uy + h22 * uz;
+                *d = cx * cx + cy * cy + cz * cz;
+                *w = [wx, wy, wz];
+            }
+            for j in js {
+                if r_sq[j] < range_sq {
+                    let shift = wraps[j].map(|w| -(w as i32));
+                    let id = if shift.iter().all(|k| k.abs() <= SPAN) {
+                        let slot = ((shift[0] + SPAN) as usize * SIDE + (shift[1] + SPAN) as usize)
+                            * SIDE
+                            + (shift[2] + SPAN) as usize;
+                        if table[slot] == u16::MAX {
+                            self.images.push(shift);
+                            table[slot] = (self.images.len() - 1) as u16;
+                        }
+                        table[slot]
+                    } else {
+                        match self.images.iter().position(|s| *s == shift) {
+                            Some(k) => k as u16,
+                            None => {
+                                self.images.push(shift);
+                                (self.images.len() - 1) as u16
+                            }
+                        }
+                    };
+                    self.neighbours.push(j as u32);
+                    self.image_index.push(id);
+                }
+            }
+            self.start.push(self.neighbours.len() as u32);
+        }
+    }
+
+    /// Any cell: every image within `m` lattice shifts, self images included.
+    fn build_general(
+        &mut self,
+        h: &Matrix3<f64>,
+        scaled: &[Vector3<f64>],
+        m: [i32; 3],
+        widths: [f64; 3],
+        range: f64,
+        range_sq: f64,
+    ) {
+        let n = scaled.len();
 
         // Offsets to scan, as Cartesian vectors h·k, in a fixed (lexicographic) order.
         let side: [usize; 3] = std::array::from_fn(|k| 2 * m[k] as usize + 1);
@@ -156,10 +261,6 @@ impl NeighbourList {
             (lo, hi)
         };
 
-        self.start.clear();
-        self.neighbours.clear();
-        self.image_index.clear();
-        self.start.push(0);
         // Few distinct shifts exist (one for most pairs): a linear search beats hashing.
         let image_id = |shift: [i32; 3], images: &mut Vec<[i32; 3]>| -> u16 {
             if shift == [0, 0, 0] {
@@ -212,11 +313,6 @@ impl NeighbourList {
             }
             self.start.push(self.neighbours.len() as u32);
         }
-        self.ref_positions.clear();
-        self.ref_positions.extend_from_slice(positions);
-        self.ref_h_inv = h_inv;
-        self.builds += 1;
-        self.built = true;
     }
 
     /// Whether every pair closer than the cutoff is still in the list.
@@ -263,5 +359,52 @@ impl NeighbourList {
     /// Force a rebuild at the next [`Self::ensure`].
     pub fn invalidate(&mut self) {
         self.built = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The nearest-image fast path gives the general scan's list, pair for pair, in a
+    /// sheared, stretched cell with atoms scattered up to a box outside it (unwrapped).
+    #[test]
+    fn nearest_image_path_is_the_general_scan() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let h = Matrix3::new(6.1, 0.4, -0.3, 0.0, 5.8, 0.2, 0.1, 0.0, 6.0);
+        let cell = Cell::new(h).unwrap();
+        let positions: Vec<[f64; 3]> = (0..250)
+            .map(|_| {
+                let s = Vector3::new(
+                    rng.gen_range(-1.0..2.0),
+                    rng.gen_range(-1.0..2.0),
+                    rng.gen_range(-1.0..2.0),
+                );
+                let r = h * s;
+                [r.x, r.y, r.z]
+            })
+            .collect();
+        let mut fast = NeighbourList::new(2.5, 0.3);
+        fast.build(&cell, &positions);
+        let widths = cell.perpendicular_widths();
+        assert!(
+            widths.iter().all(|w| 2.8 < w / 2.0),
+            "the fast path is taken"
+        );
+        let mut general = NeighbourList::new(2.5, 0.3);
+        let scaled: Vec<Vector3<f64>> = positions
+            .iter()
+            .map(|r| cell.inverse() * Vector3::from(*r))
+            .collect();
+        general.images.push([0, 0, 0]);
+        general.start.push(0);
+        general.build_general(&h, &scaled, [0, 0, 0], widths, 2.8, 2.8 * 2.8);
+        assert!(fast.len() > 250 * 40, "{} pairs", fast.len());
+        assert_eq!(fast.start, general.start);
+        assert_eq!(fast.neighbours, general.neighbours);
+        assert_eq!(fast.image_index, general.image_index);
+        assert_eq!(fast.images, general.images);
+        assert!(fast.images.len() > 8, "many shifts: {}", fast.images.len());
     }
 }

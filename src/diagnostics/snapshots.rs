@@ -205,7 +205,7 @@ impl Recorder {
                     step: p.step,
                     nominal_strain: p.nominal_strain,
                     f: p.f,
-                    scaled,
+                    scaled: wrapped(scaled),
                 });
             }
             cells.push(CellHistory {
@@ -225,4 +225,14 @@ impl Recorder {
             cells,
         })
     }
+}
+
+/// Scaled positions wrapped to [0, 1) (a point's state keeps them continuous).
+fn wrapped(mut scaled: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
+    for s in &mut scaled {
+        for x in s.iter_mut() {
+            *x -= x.floor();
+        }
+    }
+    scaled
 }

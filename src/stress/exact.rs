@@ -232,14 +232,17 @@ impl ExactService {
         if plastic {
             state.counters.plastic_events += 1;
         }
-        // store the new history: scaled positions, wrapped (and the previous ones)
+        // store the new history: scaled positions (and the previous ones), not wrapped: an
+        // atom that crosses a face keeps continuous coordinates, so the next relaxation starts
+        // where the kept neighbour list expects it (a wrapped atom jumps by a box vector and
+        // forces a rebuild: 15 % of a cached run's time went to those)
         if self.settings.guess == Guess::Extrapolate {
             state.previous = (!plastic).then(|| (state.last_f, state.scaled.clone()));
         }
         let h_inv = system.cell.inverse();
         for (sc, r) in state.scaled.iter_mut().zip(&system.positions) {
             let v = h_inv * Vector3::from(*r);
-            *sc = [v.x - v.x.floor(), v.y - v.y.floor(), v.z - v.z.floor()];
+            *sc = [v.x, v.y, v.z];
         }
         state.last_f = *f;
         state.last_p = p;

@@ -78,8 +78,10 @@ impl LowerFactor {
         let mut y: Vec<f32> = x.iter().map(|&v| v as f32).collect();
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU was just checked to support AVX2.
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU was just checked to support AVX2 and FMA.
                 unsafe { self.solve_avx2(&mut y) };
             } else {
                 self.solve_f32(&mut y);
@@ -90,10 +92,104 @@ impl LowerFactor {
         x.iter_mut().zip(&y).for_each(|(a, b)| *a = *b as f64);
     }
 
+    /// [`Self::solve_f32`] with explicit 8-wide fused multiply-adds, four columns at a time
+    /// (each segment of y is loaded and stored once per four columns, not once per column).
+    /// Left to the compiler, the backward dot products came out as 2- and 4-wide pieces: 76 µs
+    /// for order 750 against 60 µs one column at a time with FMA (see `benches/minimise.rs`,
+    /// `newton/solve_750`).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn solve_avx2(&self, y: &mut [f32]) {
-        self.solve_f32(y)
+        use std::arch::x86_64::*;
+        let n = self.n;
+        let blocks = n / 4;
+        // forward: L z = b
+        for b in 0..blocks {
+            let j = 4 * b;
+            let c: [&[f32]; 4] = std::array::from_fn(|q| self.column(j + q));
+            let mut z = [0.0f32; 4];
+            for q in 0..4 {
+                z[q] = y[j + q] / c[q][0];
+                for r in q + 1..4 {
+                    y[j + r] -= c[q][r - q] * z[q];
+                }
+            }
+            y[j..j + 4].copy_from_slice(&z);
+            let rest = &mut y[j + 4..];
+            let m = rest.len();
+            let cs: [&[f32]; 4] = std::array::from_fn(|q| &c[q][4 - q..]);
+            let vz: [__m256; 4] = std::array::from_fn(|q| _mm256_set1_ps(z[q]));
+            let mut k = 0;
+            while k + 8 <= m {
+                // SAFETY: k + 8 ≤ m, the length of `rest` and of every `cs[q]`.
+                unsafe {
+                    let mut a = _mm256_loadu_ps(rest.as_ptr().add(k));
+                    for q in 0..4 {
+                        a = _mm256_fnmadd_ps(_mm256_loadu_ps(cs[q].as_ptr().add(k)), vz[q], a);
+                    }
+                    _mm256_storeu_ps(rest.as_mut_ptr().add(k), a);
+                }
+                k += 8;
+            }
+            for i in k..m {
+                rest[i] -= cs[0][i] * z[0] + cs[1][i] * z[1] + cs[2][i] * z[2] + cs[3][i] * z[3];
+            }
+        }
+        for j in 4 * blocks..n {
+            let col = self.column(j);
+            let zj = y[j] / col[0];
+            y[j] = zj;
+            for (yi, lij) in y[j + 1..].iter_mut().zip(&col[1..]) {
+                *yi -= *lij * zj;
+            }
+        }
+        // backward: Lᵀ x = z; the columns past the last whole block one at a time
+        for j in (4 * blocks..n).rev() {
+            let col = self.column(j);
+            let s: f32 = y[j + 1..].iter().zip(&col[1..]).map(|(a, b)| a * b).sum();
+            y[j] = (y[j] - s) / col[0];
+        }
+        for b in (0..blocks).rev() {
+            let j = 4 * b;
+            let c: [&[f32]; 4] = std::array::from_fn(|q| self.column(j + q));
+            // the four dot products with the solved part below the block, y loaded once
+            let ys = &y[j + 4..];
+            let m = ys.len();
+            let cs: [&[f32]; 4] = std::array::from_fn(|q| &c[q][4 - q..]);
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut k = 0;
+            while k + 8 <= m {
+                // SAFETY: k + 8 ≤ m, the length of `ys` and of every `cs[q]`.
+                unsafe {
+                    let yv = _mm256_loadu_ps(ys.as_ptr().add(k));
+                    for q in 0..4 {
+                        acc[q] =
+                            _mm256_fmadd_ps(_mm256_loadu_ps(cs[q].as_ptr().add(k)), yv, acc[q]);
+                    }
+                }
+                k += 8;
+            }
+            let mut dot = [0.0f32; 4];
+            for q in 0..4 {
+                let mut lanes = [0.0f32; 8];
+                // SAFETY: `lanes` holds eight f32.
+                unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), acc[q]) };
+                dot[q] = lanes.iter().sum::<f32>()
+                    + ys[k..]
+                        .iter()
+                        .zip(&cs[q][k..])
+                        .map(|(a, b)| a * b)
+                        .sum::<f32>();
+            }
+            // the 4×4 triangle of the block, bottom up
+            for q in (0..4).rev() {
+                let mut v = y[j + q] - dot[q];
+                for r in q + 1..4 {
+                    v -= c[q][r - q] * y[j + r];
+                }
+                y[j + q] = v / c[q][0];
+            }
+        }
     }
 
     #[inline(always)]
@@ -356,17 +452,34 @@ mod tests {
 
     #[test]
     fn factor_solve_matches_nalgebra() {
-        // 37: the eight-wide loops and their remainders both run
-        let n = 37;
-        let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0);
-        let h = &a * a.transpose() + DMatrix::identity(n, n) * 3.0;
-        let c = h.clone().cholesky().unwrap();
-        let b = DVector::from_fn(n, |i, _| i as f64 - 1.5);
-        let expect = c.solve(&b);
-        let mut x: Vec<f64> = b.iter().copied().collect();
-        LowerFactor::factorise(&h).unwrap().solve_in_place(&mut x);
-        for k in 0..n {
-            assert!((x[k] - expect[k]).abs() < 1e-5 * expect.amax(), "{k}");
+        // orders 4k … 4k+3: the blocked loops, the eight-wide ones and their remainders all run
+        for n in [37, 76, 77, 78, 83] {
+            let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0);
+            let h = &a * a.transpose() + DMatrix::identity(n, n) * n as f64;
+            let c = h.clone().cholesky().unwrap();
+            let b = DVector::from_fn(n, |i, _| i as f64 - 1.5);
+            // the portable loops and the fused AVX2 kernel agree to f32 round-off
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                let f = LowerFactor::factorise(&h).unwrap();
+                let mut portable: Vec<f32> = b.iter().map(|&v| v as f32).collect();
+                let mut fused = portable.clone();
+                f.solve_f32(&mut portable);
+                // SAFETY: the CPU supports AVX2 and FMA (checked above).
+                unsafe { f.solve_avx2(&mut fused) };
+                let top = portable.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                for (p, q) in portable.iter().zip(&fused) {
+                    assert!((p - q).abs() <= 1e-5 * top, "{p} against {q}");
+                }
+            }
+            let expect = c.solve(&b);
+            let mut x: Vec<f64> = b.iter().copied().collect();
+            LowerFactor::factorise(&h).unwrap().solve_in_place(&mut x);
+            for k in 0..n {
+                assert!((x[k] - expect[k]).abs() < 1e-5 * expect.amax(), "{k}");
+            }
         }
     }
 
