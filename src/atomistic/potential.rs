@@ -30,6 +30,15 @@ pub trait PairPotential: Send + Sync {
     /// Second derivative `V''(r)` inside the cutoff (zero beyond it); used by the Hessian
     /// and the elastic tangent.
     fn second_derivative(&self, pair: usize, r_sq: f64) -> f64;
+    /// [`Self::energy_fpair`] of many pairs at once: `(e[k], f[k])` for `(pairs[k],
+    /// r_sq[k])`. An implementation may vectorise it; it must give bitwise the one-pair
+    /// results.
+    #[inline(always)]
+    fn energy_fpair_many(&self, pairs: &[u8], r_sq: &[f64], e: &mut [f64], f: &mut [f64]) {
+        for (((&p, &r2), ek), fk) in pairs.iter().zip(r_sq).zip(e).zip(f) {
+            (*ek, *fk) = self.energy_fpair(p as usize, r2);
+        }
+    }
 }
 
 /// How the potential is cut at `r_c`; each matches a LAMMPS pair style.
@@ -294,6 +303,47 @@ impl PairPotential for LennardJones {
         (e, fpair)
     }
 
+    /// The one-pair arithmetic in the same order, with the coefficients picked by selects
+    /// instead of an indexed load, so that the loop vectorises (divisions and square roots
+    /// several pairs at a time).
+    #[inline(always)]
+    fn energy_fpair_many(&self, pairs: &[u8], r_sq: &[f64], e: &mut [f64], f: &mut [f64]) {
+        let [a, b, c] = self.coeffs;
+        let pick = |p: u8, x: f64, y: f64, z: f64| {
+            if p == 0 {
+                x
+            } else if p == 1 {
+                y
+            } else {
+                z
+            }
+        };
+        let (rc, rc_sq) = (self.cutoff, self.cutoff_sq);
+        let smooth = self.kind == CutoffKind::Smooth;
+        let n = r_sq.len();
+        let (pairs, e, f) = (&pairs[..n], &mut e[..n], &mut f[..n]);
+        for k in 0..n {
+            let (p, r2) = (pairs[k], r_sq[k]);
+            let c12 = pick(p, a.c12, b.c12, c.c12);
+            let c6 = pick(p, a.c6, b.c6, c.c6);
+            let e_shift = pick(p, a.e_shift, b.e_shift, c.e_shift);
+            let dv_cut = pick(p, a.dv_cut, b.dv_cut, c.dv_cut);
+            let ir2 = 1.0 / r2;
+            let ir6 = ir2 * ir2 * ir2;
+            let lj = ir6 * (c12 * ir6 - c6);
+            let mut fpair = ir6 * (12.0 * c12 * ir6 - 6.0 * c6) * ir2;
+            let mut en = lj - e_shift;
+            if smooth {
+                let r = r2.sqrt();
+                en -= (r - rc) * dv_cut;
+                fpair += dv_cut * r * ir2;
+            }
+            let inside = r2 < rc_sq;
+            e[k] = if inside { en } else { 0.0 };
+            f[k] = if inside { fpair } else { 0.0 };
+        }
+    }
+
     #[inline]
     fn second_derivative(&self, pair: usize, r_sq: f64) -> f64 {
         if r_sq >= self.cutoff_sq {
@@ -310,6 +360,37 @@ impl PairPotential for LennardJones {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The batched form is the one-pair form, bit for bit, for every cutoff treatment and
+    /// pair type, at and beyond the cutoff too.
+    #[test]
+    fn batched_pairs_are_bitwise_the_single_ones() {
+        for kind in [
+            CutoffKind::Smooth,
+            CutoffKind::Shifted,
+            CutoffKind::Truncated,
+        ] {
+            let lj = LennardJones::new(Mixture::kob_andersen(), kind);
+            let rc = lj.cutoff();
+            let (pairs, r_sq): (Vec<u8>, Vec<f64>) = (0..300)
+                .map(|k| {
+                    (
+                        (k % 3) as u8,
+                        (0.7 + (rc + 0.2 - 0.7) * k as f64 / 299.0).powi(2),
+                    )
+                })
+                .chain([(1, rc * rc), (2, rc * rc * (1.0 - 1e-15))])
+                .unzip();
+            let mut e = vec![f64::NAN; r_sq.len()];
+            let mut f = vec![f64::NAN; r_sq.len()];
+            lj.energy_fpair_many(&pairs, &r_sq, &mut e, &mut f);
+            for k in 0..r_sq.len() {
+                let (e1, f1) = lj.energy_fpair(pairs[k] as usize, r_sq[k]);
+                assert_eq!(e[k].to_bits(), e1.to_bits(), "{kind:?} pair {k}: energy");
+                assert_eq!(f[k].to_bits(), f1.to_bits(), "{kind:?} pair {k}: fpair");
+            }
+        }
+    }
 
     #[test]
     fn fpair_is_minus_derivative_over_r() {

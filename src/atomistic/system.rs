@@ -251,6 +251,40 @@ pub fn compute_with_list<P: PairPotential>(
     forces: &mut [[f64; 3]],
     request: Request,
 ) -> Evaluation {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU was just checked to support AVX2.
+        return unsafe { compute_avx2(potential, list, shifts, types, positions, forces, request) };
+    }
+    compute_portable(potential, list, shifts, types, positions, forces, request)
+}
+
+/// The same loop compiled for AVX2 (four pairs per division and square root). No fused
+/// multiply-adds: the results are bitwise those of the portable build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn compute_avx2<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+    forces: &mut [[f64; 3]],
+    request: Request,
+) -> Evaluation {
+    compute_portable(potential, list, shifts, types, positions, forces, request)
+}
+
+#[inline(always)]
+fn compute_portable<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+    forces: &mut [[f64; 3]],
+    request: Request,
+) -> Evaluation {
     match (request.forces, request.virial) {
         (true, true) => {
             pair_loop::<P, true, true>(potential, list, shifts, types, positions, forces)
@@ -270,6 +304,7 @@ pub fn compute_with_list<P: PairPotential>(
 /// Pairs of one atom gathered inside the cutoff, processed in a second, branch-free pass.
 const CHUNK: usize = 64;
 
+#[inline(always)]
 fn pair_loop<P: PairPotential, const FORCES: bool, const VIRIAL: bool>(
     potential: &P,
     list: &NeighbourList,
@@ -291,6 +326,8 @@ fn pair_loop<P: PairPotential, const FORCES: bool, const VIRIAL: bool>(
     let mut cd = [[0.0f64; 3]; CHUNK];
     let mut cr = [0.0f64; CHUNK];
     let mut cp = [0u8; CHUNK];
+    let mut ce = [0.0f64; CHUNK];
+    let mut cf = [0.0f64; CHUNK];
     for i in 0..n {
         let (js, imgs) = list.neighbours_of(i);
         let ri = positions[i];
@@ -315,11 +352,13 @@ fn pair_loop<P: PairPotential, const FORCES: bool, const VIRIAL: bool>(
                 m += usize::from(r_sq < cutoff_sq);
             }
             in_range += m as u64;
-            // pass 2: the potential on in-range pairs only
+            // pass 2: the potential on in-range pairs only, all at once (vectorised)
+            potential.energy_fpair_many(&cp[..m], &cr[..m], &mut ce[..m], &mut cf[..m]);
+            // pass 3: sums and scatter, in pair order
             for k in 0..m {
                 let j = cj[k] as usize;
                 let d = cd[k];
-                let (e, fpair) = potential.energy_fpair(cp[k] as usize, cr[k]);
+                let (e, fpair) = (ce[k], cf[k]);
                 energy += e;
                 // force on i is −fpair·d (d points from i to j); on j, +fpair·d
                 let fd = [fpair * d[0], fpair * d[1], fpair * d[2]];
@@ -384,4 +423,79 @@ pub fn first_piola_kirchhoff(sigma: &Matrix3<f64>, f: &Matrix3<f64>) -> Option<M
     let j = f.determinant();
     let f_inv_t = f.try_inverse()?.transpose();
     Some(j * sigma * f_inv_t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::atomistic::LennardJones;
+    use rand::{Rng, SeedableRng};
+
+    /// The AVX2 build of the pair loop gives bitwise the portable one's energy, forces and
+    /// virial (no fused multiply-adds, sums in the same order).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_pair_loop_is_bitwise_the_portable_one() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let h = Matrix3::new(6.0, 0.3, 0.0, 0.0, 6.0, 0.0, 0.0, 0.0, 6.0);
+        let cell = Cell::new(h).unwrap();
+        let mut positions = Vec::new();
+        let mut types = Vec::new();
+        for a in 0..6 {
+            for b in 0..6 {
+                for c in 0..6 {
+                    let s = Vector3::new(a as f64, b as f64, c as f64) / 6.0
+                        + Vector3::from_fn(|_, _| rng.gen_range(-0.02..0.02));
+                    let r = h * s;
+                    positions.push([r.x, r.y, r.z]);
+                    types.push(u8::from(rng.gen_bool(0.2)));
+                }
+            }
+        }
+        let lj = LennardJones::kob_andersen_smooth();
+        let mut list = NeighbourList::new(lj.cutoff(), 0.3);
+        list.build(&cell, &positions);
+        let mut shifts = Vec::new();
+        list.populate_shifts(&cell, &mut shifts);
+        let n = positions.len();
+        let (mut f1, mut f2) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+        let a = compute_portable(
+            &lj,
+            &list,
+            &shifts,
+            &types,
+            &positions,
+            &mut f1,
+            Request::ALL,
+        );
+        // SAFETY: AVX2 was checked above.
+        let b = unsafe {
+            compute_avx2(
+                &lj,
+                &list,
+                &shifts,
+                &types,
+                &positions,
+                &mut f2,
+                Request::ALL,
+            )
+        };
+        assert!(a.pairs_in_range > 1000);
+        assert_eq!(a.energy.to_bits(), b.energy.to_bits());
+        assert!(
+            a.virial
+                .iter()
+                .zip(b.virial.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        let bits = |f: &[[f64; 3]]| f.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&f1), bits(&f2));
+        assert!(
+            f1.iter().flatten().any(|x| x.abs() > 1e-3),
+            "the forces are not trivial"
+        );
+    }
 }
