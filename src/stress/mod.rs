@@ -69,7 +69,8 @@ pub struct PointState {
     /// Reference cell matrix `h0 = Q·h_library`.
     pub h0: Matrix3<f64>,
     pub types: Arc<Vec<u8>>,
-    /// Scaled positions of the last relaxed configuration.
+    /// Scaled positions of the last relaxed configuration, continuous along the path (not
+    /// wrapped into [0, 1): the kept neighbour list stays valid when an atom crosses a face).
     pub scaled: Vec<[f64; 3]>,
     /// Deformation gradient of the last evaluation.
     pub last_f: Matrix3<f64>,
