@@ -156,7 +156,7 @@ headline() {
     [ ${#runs[@]} -gt 0 ] || return 0
     echo "## Headline: the notched bar to 10 % with the cache ($(nproc) cores)"
     echo
-    python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
+    EXACT_COARSE=$OUT/IV-coarse-exact python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
 import csv, json, os, sys
 tol, ablation, runs = sys.argv[1], sys.argv[2], sys.argv[3:]
 print("| run | elements | atoms | steps | wall | exact relaxations | answers | fewer exact | hit rate | peak stress | final strain |")
@@ -184,11 +184,32 @@ if ref and match:
           + f"{100 * float(match['curve_error']):.1f} % over the whole run"
           + (f" (noise floor {100 * float(floor['curve_error']):.1f} %)" if floor else "")
           + f"; {float(match['speedup']):.2f}x less wall time and {float(match['exact_reduction']):.1f}x "
-          f"fewer exact relaxations than the exact run ({float(ref['wall_seconds']):,.0f} s). "
-          "The exact runs of the Gmsh meshes were not run: a few hours each on this machine.")
+          f"fewer exact relaxations than the exact run ({float(ref['wall_seconds']):,.0f} s).")
 else:
     print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}`: run "
           "`mstz ablate configs/ablation-notched-bar.toml` for the curve error against an exact run.")
+print()
+# An exact run of the coarse Gmsh bar, if one was made (hours: not run by this script):
+# mstz run configs/notched-bar-coarse.toml --set 'loading.program=[{strain=0.05}]'
+#   --set 'output.fields_at=[]' --set 'output.maps_at=[0.04]' --out <OUT>/IV-coarse-exact
+exact = os.environ.get("EXACT_COARSE", "")
+cached = next((r for r in runs if os.path.basename(r) == "IV-coarse"), None)
+series = lambda path: {int(r["step"]): (float(r["nominal_strain"]), float(r["nominal_stress_mpa"]))
+                       for r in csv.DictReader(open(path))}
+if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv")):
+    e, c = series(os.path.join(exact, "stress_strain.csv")), series(os.path.join(cached, "stress_strain.csv"))
+    common = sorted(k for k in e if k in c)
+    peak = max(common, key=lambda k: e[k][1])
+    top = e[peak][1]
+    err = lambda ks: 100 * max(abs(c[k][1] - e[k][1]) for k in ks) / top
+    print(f"Against an exact run of the coarse Gmsh bar (`{exact}`, to {100 * e[common[-1]][0]:.1f} % "
+          f"strain): the exact peak is {top:.1f} MPa at {100 * e[peak][0]:.2f} % (cached run at that "
+          f"step: {c[peak][1]:.1f} MPa); curve error {err([k for k in common if k <= peak]):.1f} % up to "
+          f"the exact peak, {err(common):.1f} % up to the exact run's last step (max |Δσ| / exact peak). "
+          "After its peak the exact bar softens while the cached one goes on hardening: at these "
+          "settings the cache postpones the localisation at the notch (README, Headline).")
+else:
+    print("The exact run of the coarse Gmsh bar has not been made (hours on this machine).")
 print()
 PY
 }
