@@ -206,8 +206,8 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
           f"strain): the exact peak is {top:.1f} MPa at {100 * e[peak][0]:.2f} % (cached run at that "
           f"step: {c[peak][1]:.1f} MPa); curve error {err([k for k in common if k <= peak]):.1f} % up to "
           f"the exact peak, {err(common):.1f} % up to the exact run's last step (max |Δσ| / exact peak). "
-          "After its peak the exact bar softens while the cached one goes on hardening: at these "
-          "settings the cache postpones the localisation at the notch (README, Headline).")
+          "The moment the notch gives way differs between the runs: see README, Headline, for "
+          "what is known of it.")
 else:
     print("The exact run of the coarse Gmsh bar has not been made (hours on this machine).")
 print()
