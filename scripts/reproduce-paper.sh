@@ -189,9 +189,12 @@ else:
     print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}`: run "
           "`mstz ablate configs/ablation-notched-bar.toml` for the curve error against an exact run.")
 print()
-# An exact run of the coarse Gmsh bar, if one was made (hours: not run by this script):
-# mstz run configs/notched-bar-coarse.toml --set 'loading.program=[{strain=0.05}]'
-#   --set 'output.fields_at=[]' --set 'output.maps_at=[0.04]' --out <OUT>/IV-coarse-exact
+# An exact run of the coarse Gmsh bar, if one was made (hours: not run by this script). It
+# must keep the cached run's loading program and stop early with time.max_steps: a shorter
+# program is another experiment (before this stop the grips slowed onto the last target,
+# from half of it on):
+# mstz run configs/notched-bar-coarse.toml --set time.max_steps=800
+#   --set 'output.fields_at=[]' --set 'output.maps_at=[0.03]' --out <OUT>/IV-coarse-exact
 exact = os.environ.get("EXACT_COARSE", "")
 cached = next((r for r in runs if os.path.basename(r) == "IV-coarse"), None)
 series = lambda path: {int(r["step"]): (float(r["nominal_strain"]), float(r["nominal_stress_mpa"]))
@@ -202,12 +205,11 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
     peak = max(common, key=lambda k: e[k][1])
     top = e[peak][1]
     err = lambda ks: 100 * max(abs(c[k][1] - e[k][1]) for k in ks) / top
+    what = "largest stress (at its last step: it stopped before a peak)" if peak == common[-1] else "peak"
     print(f"Against an exact run of the coarse Gmsh bar (`{exact}`, to {100 * e[common[-1]][0]:.1f} % "
-          f"strain): the exact peak is {top:.1f} MPa at {100 * e[peak][0]:.2f} % (cached run at that "
-          f"step: {c[peak][1]:.1f} MPa); curve error {err([k for k in common if k <= peak]):.1f} % up to "
-          f"the exact peak, {err(common):.1f} % up to the exact run's last step (max |Δσ| / exact peak). "
-          "The moment the notch gives way differs between the runs: see README, Headline, for "
-          "what is known of it.")
+          f"strain, same loading): the exact {what} is {top:.1f} MPa at {100 * e[peak][0]:.2f} % (cached "
+          f"run at that step: {c[peak][1]:.1f} MPa); curve error {err([k for k in common if k <= peak]):.1f} % up to "
+          f"there, {err(common):.1f} % up to the exact run's last step (max |Δσ| / {top:.1f} MPa).")
 else:
     print("The exact run of the coarse Gmsh bar has not been made (hours on this machine).")
 print()

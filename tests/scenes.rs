@@ -273,6 +273,12 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
     assert!(by("cached")[4].parse::<f64>().unwrap() > 0.0, "{csv}");
     let cached_error: f64 = by("cached")[5].parse().unwrap();
     assert!(cached_error.is_finite() && cached_error < 0.05, "{csv}");
+    // The work of the relaxations: the cached run made fewer force evaluations.
+    let evals = |name: &str| by(name)[13].parse::<u64>().unwrap();
+    assert!(
+        evals("exact") > 0 && evals("cached") < evals("exact"),
+        "{csv}"
+    );
     // A mistake in a variant's overrides is named before anything runs.
     std::fs::write(
         &file,
@@ -292,4 +298,78 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
         err.contains("variant 'cached'") && err.contains("enable"),
         "{err}"
     );
+}
+
+/// The grip speed of the last recorded steps: d(strain)/dt from stress_strain.csv rows
+/// `a` and `b` (negative indices count from the end).
+fn strain_rate_between(out: &Path, a: usize, b: usize) -> f64 {
+    let csv = std::fs::read_to_string(out.join("stress_strain.csv")).unwrap();
+    let rows: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').take(3).map(|v| v.parse().unwrap()).collect();
+            (f[1], f[2])
+        })
+        .collect();
+    let (ra, rb) = (rows[a], rows[b]);
+    (rb.1 - ra.1) / (rb.0 - ra.0)
+}
+
+#[test]
+fn the_last_leg_ends_at_full_speed_and_inner_targets_are_approached_slowly() {
+    let dir = common::scratch("scene-last-leg");
+    let scene = tiny_scene(&dir);
+    let run_program = |name: &str, program: &str| {
+        let out = dir.join(name);
+        let program = format!("loading.program={program}");
+        let (ok, _, err) = run_scene(
+            &scene,
+            &out,
+            &[
+                "--set",
+                &program,
+                "--set",
+                "loading.ramp_seconds=1e-10",
+                "--set",
+                "loading.rate=2e7",
+                "--set",
+                "output.every=1",
+            ],
+        );
+        assert!(ok, "{err}");
+        out
+    };
+    // One leg: the grips ramp up and keep full speed (rate 2e7 /s) onto the target.
+    let one = run_program("one", "[{strain=0.01}]");
+    let n = std::fs::read_to_string(one.join("stress_strain.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    let last = strain_rate_between(&one, n - 3, n - 1);
+    assert!((last - 2e7).abs() < 0.05 * 2e7, "last-leg rate {last:e}");
+    // The same target followed by an unloading leg: the grips slow onto it and turn.
+    let two = run_program("two", "[{strain=0.01},{strain=0.0}]");
+    let csv = std::fs::read_to_string(two.join("stress_strain.csv")).unwrap();
+    let strains: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    let top = (0..strains.len())
+        .max_by(|&a, &b| strains[a].total_cmp(&strains[b]))
+        .unwrap();
+    assert!(
+        (strains[top] - 0.01).abs() < 2e-4,
+        "turned at {}",
+        strains[top]
+    );
+    let at_turn = strain_rate_between(&two, top - 1, top);
+    assert!(at_turn.abs() < 0.3 * 2e7, "rate at the turn {at_turn:e}");
+    // Up to the slowing down the two runs are the same experiment.
+    let a = std::fs::read_to_string(one.join("stress_strain.csv")).unwrap();
+    let first: Vec<&str> = a.lines().take(6).collect();
+    let second: Vec<&str> = csv.lines().take(6).collect();
+    assert_eq!(first, second);
 }

@@ -395,3 +395,26 @@ fn elastic_steps_reuse_the_kept_neighbour_list() {
         "no atom ever left the box: the test shows nothing"
     );
 }
+
+#[test]
+fn newton_keeps_its_factor_across_elastic_steps_and_counts_factorisations() {
+    let mut svc = service(1e-10);
+    svc.settings.minimiser = mstz::atomistic::minimise::MinimiserKind::Newton;
+    let mut state = PointState::from_system(0, 0, &reference_glass());
+    let mut events = 0;
+    for k in 1..=40 {
+        let r = svc.evaluate(&mut state, &shear(k as f64 * 1e-3)).unwrap();
+        events += usize::from(r.plastic_event);
+    }
+    let c = &state.counters;
+    assert!(events >= 1, "no plastic event up to 4 % shear");
+    assert!(c.factorisations >= 1, "{c:?}");
+    // The factor is kept: far fewer factorisations than relaxations along a mostly elastic
+    // path.
+    assert!(c.factorisations < c.evaluations / 2, "{c:?}");
+    // Crossing an instability, the Hessian is indefinite: a factorisation fails there.
+    assert!(
+        c.failed_factorisations >= 1 && c.failed_factorisations < c.factorisations,
+        "{c:?}"
+    );
+}

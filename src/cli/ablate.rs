@@ -45,6 +45,9 @@ struct Row {
     curve_to_peak: f64,
     field: f64,
     status: String,
+    /// Force evaluations and Hessian factorisations of all relaxations (the cost of a run).
+    force_evaluations: u64,
+    factorisations: u64,
 }
 
 pub fn run(args: AblateArgs) -> Result<()> {
@@ -139,6 +142,8 @@ pub fn run(args: AblateArgs) -> Result<()> {
             curve_to_peak: curve_error_until(&ref_curve, &curve, t_peak),
             field: field_error(&ref_field, &field),
             status: summary["status"].as_str().unwrap_or("?").to_string(),
+            force_evaluations: summary["force_evaluations"].as_u64().unwrap_or(0),
+            factorisations: summary["factorisations"].as_u64().unwrap_or(0),
         });
         curves.push(Series {
             label: v.name.clone(),
@@ -154,12 +159,12 @@ pub fn run(args: AblateArgs) -> Result<()> {
     let (ref_wall, ref_exact) = ref_row.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
 
     let mut csv = String::from(
-        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak\n",
+        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations\n",
     );
     for r in &rows {
         writeln!(
             csv,
-            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e}",
+            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{}",
             r.name,
             role_name(r.role),
             r.wall,
@@ -172,7 +177,9 @@ pub fn run(args: AblateArgs) -> Result<()> {
             ref_exact as f64 / r.exact.max(1) as f64,
             r.status.replace(',', ";"),
             r.curve_to_peak,
-            noise_to_peak
+            noise_to_peak,
+            r.force_evaluations,
+            r.factorisations
         )?;
     }
     std::fs::create_dir_all(&out)?;
@@ -232,7 +239,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
             )
         )
     );
-    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
         let within = if noise_curve.is_finite() {
             if r.curve <= noise_curve { "yes" } else { "no" }
@@ -241,7 +248,7 @@ pub fn run(args: AblateArgs) -> Result<()> {
         };
         writeln!(
             md,
-            "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} |",
+            "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} | {} | {} |",
             r.name,
             r.wall,
             ref_wall / r.wall,
@@ -251,10 +258,12 @@ pub fn run(args: AblateArgs) -> Result<()> {
             100.0 * r.curve,
             100.0 * r.curve_to_peak,
             100.0 * r.field,
-            within
+            within,
+            r.force_evaluations,
+            r.factorisations
         )?;
     }
-    md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves.\n");
+    md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves. Force evaluations and factorisations (of the `newton` minimiser's Hessian, ≈ 20 force evaluations' worth each): the work of all relaxations.\n");
     mstz::io::write_atomically(&out.join("ablation.md"), md.as_bytes())?;
     println!("{md}");
     println!(

@@ -137,6 +137,12 @@ pub fn scatter_plot(
             .chain(reference.map(|r| r.1).filter(|y| y.is_finite()))
             .chain(std::iter::once(0.0)),
     );
+    // Headroom above the highest point for the legend (upper right), so that it never hides
+    // a point: about 26 px a row of the ≈ 580 px plot area.
+    let rows = finite.len() + usize::from(reference.is_some_and(|r| r.1.is_finite()));
+    let legend_fraction = ((26 * rows + 24) as f64 / 580.0).min(0.6);
+    let y_range =
+        y_range.start..y_range.start + (y_range.end - y_range.start) / (1.0 - legend_fraction);
     render(path, (1000, 700), |root| {
         let mut chart = axes(root, title, (x_label, y_label), &x_range, &y_range)?;
         if let Some((label, y)) = reference.filter(|r| r.1.is_finite()) {

@@ -86,6 +86,11 @@ impl Program {
         (!self.finished()).then(|| self.legs[self.position % self.legs.len()])
     }
 
+    /// Whether the current leg is the program's last (no leg follows it in any repeat).
+    pub fn on_last_leg(&self) -> bool {
+        self.position + 1 == self.legs.len() * self.repeat
+    }
+
     /// Index of the current leg over all repeats.
     pub fn position(&self) -> usize {
         self.position

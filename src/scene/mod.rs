@@ -281,8 +281,9 @@ pub struct LoadingSpec {
     pub velocity: Option<f64>,
     /// Time (s) over which the grip speed changes between 0 and full speed; 0 for
     /// instantaneous changes (as in the paper). With a ramp the grips also slow down ahead of
-    /// each strain target so that they stop on it; a ramp of about one period of the
-    /// specimen's lowest elastic mode (4L/c for a grip at one end) avoids ringing.
+    /// each strain target that another leg follows, so that they stop on it (the last leg
+    /// ends at full speed); a ramp of about one period of the specimen's lowest elastic mode
+    /// (4L/c for a grip at one end) avoids ringing.
     #[serde(default)]
     pub ramp_seconds: f64,
     /// The legs, in order.

@@ -98,6 +98,11 @@ pub struct Summary {
     /// Stress answers served by the cache instead of a relaxation.
     pub cached_answers: u64,
     pub force_evaluations: u64,
+    /// Hessian factorisations of the `newton` minimiser (tried; failed: indefinite).
+    #[serde(default)]
+    pub factorisations: u64,
+    #[serde(default)]
+    pub failed_factorisations: u64,
     pub plastic_events: u64,
     pub final_nominal_strain: f64,
     pub peak_nominal_stress_mpa: f64,
@@ -448,7 +453,8 @@ impl<'a> Runner<'a> {
                 .program()
                 .map_err(|e| RunError::Setup(e.to_string()))?,
         };
-        let ramps = scene.loading.ramp_seconds * program.moving_legs() as f64;
+        // each moving leg costs about one ramp time, the last one half (no slowing down)
+        let ramps = scene.loading.ramp_seconds * (program.moving_legs() as f64 - 0.5).max(0.0);
         let estimate = ((program.strain_path_length() / rate + program.hold_time() + ramps) / dt)
             .ceil()
             .min(scene.time.max_steps as f64) as u64;
@@ -719,7 +725,12 @@ impl<'a> Runner<'a> {
             if program.finished() {
                 break;
             }
-            let v_drive = self.drive_velocity(direction, program.current());
+            // The grips slow onto a strain target only where another leg follows; the last
+            // leg ends at full speed, as a constant-speed pull does (slowing onto it would
+            // change the loading of the last ramp's worth of strain, and make a shorter
+            // program a different experiment from a longer one up to half its target).
+            let target = program.current().filter(|_| !program.on_last_leg());
+            let v_drive = self.drive_velocity(direction, target);
             self.step += 1;
             let fe_start = Instant::now();
             self.model
@@ -828,7 +839,8 @@ impl<'a> Runner<'a> {
     }
 
     /// The grip speed for the next step: `direction × speed`, reached gradually when the
-    /// scene has a ramp, and slowed ahead of a strain target so the grips stop on it.
+    /// scene has a ramp, and slowed ahead of the strain target `leg` (if given) so the grips
+    /// stop on it.
     fn drive_velocity(&mut self, direction: f64, leg: Option<Leg>) -> f64 {
         let ramp = self.scene.loading.ramp_seconds;
         if ramp == 0.0 {
@@ -1255,6 +1267,12 @@ impl<'a> Runner<'a> {
             substeps: self.states.iter().map(|s| s.counters.substeps).sum(),
             cached_answers: (self.step * self.model.elements()) as u64 - self.exact,
             force_evaluations: self.force_evals,
+            factorisations: self.states.iter().map(|s| s.counters.factorisations).sum(),
+            failed_factorisations: self
+                .states
+                .iter()
+                .map(|s| s.counters.failed_factorisations)
+                .sum(),
             plastic_events: self.states.iter().map(|s| s.counters.plastic_events).sum(),
             final_nominal_strain: self.strain,
             peak_nominal_stress_mpa: self.peak,

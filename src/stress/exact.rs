@@ -156,6 +156,8 @@ impl ExactService {
         let mut report = if s.minimiser == MinimiserKind::Newton {
             let mut m = StaleNewton::with_factor(state.preconditioner.take());
             let r = relax_fixed_cell(&self.potential, &mut system, &mut ws, &mut m, &s.minimise);
+            state.counters.factorisations += m.factorisations as u64;
+            state.counters.failed_factorisations += m.failed_factorisations as u64;
             state.preconditioner = m.into_factor();
             r
         } else {

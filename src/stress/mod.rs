@@ -132,6 +132,12 @@ pub struct PointCounters {
     /// Extra relaxations from splitting large increments (`max_increment`).
     #[serde(default)]
     pub substeps: u64,
+    /// Hessian factorisations tried by the `newton` minimiser, and those that failed (an
+    /// indefinite Hessian, at an instability).
+    #[serde(default)]
+    pub factorisations: u64,
+    #[serde(default)]
+    pub failed_factorisations: u64,
 }
 
 impl PointState {

@@ -299,7 +299,9 @@ pub struct StaleNewton {
     retry_below: f64,
     /// The correction pairs and the direction.
     corrections: Lbfgs,
+    /// Factorisations tried (each assembles the Hessian), and those that found it indefinite.
     pub factorisations: usize,
+    pub failed_factorisations: usize,
     x_trial: Vec<f64>,
     g_trial: Vec<f64>,
 }
@@ -316,6 +318,7 @@ impl Default for StaleNewton {
             retry_below: 0.0,
             corrections: Lbfgs::default(),
             factorisations: 0,
+            failed_factorisations: 0,
             x_trial: Vec::new(),
             g_trial: Vec::new(),
         }
@@ -351,6 +354,7 @@ impl StaleNewton {
                 true
             }
             None => {
+                self.failed_factorisations += 1;
                 self.failed = true;
                 self.retry_below = self.retry_drop * g_norm;
                 false
