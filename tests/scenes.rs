@@ -300,20 +300,21 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
     );
 }
 
-/// The grip speed of the last recorded steps: d(strain)/dt from stress_strain.csv rows
-/// `a` and `b` (negative indices count from the end).
-fn strain_rate_between(out: &Path, a: usize, b: usize) -> f64 {
+/// (time, nominal strain) of every row of a run's stress_strain.csv.
+fn time_strain(out: &Path) -> Vec<(f64, f64)> {
     let csv = std::fs::read_to_string(out.join("stress_strain.csv")).unwrap();
-    let rows: Vec<(f64, f64)> = csv
-        .lines()
+    csv.lines()
         .skip(1)
         .map(|l| {
             let f: Vec<f64> = l.split(',').take(3).map(|v| v.parse().unwrap()).collect();
             (f[1], f[2])
         })
-        .collect();
-    let (ra, rb) = (rows[a], rows[b]);
-    (rb.1 - ra.1) / (rb.0 - ra.0)
+        .collect()
+}
+
+/// d(strain)/dt between rows `a` and `b`.
+fn rate_between(rows: &[(f64, f64)], a: usize, b: usize) -> f64 {
+    (rows[b].1 - rows[a].1) / (rows[b].0 - rows[a].0)
 }
 
 #[test]
@@ -341,35 +342,24 @@ fn the_last_leg_ends_at_full_speed_and_inner_targets_are_approached_slowly() {
         out
     };
     // One leg: the grips ramp up and keep full speed (rate 2e7 /s) onto the target.
-    let one = run_program("one", "[{strain=0.01}]");
-    let n = std::fs::read_to_string(one.join("stress_strain.csv"))
-        .unwrap()
-        .lines()
-        .count()
-        - 1;
-    let last = strain_rate_between(&one, n - 3, n - 1);
+    let one_dir = run_program("one", "[{strain=0.01}]");
+    let one = time_strain(&one_dir);
+    let n = one.len();
+    let last = rate_between(&one, n - 3, n - 1);
     assert!((last - 2e7).abs() < 0.05 * 2e7, "last-leg rate {last:e}");
     // The same target followed by an unloading leg: the grips slow onto it and turn.
-    let two = run_program("two", "[{strain=0.01},{strain=0.0}]");
-    let csv = std::fs::read_to_string(two.join("stress_strain.csv")).unwrap();
-    let strains: Vec<f64> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
-        .collect();
-    let top = (0..strains.len())
-        .max_by(|&a, &b| strains[a].total_cmp(&strains[b]))
+    let two_dir = run_program("two", "[{strain=0.01},{strain=0.0}]");
+    let two = time_strain(&two_dir);
+    let top = (0..two.len())
+        .max_by(|&a, &b| two[a].1.total_cmp(&two[b].1))
         .unwrap();
-    assert!(
-        (strains[top] - 0.01).abs() < 2e-4,
-        "turned at {}",
-        strains[top]
-    );
-    let at_turn = strain_rate_between(&two, top - 1, top);
+    assert!((two[top].1 - 0.01).abs() < 2e-4, "turned at {}", two[top].1);
+    let at_turn = rate_between(&two, top - 1, top);
     assert!(at_turn.abs() < 0.3 * 2e7, "rate at the turn {at_turn:e}");
-    // Up to the slowing down the two runs are the same experiment.
-    let a = std::fs::read_to_string(one.join("stress_strain.csv")).unwrap();
-    let first: Vec<&str> = a.lines().take(6).collect();
-    let second: Vec<&str> = csv.lines().take(6).collect();
-    assert_eq!(first, second);
+    // Up to the slowing down the two runs are the same experiment (every column).
+    let head = |dir: &Path| -> Vec<String> {
+        let csv = std::fs::read_to_string(dir.join("stress_strain.csv")).unwrap();
+        csv.lines().take(6).map(str::to_string).collect()
+    };
+    assert_eq!(head(&one_dir), head(&two_dir));
 }
