@@ -147,9 +147,9 @@ curves() { # out title [--shear] runs...
         --labels "$(IFS=,; echo "${labels[*]}")" >/dev/null
     echo "![$title](validation/$out)"
 }
-# The headline table: the bar runs of example IV, and the accuracy of the same cache settings
-# against an exact run, measured on the 720-element bar (`mstz ablate
-# configs/ablation-notched-bar.toml`; the exact Gmsh-mesh references take hours here).
+# The headline table: the bar runs of example IV; the accuracy of the same cache settings
+# against an exact run of the 720-element bar (`mstz ablate configs/ablation-notched-bar.toml`)
+# and, where one was made, against an exact run of the coarse Gmsh bar.
 headline() {
     local runs=()
     for b in "${IV_RUNS[@]}"; do if have "IV-$b"; then runs+=("$(run_dir "IV-$b")"); fi; done
@@ -186,15 +186,14 @@ if ref and match:
           + f"; {float(match['speedup']):.2f}x less wall time and {float(match['exact_reduction']):.1f}x "
           f"fewer exact relaxations than the exact run ({float(ref['wall_seconds']):,.0f} s).")
 else:
-    print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}`: run "
-          "`mstz ablate configs/ablation-notched-bar.toml` for the curve error against an exact run.")
+    print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}` here: the last one is "
+          "docs/ablation/notched-bar.md (`mstz ablate configs/ablation-notched-bar.toml` makes it anew).")
 print()
-# An exact run of the coarse Gmsh bar, if one was made (hours: not run by this script). It
-# must keep the cached run's loading program and stop early with time.max_steps: a shorter
-# program is another experiment (before this stop the grips slowed onto the last target,
-# from half of it on):
-# mstz run configs/notched-bar-coarse.toml --set time.max_steps=800
-#   --set 'output.fields_at=[]' --set 'output.maps_at=[0.03]' --out <OUT>/IV-coarse-exact
+# An exact run of the coarse Gmsh bar, if one was made (about 70 minutes here: not run by
+# this script). Same scene and loading as the cached run, cache off:
+# mstz run configs/notched-bar-coarse.toml --out <OUT>/IV-coarse-exact
+# (a shorter reference keeps the loading program and stops with --set time.max_steps=N: a
+# shorter program is another experiment). Its band maps are compared with the cached run's.
 exact = os.environ.get("EXACT_COARSE", "")
 cached = next((r for r in runs if os.path.basename(r) == "IV-coarse"), None)
 series = lambda path: {int(r["step"]): (float(r["nominal_strain"]), float(r["nominal_stress_mpa"]))
@@ -203,17 +202,65 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
     e, c = series(os.path.join(exact, "stress_strain.csv")), series(os.path.join(cached, "stress_strain.csv"))
     common = sorted(k for k in e if k in c)
     peak = max(common, key=lambda k: e[k][1])
-    top = e[peak][1]
+    top = max(abs(e[k][1]) for k in common)
     err = lambda ks: 100 * max(abs(c[k][1] - e[k][1]) for k in ks) / top
-    what = "largest stress (at its last step: it stopped before a peak)" if peak == common[-1] else "peak"
-    print(f"Against an exact run of the coarse Gmsh bar (`{exact}`, to {100 * e[common[-1]][0]:.1f} % "
-          f"strain, same loading): the exact {what} is {top:.1f} MPa at {100 * e[peak][0]:.2f} % (cached "
-          f"run at that step: {c[peak][1]:.1f} MPa); curve error {err([k for k in common if k <= peak]):.1f} % up to "
-          f"there, {err(common):.1f} % up to the exact run's last step (max |Δσ| / {top:.1f} MPa).")
+    se = json.load(open(os.path.join(exact, "summary.json")))
+    sc = json.load(open(os.path.join(cached, "summary.json")))
+    last = common[-1]
+    whole = se["status"] == "completed" and last == max(c)
+    print(f"### The coarse Gmsh bar: cached against exact (`{exact}`)")
+    print()
+    print("Same scene, same loading; the exact run relaxes every quadrature point at every step. "
+          "Curve error: max |Δσ| over the recorded steps both runs share, divided by the exact "
+          f"run's largest |σ| ({top:.1f} MPa).")
+    print()
+    print("| | exact | cached | exact / cached |")
+    print("|---|---|---|---|")
+    def row(name, key, fmt=lambda v: f"{v:,.0f}"):
+        a, b = se.get(key), sc.get(key)
+        if a is None or b is None:
+            return
+        ratio = f"{a / b:.1f}x" if whole and b else "–"
+        print(f"| {name} | {fmt(a)} | {fmt(b)} | {ratio} |")
+    row("steps", "steps")
+    row("wall time (s)", "wall_seconds")
+    row("exact relaxations", "exact_relaxations")
+    row("force evaluations", "force_evaluations")
+    row("Hessian factorisations", "factorisations")
+    row("plastic events", "plastic_events")
+    print(f"| peak nominal stress | {e[peak][1]:.1f} MPa at {100 * e[peak][0]:.2f} % | "
+          f"{max(v[1] for v in c.values()):.1f} MPa at "
+          f"{100 * max(c.values(), key=lambda v: v[1])[0]:.2f} % | – |")
+    print()
+    if not whole:
+        print(f"The exact run stopped at {100 * e[last][0]:.1f} % strain (step {last:,}), before the "
+              "cached run's end: no whole-run ratios.")
+        print()
+    cells = []
+    for m in [0.01, 0.025, None, 0.06, 0.08]:
+        upto = e[peak][0] if m is None else m
+        ks = [k for k in common if e[k][0] <= upto + 1e-12]
+        if ks and upto < e[last][0]:
+            label = "the exact peak" if m is None else f"{100 * m:g} %"
+            cells.append(f"{err(ks):.2f} % up to {label} ({100 * e[ks[-1]][0]:.2f} %)")
+    cells.append(f"{err(common):.2f} % over all {len(common):,} shared steps (to {100 * e[last][0]:.2f} %)")
+    print("Curve error: " + "; ".join(cells) + ".")
+    print()
 else:
-    print("The exact run of the coarse Gmsh bar has not been made (hours on this machine).")
+    print("The exact run of the coarse Gmsh bar has not been made (about 70 minutes on this machine).")
 print()
 PY
+    local ex=$OUT/IV-coarse-exact
+    if have IV-coarse && [ -f "$ex/summary.json" ] && ls "$ex"/maps/*.csv >/dev/null 2>&1; then
+        "$M" analyse curves "$(run_dir IV-coarse)" "$ex" --out "$FIG/fig10-coarse-exact-vs-cached.png" \
+            --title "coarse Gmsh bar: cached against exact" --labels "cached (tol $IV_TOL),exact" >/dev/null
+        echo "![coarse Gmsh bar: cached against exact](validation/fig10-coarse-exact-vs-cached.png)"
+        echo
+        echo "Bands of the exact run (same analysis as the cached run's in example IV):"
+        echo
+        "$M" analyse bands "$ex"
+        echo
+    fi
 }
 {
     echo "# Validation: the paper's four examples"
@@ -334,6 +381,7 @@ TEXT
             echo
             "$M" analyse bands "$(run_dir "$r")" | tee "$FIG/.bands-$b.md.tmp"
             echo
+            rm -f "$FIG/${r}-"*.png # maps of an earlier run of this name (other step numbers)
             for png in "$(run_dir "$r")"/maps/*.png; do
                 [ -f "$png" ] || continue
                 cp "$png" "$FIG/${r}-$(basename "$png")"
