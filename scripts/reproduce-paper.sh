@@ -189,7 +189,7 @@ else:
     print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}` here: the last one is "
           "docs/ablation/notched-bar.md (`mstz ablate configs/ablation-notched-bar.toml` makes it anew).")
 print()
-# An exact run of the coarse Gmsh bar, if one was made (about 70 minutes here: not run by
+# An exact run of the coarse Gmsh bar, if one was made (about 75 minutes here: not run by
 # this script). Same scene and loading as the cached run, cache off:
 # mstz run configs/notched-bar-coarse.toml --out <OUT>/IV-coarse-exact
 # (a shorter reference keeps the loading program and stops with --set time.max_steps=N: a
@@ -247,7 +247,7 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
     print("Curve error: " + "; ".join(cells) + ".")
     print()
 else:
-    print("The exact run of the coarse Gmsh bar has not been made (about 70 minutes on this machine).")
+    print("The exact run of the coarse Gmsh bar has not been made (about 75 minutes on this machine).")
 print()
 PY
     local ex=$OUT/IV-coarse-exact
