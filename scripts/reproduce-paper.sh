@@ -203,7 +203,6 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
     common = sorted(k for k in e if k in c)
     peak = max(common, key=lambda k: e[k][1])
     top = max(abs(e[k][1]) for k in common)
-    err = lambda ks: 100 * max(abs(c[k][1] - e[k][1]) for k in ks) / top
     se = json.load(open(os.path.join(exact, "summary.json")))
     sc = json.load(open(os.path.join(cached, "summary.json")))
     last = common[-1]
@@ -236,24 +235,48 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
         print(f"The exact run stopped at {100 * e[last][0]:.1f} % strain (step {last:,}), before the "
               "cached run's end: no whole-run ratios.")
         print()
-    cells = []
-    for m in [0.01, 0.025, None, 0.06, 0.08]:
-        upto = e[peak][0] if m is None else m
-        ks = [k for k in common if e[k][0] <= upto + 1e-12]
-        if ks and upto < e[last][0]:
-            label = "the exact peak" if m is None else f"{100 * m:g} %"
-            cells.append(f"{err(ks):.2f} % up to {label} ({100 * e[ks[-1]][0]:.2f} %)")
-    cells.append(f"{err(common):.2f} % over all {len(common):,} shared steps (to {100 * e[last][0]:.2f} %)")
-    print("Curve error: " + "; ".join(cells) + ".")
+    # The curve error of run `o` against the exact run, up to each mark and over the run.
+    def errors(o, common):
+        cells = []
+        for m in [0.01, 0.025, None, 0.06, 0.08]:
+            upto = e[peak][0] if m is None else m
+            ks = [k for k in common if e[k][0] <= upto + 1e-12]
+            if ks and upto < e[common[-1]][0]:
+                label = "the exact peak" if m is None else f"{100 * m:g} %"
+                err = 100 * max(abs(o[k][1] - e[k][1]) for k in ks) / top
+                cells.append(f"{err:.2f} % up to {label} ({100 * e[ks[-1]][0]:.2f} %)")
+        err = 100 * max(abs(o[k][1] - e[k][1]) for k in common) / top
+        cells.append(f"{err:.2f} % over all {len(common):,} shared steps (to {100 * e[common[-1]][0]:.2f} %)")
+        return "; ".join(cells)
+    print("Curve error: " + errors(c, common) + ".")
     print()
+    # The noise floor: a second exact run that differs only in the relaxations' starting guess
+    # (extrapolated along the path, as the cached run's), if one was made:
+    # mstz run configs/notched-bar-coarse.toml --set relaxation.guess=extrapolate --out <OUT>/IV-coarse-exact-extrapolated
+    floor = os.path.join(os.path.dirname(exact), "IV-coarse-exact-extrapolated")
+    if os.path.exists(os.path.join(floor, "stress_strain.csv")):
+        f = series(os.path.join(floor, "stress_strain.csv"))
+        shared = sorted(k for k in e if k in f)
+        sf = json.load(open(os.path.join(floor, "summary.json"))) if os.path.exists(
+            os.path.join(floor, "summary.json")) else {}
+        print(f"Noise floor (`{floor}`: exact, relaxations started from the extrapolated guess "
+              f"instead of the affine one; {sf.get('status', 'unfinished')}, "
+              f"{sf.get('wall_seconds', 0):,.0f} s, {sf.get('plastic_events', 0):,} plastic events, "
+              f"peak {max(v[1] for v in f.values()):.1f} MPa): " + errors(f, shared) + ".")
+        print()
 else:
     print("The exact run of the coarse Gmsh bar has not been made (about 75 minutes on this machine).")
 print()
 PY
     local ex=$OUT/IV-coarse-exact
     if have IV-coarse && [ -f "$ex/summary.json" ] && ls "$ex"/maps/*.csv >/dev/null 2>&1; then
-        "$M" analyse curves "$(run_dir IV-coarse)" "$ex" --out "$FIG/fig10-coarse-exact-vs-cached.png" \
-            --title "coarse Gmsh bar: cached against exact" --labels "cached (tol $IV_TOL),exact" >/dev/null
+        local more=() labels="cached (tol $IV_TOL),exact"
+        if [ -f "$OUT/IV-coarse-exact-extrapolated/stress_strain.csv" ]; then
+            more=("$OUT/IV-coarse-exact-extrapolated")
+            labels="$labels,exact (extrapolated guess: noise floor)"
+        fi
+        "$M" analyse curves "$(run_dir IV-coarse)" "$ex" "${more[@]}" --out "$FIG/fig10-coarse-exact-vs-cached.png" \
+            --title "coarse Gmsh bar: cached against exact" --labels "$labels" >/dev/null
         echo "![coarse Gmsh bar: cached against exact](validation/fig10-coarse-exact-vs-cached.png)"
         echo
         echo "Bands of the exact run (same analysis as the cached run's in example IV):"
@@ -316,8 +339,12 @@ Paper: shear loops at 1e8, 1e7, 1e6 /s; yield stress lower at lower rates, resid
 larger at lower rates; clusters rearrange (Fig. 7); per-atom F13 spreads with strain (Fig. 8).
 
 Ours: rates 1e9, 3e8 (and 1e8 in full mode); for the reason above (converged relaxation, no
-thermal activation) we expect and find a weak rate dependence, from inertia only. The F13
-distributions and cluster images come from `configs/cube-shear-clusters.toml`.
+thermal activation) the rate can enter only through inertia: compare the first loop's peak
+and residual strain between the rates. At 1e9 /s the 100 nm cube reaches 10 % strain in 0.1 ns,
+about the time a shear wave takes to cross it, so its loops are dynamic. The 0.2 % yield stress follows the
+secant modulus of the leg, which the start-up of the faster loadings stiffens, so it is no
+measure of a rate trend here. The F13 distributions and cluster images come from
+`configs/cube-shear-clusters.toml`.
 TEXT
     echo
     curves fig6-shear.png "simple shear load-unload" --shear $(for r in "${II_RATES[@]}"; do echo "II-shear-rate-$r"; done)
@@ -422,6 +449,43 @@ by_mesh("Angle between the two bands (°)", angles)
 by_mesh("Band widths (µm, left and right band)", widths)
 PY
     headline
+    # What the script's runs cost: the wall time of each (from its summary.json), per example
+    # and in all, so a full regeneration can be planned.
+    names=()
+    for r in "${I_RATES[@]}"; do names+=("I:I-uniaxial-rate-$r"); done
+    for r in I-fig5-one-cell I-fig5-library I-fig5-100um; do names+=("I:$r"); done
+    for r in "${II_RATES[@]}"; do names+=("II:II-shear-rate-$r"); done
+    names+=(II:II-clusters III:III-cyclic-uniaxial III:III-cyclic-shear)
+    for b in "${IV_RUNS[@]}"; do names+=("IV:IV-$b"); done
+    python3 - "$OUT" "${names[@]}" <<'PY'
+import json, os, sys
+out, names = sys.argv[1], sys.argv[2:]
+rows, total, missing = [], {}, []
+for item in names:
+    ex, name = item.split(":", 1)
+    path = os.path.join(out, name, "summary.json")
+    s = json.load(open(path)) if os.path.exists(path) else None
+    if s is None or s.get("status") != "completed":
+        missing.append(name)
+        continue
+    rows.append((ex, name, s))
+    total[ex] = total.get(ex, 0.0) + s["wall_seconds"]
+print(f"## Run times of this page (`{out}`)")
+print()
+print("Wall time of each completed run of this mode, from its `summary.json` (a run kept from an "
+      "earlier invocation of the script keeps the time it took then).")
+print()
+print("| example | run | elements | steps | relaxations: exact / served | wall |")
+print("|---|---|---|---|---|---|")
+for ex, name, s in rows:
+    print(f"| {ex} | {name} | {s['elements']:,} | {s['steps']:,} | {s['exact_relaxations']:,} / "
+          f"{s.get('cached_answers', 0):,} | {s['wall_seconds'] / 60:.1f} min |")
+print()
+parts = ", ".join(f"{ex}: {t / 60:.0f} min" for ex, t in total.items())
+print(f"In all {sum(total.values()) / 3600:.2f} h ({parts})"
+      + (f"; not run in this mode yet: {', '.join(missing)}." if missing else "."))
+print()
+PY
 } > docs/validation.md.tmp
 # One example alone: splice its sections into the existing page and keep the others as they
 # were (the header says so), so a rerun of one example never drops the rest.
@@ -438,7 +502,11 @@ def mine(section):
     return bool(m and m.group(1) == only) or (only == "IV" and title.startswith("## Headline"))
 old_head, old = split(open(old_path).read())
 new_head, new = split(open(new_path).read())
-ours = [s for s in new if mine(s)]
+# The run-time table is rebuilt from all runs each time and always goes last.
+times = lambda s: s.startswith("## Run times")
+ours = [s for s in new if mine(s) and not times(s)]
+tail = [s for s in new if times(s)]
+old = [s for s in old if not times(s)]
 note = (f"Only example {only} was rerun on {today}; the other sections are kept from the "
         "page's previous version.")
 head = re.sub(r"(?m)^(Generated by .*)$", lambda m: m.group(1) + "\n" + note, new_head, count=1)
@@ -451,6 +519,7 @@ for s in old:
         placed = True
 if not placed:
     out.extend(ours)
+out.extend(tail)
 open(new_path, "w").write("".join(out))
 PY
 fi
