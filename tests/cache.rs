@@ -10,7 +10,7 @@ use rand::SeedableRng;
 
 use mstz::atomistic::minimise::MinimiserKind;
 use mstz::rs_cell::Library;
-use mstz::stress::cache::CacheFileError;
+use mstz::stress::cache::{CacheFileError, Predictor};
 use mstz::stress::{
     CacheSettings, CachedService, ExactService, PointState, Provenance, ServiceSettings,
     StressService, random_rotation,
@@ -152,6 +152,74 @@ fn a_step_across_a_plastic_event_is_not_served() {
     assert_ne!(b.cache.branch, a.cache.branch);
 }
 
+/// A cache that relaxes every query and checks against it what it would have served (every
+/// would-be hit within `radius` is a re-check; no error estimate or marker refuses one).
+fn checking_cache(lib: &Library, predictor: Predictor, radius: f64) -> CachedService {
+    CachedService::new(
+        exact(lib),
+        lib,
+        CacheSettings {
+            enabled: true,
+            tolerance: 1.0,
+            trust_radius: radius,
+            max_radius: radius,
+            marker_radius: 0.0,
+            recheck_fraction: 1.0,
+            predictor,
+            ..Default::default()
+        },
+    )
+}
+
+/// The predictions of a cache that checks every one of them by an exact relaxation (re-check
+/// fraction 1) along a uniaxial path of the reference glass: their mean error.
+fn checked_error(lib: &Library, predictor: Predictor) -> (f64, u64, Vec<Matrix3<f64>>) {
+    let svc = checking_cache(lib, predictor, 4e-3);
+    let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
+    let mut stresses = Vec::new();
+    for k in 1..=10 {
+        let e = 1e-3 * k as f64;
+        let f = Matrix3::new(
+            1.0 + e,
+            0.0,
+            0.0,
+            0.0,
+            1.0 - 0.35 * e,
+            0.0,
+            0.0,
+            0.0,
+            1.0 - 0.35 * e,
+        );
+        let r = svc.evaluate(&mut point, &f).unwrap();
+        assert_eq!(r.provenance, Provenance::Relaxed);
+        stresses.push(r.sigma);
+    }
+    let st = svc.stats();
+    (st.check_error_mean, st.checked_predictions, stresses)
+}
+
+#[test]
+fn path_quadratic_predictions_beat_linear_ones_along_a_softening_path() {
+    // A glass softens along a loading path: a linear prediction from the last entry misses by
+    // about twice the curvature times the step squared; the path-quadratic one only by the
+    // third-order term. Every prediction here is checked by an exact relaxation, so both
+    // runs relax the same path and differ only in what they predicted.
+    let lib = common::reference_library();
+    let (linear, n_lin, s_lin) = checked_error(&lib, Predictor::Linear);
+    let (quad, n_quad, s_quad) = checked_error(&lib, Predictor::PathQuadratic);
+    assert_eq!(
+        s_lin, s_quad,
+        "the exact path must not depend on the predictor"
+    );
+    assert_eq!((n_lin, n_quad), (9, 9));
+    eprintln!("mean checked error: linear {linear:e}, path-quadratic {quad:e}");
+    assert!(linear > 0.0);
+    assert!(
+        quad < 0.5 * linear,
+        "linear {linear:e}, path-quadratic {quad:e}"
+    );
+}
+
 #[test]
 fn the_cache_is_thread_count_independent() {
     let lib = common::reference_library();
@@ -234,4 +302,47 @@ fn save_load_round_trip_and_bad_files_are_refused() {
     other.spec.seed += 1;
     let err = cached(&other, true).load(&path).unwrap_err();
     assert!(matches!(err, CacheFileError::Stale { .. }), "{err}");
+}
+
+/// Error of the prediction a fresh point gets at `f` from the only entry of the virgin branch
+/// (made at F = I), checked by an exact relaxation.
+fn first_prediction_error(lib: &Library, predictor: Predictor, f: &Matrix3<f64>) -> f64 {
+    let svc = checking_cache(lib, predictor, 4e-2);
+    let mut first = PointState::new(0, &lib.cells[0], Matrix3::identity());
+    svc.evaluate(&mut first, &Matrix3::identity()).unwrap();
+    let q = random_rotation(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
+    let mut second = PointState::new(1, &lib.cells[0], q);
+    let r = svc.evaluate(&mut second, &(q * f * q.transpose())).unwrap();
+    assert_eq!(r.provenance, Provenance::Relaxed);
+    let st = svc.stats();
+    assert_eq!(st.exact_recheck, 1);
+    st.check_error_mean
+}
+
+#[test]
+fn the_virgin_curvature_predicts_a_fresh_point_better_than_the_tangent() {
+    // A point's first answers on the virgin branch come from an entry near zero strain: with
+    // the cell's measured zero-strain curvature the error at 3e-3 strain is second-order
+    // smaller than the tangent's, in any direction (here a mixed stretch and shear, in a
+    // rotated frame).
+    let lib = common::reference_library();
+    let e = 3e-3;
+    let f = Matrix3::new(
+        1.0 + e,
+        0.5 * e,
+        0.0,
+        0.0,
+        1.0 - 0.35 * e,
+        0.3 * e,
+        0.0,
+        0.0,
+        1.0 - 0.2 * e,
+    );
+    let linear = first_prediction_error(&lib, Predictor::Linear, &f);
+    let quad = first_prediction_error(&lib, Predictor::PathQuadratic, &f);
+    eprintln!("first prediction at 3e-3: linear {linear:e}, with the cell's curvature {quad:e}");
+    assert!(
+        quad < 0.25 * linear,
+        "linear {linear:e}, quadratic {quad:e}"
+    );
 }

@@ -8,17 +8,19 @@
 //! points that sample the same cell share entries, and hold the second Piola–Kirchhoff stress
 //! `S'` with a local tangent `dS'/dE'`. A kiddo kd-tree per branch finds the nearest entries.
 //!
-//! A query is served by the linear prediction `S' = S'_i + C_i·(E' − E'_i)` of the nearest
-//! entry when it lies within the point's trust radius, the second-nearest entry's prediction
+//! A query is served by the prediction of the nearest entry — linear, `S'_i + C_i·(E' − E'_i)`,
+//! or with the curvature of the stress along the path into the entry (the default
+//! [`Predictor::PathQuadratic`]) — when it lies within the point's trust radius, the second-nearest entry's prediction
 //! agrees within the tolerance, the point's own record of prediction errors says so, no
 //! instability marker of the branch is near, and the query is not drawn for a random
 //! re-check. Otherwise the point is relaxed exactly; that result is compared with the
 //! prediction (adapting the point's trust radius), stored (unless it missed the force
 //! tolerance), and, if it was a plastic event, marks the old branch there as unstable.
 //!
-//! Tangents: each point's first entry uses its cell's relaxed tangent at zero strain; later
-//! entries of the same branch update it by Broyden's rank-one secant rule along the point's
-//! path.
+//! Tangents: each point's first entry uses its cell's relaxed tangent at zero strain (and, for
+//! the path-quadratic predictor, the cell's measured zero-strain curvature); later entries of
+//! the same branch update it by Broyden's rank-one rule along the point's path, with the
+//! path's curvature from its last three exact states.
 //!
 //! Determinism: a batch is looked up in parallel against a read-only store, relaxed in
 //! parallel, and only then inserted sequentially in point order, so results do not depend on
@@ -76,7 +78,34 @@ pub struct CacheSettings {
     pub load: bool,
     /// Save to `file` after the run (also after a failed one).
     pub save: bool,
+    /// How a stored entry predicts: `linear` (its tangent) or `path-quadratic` (its tangent
+    /// plus the curvature of the stress along the path that made it). Default
+    /// `path-quadratic`.
+    pub predictor: Predictor,
 }
+
+/// How an entry's stress is extended to a nearby strain (design.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Predictor {
+    /// `S' = S'_i + C_i·(E' − E'_i)`.
+    Linear,
+    /// `S' = S'_i + C_i·ΔE' + b_i·(t_i·ΔE')²`: `t_i` is the direction of the path into the
+    /// entry and `b_i` half the second derivative of `S'` along it, from the last three exact
+    /// states of a straight stretch of one point's path; `C_i·t_i` is the tangent at the
+    /// entry, not the secant of the last stretch. A glass softens along a loading path long
+    /// before it yields (the relaxed modulus falls by ≈ 15 % per 1 % strain in the default
+    /// library), so a linear prediction is biased stiff by about half the step's curvature.
+    #[default]
+    PathQuadratic,
+}
+
+/// Shortest stretch of a path (strain distance) over which a curvature is estimated: below
+/// it the relaxations' own noise (force tolerance 1e-8) would dominate a second difference.
+const MIN_CURVATURE_STEP: f64 = 1e-4;
+
+/// Straightness a path must have (cosine between its last two stretches) for a curvature.
+const MIN_CURVATURE_COSINE: f64 = 0.95;
 
 impl Default for CacheSettings {
     fn default() -> Self {
@@ -94,6 +123,7 @@ impl Default for CacheSettings {
             file: None,
             load: true,
             save: true,
+            predictor: Predictor::default(),
         }
     }
 }
@@ -158,6 +188,13 @@ pub struct CacheTrack {
     /// Last observed prediction error and the distance it was predicted over.
     pub last_error: f64,
     pub last_error_distance: f64,
+    /// The exact state before the last one on the same branch (for the path's curvature).
+    #[serde(default)]
+    pub has_prev: bool,
+    #[serde(default)]
+    pub prev_e: [f64; 6],
+    #[serde(default)]
+    pub prev_s: [f64; 6],
 }
 
 /// How an answer was obtained.
@@ -230,6 +267,27 @@ struct Entry {
     e: [f64; 6],
     s: [f64; 6],
     c: Vec<f64>,
+    /// Unit direction of the path into the entry and the stress curvature along it (zero:
+    /// none known; version-1 files have none).
+    #[serde(default)]
+    t: [f64; 6],
+    #[serde(default)]
+    b: [f64; 6],
+}
+
+impl Entry {
+    /// The entry's prediction at strain `e`.
+    fn predict(&self, e: &V6, predictor: Predictor) -> V6 {
+        let de = e - V6::from(self.e);
+        let linear = V6::from(self.s) + m6_from(&self.c) * de;
+        match predictor {
+            Predictor::Linear => linear,
+            Predictor::PathQuadratic => {
+                let along = V6::from(self.t).dot(&de);
+                linear + V6::from(self.b) * (along * along)
+            }
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -321,6 +379,9 @@ pub struct CachedService {
     pub settings: CacheSettings,
     /// Relaxed tangents of the library cells at zero strain (√2-Voigt, cell frame).
     cell_tangents: Vec<std::sync::OnceLock<M6>>,
+    /// Second-order terms of the library cells' virgin branches at zero strain (measured
+    /// when a cell is first looked up, for the path-quadratic predictor).
+    cell_curvatures: Vec<std::sync::OnceLock<Option<CellCurvature>>>,
     library_cells: Vec<crate::rs_cell::GlassCell>,
     library_fingerprint: u32,
     store: RwLock<Store>,
@@ -342,7 +403,9 @@ pub enum CacheFileError {
 }
 
 const MAGIC: &[u8; 8] = b"MSTZCACH";
-const VERSION: u32 = 1;
+/// Version 2 added the path direction and curvature of an entry; version-1 files are read
+/// with none (linear predictions).
+const VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct CacheFile {
@@ -388,9 +451,9 @@ fn read_cache_file(path: &Path) -> Result<CacheFile, CacheFileError> {
         return Err(bad("not an mstz cache file (bad magic)".into()));
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != VERSION {
+    if version != VERSION && version != 1 {
         return Err(bad(format!(
-            "cache format version {version}, this mstz reads version {VERSION}"
+            "cache format version {version}, this mstz reads versions 1 and {VERSION}"
         )));
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
@@ -471,6 +534,89 @@ fn m6_from(v: &[f64]) -> M6 {
     M6::from_column_slice(v)
 }
 
+/// Strain step of the finite differences that measure a cell's zero-strain curvature: small
+/// enough to stay in the quenched basin, large enough that the relaxations' noise (force
+/// tolerance 1e-10) is 1e-4 of the second difference.
+const CURVATURE_PROBE: f64 = 1e-3;
+
+/// `½·∂²S'/∂E'²` of a library cell at zero strain on its virgin branch (√2-Voigt, cell
+/// frame): component m of the quadratic term is `xᵀ·h[m]·x`.
+#[derive(Debug, Clone)]
+struct CellCurvature {
+    h: [M6; 6],
+}
+
+impl CellCurvature {
+    fn quadratic(&self, x: &V6) -> V6 {
+        V6::from_fn(|m, _| x.dot(&(self.h[m] * x)))
+    }
+
+    /// Central second differences of exact relaxations of the cell at strains `±δ·e_k` and
+    /// `±δ·(e_k + e_l)` (43 relaxations); `None` if any of them is a plastic event, misses
+    /// its tolerance or fails (the prediction stays linear there).
+    fn measure(exact: &ExactService, glass: &crate::rs_cell::GlassCell) -> Option<Self> {
+        use super::Guess;
+        let mut settings = exact.settings;
+        settings.minimise.ftol = settings.minimise.ftol.min(1e-10);
+        settings.guess = Guess::CauchyBorn;
+        settings.max_increment = 0.0;
+        let probe = ExactService::new(exact.potential.clone(), settings);
+        let stress_at = |v: V6| -> Option<V6> {
+            let c = Matrix3::identity() + 2.0 * from_v6(&v.into());
+            let eig = c.symmetric_eigen();
+            if eig.eigenvalues.iter().any(|&l| !(l > 0.0)) {
+                return None;
+            }
+            let u = eig.eigenvectors
+                * Matrix3::from_diagonal(&eig.eigenvalues.map(f64::sqrt))
+                * eig.eigenvectors.transpose();
+            let mut state = PointState::new(0, glass, Matrix3::identity());
+            let r = probe.evaluate(&mut state, &u).ok()?;
+            if r.plastic_event || !r.relax.stop.is_converged() {
+                return None;
+            }
+            cell_frame_pk2(&r.p, &u, &Matrix3::identity())
+        };
+        let d = CURVATURE_PROBE;
+        let s0 = stress_at(V6::zeros())?;
+        let second = |v: V6| -> Option<V6> {
+            Some((stress_at(v * d)? + stress_at(-v * d)? - 2.0 * s0) / (d * d))
+        };
+        let unit = |k: usize| V6::from_fn(|i, _| if i == k { 1.0 } else { 0.0 });
+        let mut dd = [[V6::zeros(); 6]; 6];
+        for (k, row) in dd.iter_mut().enumerate() {
+            row[k] = second(unit(k))?;
+        }
+        for k in 0..6 {
+            for l in k + 1..6 {
+                let mixed = (second(unit(k) + unit(l))? - dd[k][k] - dd[l][l]) * 0.5;
+                dd[k][l] = mixed;
+                dd[l][k] = mixed;
+            }
+        }
+        Some(Self {
+            h: std::array::from_fn(|m| M6::from_fn(|k, l| 0.5 * dd[k][l][m])),
+        })
+    }
+}
+
+/// Half the second derivative of S' along a straight stretch of path through three exact
+/// states `(E', S')`, oldest first: `b = (m₂ − m₁)/(h₁ + h₂)` with `m` the secants and `h`
+/// the lengths of the two stretches, so that `S'(σ) = S'₃ + (m₂ + b·h₂)·σ + b·σ²` passes
+/// through all three (σ the distance along the path from the newest). `None` when a stretch
+/// is shorter than [`MIN_CURVATURE_STEP`] or the path turns.
+fn path_curvature(first: (&V6, &V6), second: (&V6, &V6), third: (&V6, &V6)) -> Option<V6> {
+    let d1 = second.0 - first.0;
+    let d2 = third.0 - second.0;
+    let (h1, h2) = (d1.norm(), d2.norm());
+    if h1.min(h2) < MIN_CURVATURE_STEP || d1.dot(&d2) < MIN_CURVATURE_COSINE * h1 * h2 {
+        return None;
+    }
+    let m1 = (second.1 - first.1) / h1;
+    let m2 = (third.1 - second.1) / h2;
+    Some((m2 - m1) / (h1 + h2))
+}
+
 impl CachedService {
     /// A cache around `exact` for points sampling `library`.
     pub fn new(exact: ExactService, library: &Library, settings: CacheSettings) -> Self {
@@ -479,6 +625,9 @@ impl CachedService {
             exact,
             settings,
             cell_tangents: (0..library.cells.len())
+                .map(|_| std::sync::OnceLock::new())
+                .collect(),
+            cell_curvatures: (0..library.cells.len())
                 .map(|_| std::sync::OnceLock::new())
                 .collect(),
             library_cells: library.cells.clone(),
@@ -506,6 +655,30 @@ impl CachedService {
                 Err(_) => M6::zeros(),
             }
         })
+    }
+
+    /// The cell's zero-strain curvature (path-quadratic predictor only), measured on first use.
+    fn cell_curvature(&self, cell: usize) -> Option<&CellCurvature> {
+        if self.settings.predictor != Predictor::PathQuadratic {
+            return None;
+        }
+        self.cell_curvatures[cell]
+            .get_or_init(|| CellCurvature::measure(&self.exact, &self.library_cells[cell]))
+            .as_ref()
+    }
+
+    /// The prediction of stored entry `item` at `e`: the entry's own model, plus on the
+    /// virgin branch, for an entry with no path into it yet, the cell's zero-strain curvature.
+    fn predict(&self, store: &Store, item: usize, e: &V6) -> V6 {
+        let en = store.entry(item);
+        let p = en.predict(e, self.settings.predictor);
+        if en.branch.1 == 0
+            && en.t == [0.0; 6]
+            && let Some(k) = self.cell_curvature(en.branch.0)
+        {
+            return p + k.quadratic(&(e - V6::from(en.e)));
+        }
+        p
     }
 
     fn radius(&self, state: &PointState) -> f64 {
@@ -540,6 +713,8 @@ impl CachedService {
             };
         }
         let key = (state.cell_id, state.cache.branch);
+        // Measured here, in the parallel phase, rather than when the first entry is stored.
+        let _ = self.cell_curvature(state.cell_id);
         let ea: [f64; 6] = e.into();
         let radius = self.radius(state);
         let near_marker = store.branches.get(&key).is_some_and(|b| {
@@ -555,11 +730,7 @@ impl CachedService {
             };
         };
         let nearest = tree.nearest_n::<SquaredEuclidean>(&ea, 2);
-        let predict = |item: u64| {
-            let en = store.entry(item as usize);
-            let c = m6_from(&en.c);
-            V6::from(en.s) + c * (e - V6::from(en.e))
-        };
+        let predict = |item: u64| self.predict(store, item as usize, &e);
         let d0 = nearest[0].distance.sqrt();
         let p0 = predict(nearest[0].item);
         let prediction = Some((p0, d0));
@@ -642,6 +813,8 @@ impl CachedService {
         } else {
             self.cell_tangent(state.cell_id)
         };
+        let mut direction = V6::zeros();
+        let mut curvature = V6::zeros();
         if result.plastic_event {
             store.stats.plastic_events += 1;
             store
@@ -677,6 +850,8 @@ impl CachedService {
             radius = s.event_radius;
             state.cache.last_error = 0.0;
             state.cache.last_error_distance = 0.0;
+            // The new basin's path starts here.
+            state.cache.has_prev = false;
         } else {
             if let Some((pred, d)) = lookup.prediction {
                 let err = (pred - s_exact).norm();
@@ -699,14 +874,40 @@ impl CachedService {
                     }
                 }
             }
-            // Broyden's secant update along the point's own path in the same branch.
+            // Broyden's update along the point's own path in the same branch: the secant
+            // of the last stretch, or with a curvature the tangent at its end.
             if state.cache.has_last {
-                let de = e - V6::from(state.cache.last_e);
-                let ds = s_exact - V6::from(state.cache.last_s);
+                let last_e = V6::from(state.cache.last_e);
+                let last_s = V6::from(state.cache.last_s);
+                let de = e - last_e;
+                let ds = s_exact - last_s;
                 let n2 = de.norm_squared();
                 if n2 > 1e-14 {
-                    tangent += (ds - tangent * de) * de.transpose() / n2;
+                    let h2 = n2.sqrt();
+                    direction = de / h2;
+                    let mut change = ds;
+                    if s.predictor == Predictor::PathQuadratic
+                        && state.cache.has_prev
+                        && let Some(b) = path_curvature(
+                            (&V6::from(state.cache.prev_e), &V6::from(state.cache.prev_s)),
+                            (&last_e, &last_s),
+                            (&e, &s_exact),
+                        )
+                    {
+                        curvature = b;
+                        change += b * n2;
+                    } else if state.cache.branch == 0
+                        && let Some(k) = self.cell_curvature(state.cell_id)
+                    {
+                        // Not yet measurable on the path: the cell's zero-strain curvature.
+                        curvature = k.quadratic(&direction);
+                        change += curvature * n2;
+                    }
+                    tangent += (change - tangent * de) * de.transpose() / n2;
                 }
+                state.cache.has_prev = true;
+                state.cache.prev_e = state.cache.last_e;
+                state.cache.prev_s = state.cache.last_s;
             }
         }
         state.cache.radius = radius;
@@ -720,6 +921,8 @@ impl CachedService {
                 e: e.into(),
                 s: s_exact.into(),
                 c: state.cache.last_c.clone(),
+                t: direction.into(),
+                b: curvature.into(),
             },
             s.capacity,
         );
@@ -737,6 +940,8 @@ impl CachedService {
                 e,
                 s,
                 c,
+                t: [0.0; 6],
+                b: [0.0; 6],
             },
             self.settings.capacity,
         );
@@ -1001,5 +1206,50 @@ mod tests {
         let a = cell_frame_strain(&f, &q);
         let b = cell_frame_strain(&(r * f), &q);
         assert!((a - b).norm() < 1e-15);
+    }
+
+    #[test]
+    fn path_curvature_recovers_a_quadratic_and_the_entry_reproduces_it() {
+        // S'(σ) = S0 + a·σ + q·σ² along the unit direction t; three states at σ = 0, 2e-3,
+        // 5e-3 (unequal stretches).
+        let t = V6::new(1.0, -0.3, -0.3, 0.1, 0.0, 0.2).normalize();
+        let (s0, a, q) = (
+            V6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0),
+            V6::new(40.0, 12.0, 12.0, 0.5, 0.0, 1.0),
+            V6::new(-300.0, -80.0, -70.0, 5.0, 0.0, -9.0),
+        );
+        let at = |sig: f64| (t * sig, s0 + a * sig + q * (sig * sig));
+        let (p1, p2, p3) = (at(0.0), at(2e-3), at(5e-3));
+        let b = path_curvature((&p1.0, &p1.1), (&p2.0, &p2.1), (&p3.0, &p3.1)).unwrap();
+        assert!((b - q).norm() < 1e-9 * q.norm(), "b = {b:?}");
+        // The entry at the newest state, its tangent along t the quadratic's slope there.
+        let c = M6::identity() * 30.0;
+        let slope = a + q * (2.0 * 5e-3);
+        let c = c + (slope - c * t) * t.transpose();
+        let entry = Entry {
+            branch: (0, 0),
+            e: p3.0.into(),
+            s: p3.1.into(),
+            c: c.as_slice().to_vec(),
+            t: t.into(),
+            b: b.into(),
+        };
+        for sig in [-4e-3, 1e-3, 8e-3] {
+            let (e, exact) = at(5e-3 + sig);
+            let quad = entry.predict(&e, Predictor::PathQuadratic);
+            let lin = entry.predict(&e, Predictor::Linear);
+            assert!(
+                (quad - exact).norm() < 1e-9,
+                "σ {sig}: {:e}",
+                (quad - exact).norm()
+            );
+            let expected = (q * (sig * sig)).norm();
+            assert!(((lin - exact).norm() - expected).abs() < 1e-9);
+        }
+        // Turning paths and too short stretches give no curvature.
+        let turned = (p3.0 - t * 1e-2, p3.1);
+        assert!(path_curvature((&p1.0, &p1.1), (&p3.0, &p3.1), (&turned.0, &turned.1)).is_none());
+        let (near, _) = at(2e-3 + 0.5 * MIN_CURVATURE_STEP);
+        assert!(path_curvature((&p1.0, &p1.1), (&p2.0, &p2.1), (&near, &p2.1)).is_none());
     }
 }
