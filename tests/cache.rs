@@ -346,3 +346,57 @@ fn the_virgin_curvature_predicts_a_fresh_point_better_than_the_tangent() {
         "linear {linear:e}, quadratic {quad:e}"
     );
 }
+
+#[test]
+fn the_lookahead_flags_queries_only_as_the_basin_ends() {
+    // Along a shear path relaxed at every step (re-check fraction 1: every query is relaxed,
+    // and counted as a look-ahead relaxation when the limit, not the draw, decided it), the
+    // extrapolated lowest eigenvalue must flag the steps just before the first plastic event,
+    // and no step far from it.
+    let lib = common::reference_library();
+    let svc = CachedService::new(
+        ExactService::new(
+            lib.potential(),
+            ServiceSettings {
+                minimiser: MinimiserKind::Newton,
+                ..Default::default()
+            },
+        ),
+        &lib,
+        CacheSettings {
+            enabled: true,
+            tolerance: 1.0,
+            trust_radius: 4e-2,
+            max_radius: 4e-2,
+            marker_radius: 0.0,
+            recheck_fraction: 1.0,
+            lookahead: 0.5,
+            ..Default::default()
+        },
+    );
+    let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
+    let mut flagged = Vec::new();
+    let mut event = None;
+    for k in 1..=1000 {
+        let before = svc.stats().exact_lookahead;
+        let r = svc.evaluate(&mut point, &shear(2e-4 * k as f64)).unwrap();
+        assert_eq!(r.provenance, Provenance::Relaxed);
+        if svc.stats().exact_lookahead > before {
+            flagged.push(k);
+        }
+        if r.plastic_event {
+            event = Some(k);
+            break;
+        }
+    }
+    let event = event.expect("an event within 20 % shear");
+    eprintln!("event at step {event}, look-ahead flagged {flagged:?}");
+    assert!(
+        !flagged.is_empty(),
+        "nothing flagged before the event at {event}"
+    );
+    assert!(
+        flagged.iter().all(|&k| k + 15 >= event),
+        "flagged far from the event at {event}: {flagged:?}"
+    );
+}

@@ -43,6 +43,7 @@ impl StressService for Svk {
             plastic_event: false,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,
+            lowest_eigenvalue: None,
         })
     }
 }

@@ -418,3 +418,58 @@ fn newton_keeps_its_factor_across_elastic_steps_and_counts_factorisations() {
         "{c:?}"
     );
 }
+
+#[test]
+fn lowest_mode_matches_the_dense_hessian_and_falls_before_a_plastic_event() {
+    // With `newton`, the service can estimate the relaxed cell's lowest vibrational
+    // eigenvalue from its kept factor. Along a shear path it must agree with a dense
+    // eigen-decomposition of the Hessian, and fall towards zero as the path nears the
+    // saddle-node instability of its first plastic event (λ ∝ √(γc − γ)).
+    use mstz::atomistic::elastic::lifted_hessian;
+    use mstz::atomistic::minimise::MinimiserKind;
+    let glass = reference_glass();
+    let svc = ExactService::new(
+        LennardJones::kob_andersen_smooth(),
+        ServiceSettings {
+            minimiser: MinimiserKind::Newton,
+            minimise: MinimiseSettings {
+                ftol: 1e-8,
+                ..Default::default()
+            },
+            lowest_mode: true,
+            ..Default::default()
+        },
+    );
+    let mut state = PointState::from_system(0, 0, &glass);
+    let mut lambdas = Vec::new();
+    let mut checked = 0;
+    let step = 2e-4;
+    for k in 1..=1000 {
+        let f = shear(step * k as f64);
+        let r = svc.evaluate(&mut state, &f).unwrap();
+        if r.plastic_event {
+            break;
+        }
+        let lambda = r.lowest_eigenvalue.expect("newton keeps a factor");
+        // (the factor is refreshed only now and then: step 41 checks a stale one)
+        if k % 40 == 1 {
+            // translations are lifted in the dense Hessian: its lowest eigenvalues are the
+            // vibrational ones
+            let sys = state.system_at(&f).unwrap();
+            let h = lifted_hessian(&svc.potential, &sys.cell, &sys.types, &sys.positions);
+            let dense = h.symmetric_eigenvalues().min();
+            assert!(
+                (lambda - dense).abs() < 1e-3 * dense + 1e-4,
+                "step {k}: estimate {lambda}, dense {dense}"
+            );
+            checked += 1;
+        }
+        lambdas.push(lambda);
+    }
+    assert!(checked >= 2, "too few checks before the event");
+    let n = lambdas.len();
+    assert!(n >= 30, "the event came after only {n} steps");
+    let (before, last) = (lambdas[n - 30], lambdas[n - 1]);
+    eprintln!("λ 30 steps before the event {before}, last before it {last}");
+    assert!(last < 0.5 * before, "λ did not fall: {before} → {last}");
+}

@@ -238,7 +238,7 @@ pub fn run_loaded(
     if let Some(c) = &cached {
         let st = c.stats();
         println!(
-            "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} re-checks), {} entries, {} branches",
+            "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} look-ahead, {} re-checks), {} entries, {} branches",
             100.0 * st.hit_rate(),
             st.hits,
             st.queries - st.hits,
@@ -246,6 +246,7 @@ pub fn run_loaded(
             st.exact_outside_radius,
             st.exact_error_estimate,
             st.exact_near_instability,
+            st.exact_lookahead,
             st.exact_recheck,
             st.entries,
             st.branches

@@ -210,6 +210,7 @@ impl RelaxationSpec {
                 }
                 self.max_increment
             },
+            lowest_mode: false,
         })
     }
 }

@@ -82,6 +82,14 @@ pub struct CacheSettings {
     /// plus the curvature of the stress along the path that made it). Default
     /// `path-quadratic`.
     pub predictor: Predictor,
+    /// Instability look-ahead: with the `newton` minimiser every exact relaxation also
+    /// estimates the cell's lowest vibrational eigenvalue λ; where λ² falls along the point's
+    /// path, its linear extrapolation to zero says how far the basin reaches, and a query
+    /// farther than this fraction of that distance from the point's last exact state is
+    /// relaxed exactly; before a point has two exact states, its cell's zero-strain λ and the
+    /// gradient of λ² (measured with the cell's curvature) stand in. 0: off (default; 0.5
+    /// tried: docs/cache.md).
+    pub lookahead: f64,
 }
 
 /// How an entry's stress is extended to a nearby strain (design.md section 5).
@@ -124,6 +132,7 @@ impl Default for CacheSettings {
             load: true,
             save: true,
             predictor: Predictor::default(),
+            lookahead: 0.0,
         }
     }
 }
@@ -165,6 +174,12 @@ impl CacheSettings {
                 self.recheck_fraction
             ));
         }
+        if !(self.lookahead >= 0.0 && self.lookahead.is_finite()) {
+            return Err(format!(
+                "cache.lookahead must be finite and >= 0, found {}",
+                self.lookahead
+            ));
+        }
         if self.capacity == 0 {
             return Err("cache.capacity must be >= 1".into());
         }
@@ -195,6 +210,12 @@ pub struct CacheTrack {
     pub prev_e: [f64; 6],
     #[serde(default)]
     pub prev_s: [f64; 6],
+    /// Lowest eigenvalue at the last exact state (0: unknown) and how far from that state
+    /// the point may be served before the extrapolated instability (none: no limit).
+    #[serde(default)]
+    pub last_lambda: f64,
+    #[serde(default)]
+    pub lookahead_limit: Option<f64>,
 }
 
 /// How an answer was obtained.
@@ -207,6 +228,7 @@ pub enum Served {
     OutsideRadius,
     ErrorEstimate,
     NearInstability,
+    Lookahead,
     Recheck,
 }
 
@@ -220,6 +242,9 @@ pub struct CacheStats {
     pub exact_outside_radius: u64,
     pub exact_error_estimate: u64,
     pub exact_near_instability: u64,
+    /// Relaxed because the point's extrapolated lowest eigenvalue said an instability is near.
+    #[serde(default)]
+    pub exact_lookahead: u64,
     pub exact_recheck: u64,
     pub exact_disabled: u64,
     /// Exact results not stored because they missed the force tolerance.
@@ -256,6 +281,7 @@ impl CacheStats {
             Served::OutsideRadius => self.exact_outside_radius += 1,
             Served::ErrorEstimate => self.exact_error_estimate += 1,
             Served::NearInstability => self.exact_near_instability += 1,
+            Served::Lookahead => self.exact_lookahead += 1,
             Served::Recheck => self.exact_recheck += 1,
         }
     }
@@ -534,6 +560,19 @@ fn m6_from(v: &[f64]) -> M6 {
     M6::from_column_slice(v)
 }
 
+/// How far beyond the newest of two exact states on a path the basin reaches, from the
+/// lowest eigenvalues there (`last` the older, 0 or none if unknown) and the strain distance
+/// between them: λ² extrapolated linearly to zero, as near a saddle-node instability where
+/// λ ∝ √(γc − γ). None when λ does not fall; zero when the cell is already (nearly) unstable.
+fn lookahead_limit(last: Option<f64>, lambda: f64, distance: f64) -> Option<f64> {
+    if !(lambda > 0.0) {
+        return Some(0.0);
+    }
+    let last = last.filter(|l| *l > 0.0)?;
+    let (a, b) = (last * last, lambda * lambda);
+    (distance > 0.0 && b < a).then(|| distance * b / (a - b))
+}
+
 /// Strain step of the finite differences that measure a cell's zero-strain curvature: small
 /// enough to stay in the quenched basin, large enough that the relaxations' noise (force
 /// tolerance 1e-10) is 1e-4 of the second difference.
@@ -544,9 +583,21 @@ const CURVATURE_PROBE: f64 = 1e-3;
 #[derive(Debug, Clone)]
 struct CellCurvature {
     h: [M6; 6],
+    /// The lowest eigenvalue λ₀ at zero strain and the gradient of λ² with respect to E'
+    /// (`newton` only): how far the virgin basin reaches in each direction.
+    mode: Option<(f64, V6)>,
 }
 
 impl CellCurvature {
+    /// Strain distance from zero along the direction of `e` at which λ², extrapolated
+    /// linearly from zero strain, vanishes (none if it does not fall that way).
+    fn virgin_reach(&self, e: &V6) -> Option<f64> {
+        let (lambda0, grad) = self.mode?;
+        let n = e.norm();
+        let slope = grad.dot(e) / n;
+        (n > 0.0 && slope < 0.0).then(|| lambda0 * lambda0 / -slope)
+    }
+
     fn quadratic(&self, x: &V6) -> V6 {
         V6::from_fn(|m, _| x.dot(&(self.h[m] * x)))
     }
@@ -560,8 +611,9 @@ impl CellCurvature {
         settings.minimise.ftol = settings.minimise.ftol.min(1e-10);
         settings.guess = Guess::CauchyBorn;
         settings.max_increment = 0.0;
+        // (λ only where the cache looks ahead: `lowest_mode` is set then)
         let probe = ExactService::new(exact.potential.clone(), settings);
-        let stress_at = |v: V6| -> Option<V6> {
+        let stress_at = |v: V6| -> Option<(V6, Option<f64>)> {
             let c = Matrix3::identity() + 2.0 * from_v6(&v.into());
             let eig = c.symmetric_eigen();
             if eig.eigenvalues.iter().any(|&l| !(l > 0.0)) {
@@ -575,27 +627,48 @@ impl CellCurvature {
             if r.plastic_event || !r.relax.stop.is_converged() {
                 return None;
             }
-            cell_frame_pk2(&r.p, &u, &Matrix3::identity())
+            Some((
+                cell_frame_pk2(&r.p, &u, &Matrix3::identity())?,
+                r.lowest_eigenvalue,
+            ))
         };
         let d = CURVATURE_PROBE;
-        let s0 = stress_at(V6::zeros())?;
-        let second = |v: V6| -> Option<V6> {
-            Some((stress_at(v * d)? + stress_at(-v * d)? - 2.0 * s0) / (d * d))
+        // (F = I needs no relaxation, so no factor and no λ there: λ₀² is the mean of λ² at
+        // the probes ±δ·e_k, exact to second order)
+        let (s0, _) = stress_at(V6::zeros())?;
+        // second differences of S' along v, and λ² at +δ·v and −δ·v
+        let second = |v: V6| -> Option<(V6, Option<(f64, f64)>)> {
+            let (sp, lp) = stress_at(v * d)?;
+            let (sm, lm) = stress_at(-v * d)?;
+            Some((
+                (sp + sm - 2.0 * s0) / (d * d),
+                lp.zip(lm).map(|(a, b)| (a * a, b * b)),
+            ))
         };
         let unit = |k: usize| V6::from_fn(|i, _| if i == k { 1.0 } else { 0.0 });
         let mut dd = [[V6::zeros(); 6]; 6];
+        let mut grad = Some(V6::zeros());
+        let mut lambda_sq = 0.0;
         for (k, row) in dd.iter_mut().enumerate() {
-            row[k] = second(unit(k))?;
+            let (s2, l2) = second(unit(k))?;
+            row[k] = s2;
+            grad = grad.zip(l2).map(|(mut g, (p, m))| {
+                g[k] = (p - m) / (2.0 * d);
+                lambda_sq += (p + m) / 12.0;
+                g
+            });
         }
+        let lambda0 = grad.map(|_| lambda_sq.max(0.0).sqrt());
         for k in 0..6 {
             for l in k + 1..6 {
-                let mixed = (second(unit(k) + unit(l))? - dd[k][k] - dd[l][l]) * 0.5;
+                let mixed = (second(unit(k) + unit(l))?.0 - dd[k][k] - dd[l][l]) * 0.5;
                 dd[k][l] = mixed;
                 dd[l][k] = mixed;
             }
         }
         Some(Self {
             h: std::array::from_fn(|m| M6::from_fn(|k, l| 0.5 * dd[k][l][m])),
+            mode: lambda0.zip(grad),
         })
     }
 }
@@ -619,8 +692,9 @@ fn path_curvature(first: (&V6, &V6), second: (&V6, &V6), third: (&V6, &V6)) -> O
 
 impl CachedService {
     /// A cache around `exact` for points sampling `library`.
-    pub fn new(exact: ExactService, library: &Library, settings: CacheSettings) -> Self {
+    pub fn new(mut exact: ExactService, library: &Library, settings: CacheSettings) -> Self {
         let fingerprint = library.to_bytes().map(|b| crc32fast::hash(&b)).unwrap_or(0);
+        exact.settings.lowest_mode = settings.enabled && settings.lookahead > 0.0;
         Self {
             exact,
             settings,
@@ -734,8 +808,23 @@ impl CachedService {
         let d0 = nearest[0].distance.sqrt();
         let p0 = predict(nearest[0].item);
         let prediction = Some((p0, d0));
+        let own = state
+            .cache
+            .lookahead_limit
+            .is_some_and(|l| (e - V6::from(state.cache.last_e)).norm() > l);
+        // Before a point has two exact states on its path, its cell's virgin basin tells.
+        let virgin = self.settings.lookahead > 0.0
+            && state.cache.branch == 0
+            && !state.cache.has_prev
+            && self
+                .cell_curvature(state.cell_id)
+                .and_then(|k| k.virgin_reach(&e))
+                .is_some_and(|r| e.norm() > self.settings.lookahead * r);
+        let beyond_lookahead = own || virgin;
         let served = if near_marker {
             Served::NearInstability
+        } else if beyond_lookahead {
+            Served::Lookahead
         } else if d0 > radius {
             Served::OutsideRadius
         } else {
@@ -781,6 +870,7 @@ impl CachedService {
             plastic_event: false,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,
+            lowest_eigenvalue: None,
         }
     }
 
@@ -852,7 +942,20 @@ impl CachedService {
             state.cache.last_error_distance = 0.0;
             // The new basin's path starts here.
             state.cache.has_prev = false;
+            state.cache.last_lambda = result.lowest_eigenvalue.unwrap_or(0.0);
+            state.cache.lookahead_limit = None;
         } else {
+            if s.lookahead > 0.0
+                && let Some(lambda) = result.lowest_eigenvalue
+            {
+                state.cache.lookahead_limit = lookahead_limit(
+                    state.cache.has_last.then_some(state.cache.last_lambda),
+                    lambda,
+                    (e - V6::from(state.cache.last_e)).norm(),
+                )
+                .map(|d| s.lookahead * d);
+                state.cache.last_lambda = lambda;
+            }
             if let Some((pred, d)) = lookup.prediction {
                 let err = (pred - s_exact).norm();
                 store.stats.checked_predictions += 1;
@@ -1251,5 +1354,27 @@ mod tests {
         assert!(path_curvature((&p1.0, &p1.1), (&p3.0, &p3.1), (&turned.0, &turned.1)).is_none());
         let (near, _) = at(2e-3 + 0.5 * MIN_CURVATURE_STEP);
         assert!(path_curvature((&p1.0, &p1.1), (&p2.0, &p2.1), (&near, &p2.1)).is_none());
+    }
+
+    #[test]
+    fn lookahead_extrapolates_the_square_of_the_lowest_eigenvalue() {
+        // λ² = 4·(γc − γ) with γc = 0.01: λ = 0.2 at γ = 0, √0.02 at 0.005
+        let d = lookahead_limit(Some(0.2), 0.02f64.sqrt(), 0.005).unwrap();
+        assert!((d - 0.005).abs() < 1e-12, "{d}");
+        assert_eq!(
+            lookahead_limit(Some(0.2), 0.3, 0.005),
+            None,
+            "a rising λ sets no limit"
+        );
+        assert_eq!(
+            lookahead_limit(None, 0.3, 0.005),
+            None,
+            "one sample sets no limit"
+        );
+        assert_eq!(
+            lookahead_limit(Some(0.2), -1e-3, 0.005),
+            Some(0.0),
+            "unstable: relax"
+        );
     }
 }

@@ -54,6 +54,10 @@ pub struct ServiceSettings {
     /// along the straight path from the last F in equal substeps no larger than this, as a
     /// quasi-static path would be (0: never substep). FE steps change F by ~1e-4.
     pub max_increment: f64,
+    /// Estimate the lowest vibrational eigenvalue of each relaxed cell (`newton` only; set by
+    /// a cache that looks ahead for instabilities, not a scene key).
+    #[serde(skip)]
+    pub lowest_mode: bool,
 }
 
 /// Below this det F a cell is too compressed to mean anything (atoms overlap): the request is
@@ -69,6 +73,7 @@ impl Default for ServiceSettings {
             plastic_displacement: 0.1,
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
+            lowest_mode: false,
         }
     }
 }
@@ -217,6 +222,21 @@ impl ExactService {
         }
         let mut forces = vec![[0.0; 3]; system.len()];
         let ev = ws.evaluate_system(&self.potential, &system, &mut forces, Request::ALL);
+        let lowest_eigenvalue = match &state.preconditioner {
+            Some(factor) if s.lowest_mode && s.minimiser == MinimiserKind::Newton => {
+                let (lambda, mode) = lowest_mode(
+                    &self.potential,
+                    &system,
+                    &mut ws,
+                    &forces,
+                    factor,
+                    state.lowest_mode.take(),
+                );
+                state.lowest_mode = Some(mode);
+                Some(lambda)
+            }
+            _ => None,
+        };
         state.kept_list.0 = Some(ws);
         let sigma = ev.cauchy_stress(&system.cell);
         let p = first_piola_kirchhoff(&sigma, f).ok_or(StressError::Inverted { point, det })?;
@@ -258,8 +278,98 @@ impl ExactService {
             plastic_event: plastic,
             max_nonaffine_displacement: max_disp,
             relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
+            lowest_eigenvalue,
         })
     }
+}
+
+/// Preconditioned inverse iterations (PINVIT) of the lowest-mode estimate per relaxation,
+/// each one Hessian product (one force evaluation), warm-started from the point's last mode.
+const MODE_ITERATIONS: usize = 3;
+
+/// The same from a cold start (a point's first estimate).
+const MODE_ITERATIONS_COLD: usize = 30;
+
+/// Displacement (reduced length) of the finite difference that applies the Hessian.
+const MODE_PROBE: f64 = 1e-5;
+
+/// The lowest eigenvalue of the relaxed cell's Hessian (translations excluded) and its mode,
+/// by preconditioned inverse iteration, `x ← x − P⁻¹·(H·x − ρ·x)` with ρ the Rayleigh
+/// quotient: `P` is the kept `newton` factor (a Hessian of some recent state along the path,
+/// so plain inverse iteration with it would find that state's mode), `H·x` a finite
+/// difference of the forces at the relaxed positions. Near a saddle-node instability this
+/// eigenvalue falls to zero as √(γc − γ) (Maloney & Lemaître), so its square, extrapolated
+/// along the path, says how far the basin reaches. `forces` are those at the relaxed
+/// positions.
+fn lowest_mode(
+    potential: &LennardJones,
+    system: &crate::atomistic::System,
+    ws: &mut Workspace,
+    forces: &[[f64; 3]],
+    factor: &crate::atomistic::minimise::HessianFactor,
+    start: Option<Vec<f64>>,
+) -> (f64, Vec<f64>) {
+    let n = system.len();
+    let untranslate = |x: &mut [f64]| {
+        for p in 0..3 {
+            let mean = x.iter().skip(p).step_by(3).sum::<f64>() / n as f64;
+            x.iter_mut().skip(p).step_by(3).for_each(|v| *v -= mean);
+        }
+        let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm > 0.0 {
+            x.iter_mut().for_each(|v| *v /= norm);
+        }
+    };
+    let mut iterations = MODE_ITERATIONS;
+    let mut x = match start {
+        Some(v) if v.len() == 3 * n => v,
+        // A fixed, deterministic start with a component along every mode, turned towards the
+        // factor's lowest modes.
+        _ => {
+            let mut v: Vec<f64> = (0..3 * n)
+                .map(|i| ((i * 7919 + 13) % 1009) as f64 / 1009.0 - 0.5)
+                .collect();
+            for _ in 0..3 {
+                untranslate(&mut v);
+                factor.0.solve_in_place(&mut v);
+            }
+            iterations = MODE_ITERATIONS_COLD;
+            v
+        }
+    };
+    untranslate(&mut x);
+    let mut probe = system.clone();
+    let mut shifted = vec![[0.0; 3]; n];
+    let mut hx = vec![0.0; 3 * n];
+    let mut rho = 0.0;
+    for it in 0..=iterations {
+        // H·x ≈ −(f(r + ε·x) − f(r))/ε
+        for ((p, r), d) in probe
+            .positions
+            .iter_mut()
+            .zip(&system.positions)
+            .zip(x.chunks_exact(3))
+        {
+            for k in 0..3 {
+                p[k] = r[k] + MODE_PROBE * d[k];
+            }
+        }
+        ws.evaluate_system(potential, &probe, &mut shifted, Request::ENERGY_FORCES);
+        for ((h, a), b) in hx.chunks_exact_mut(3).zip(&shifted).zip(forces) {
+            for k in 0..3 {
+                h[k] = -(a[k] - b[k]) / MODE_PROBE;
+            }
+        }
+        rho = x.iter().zip(&hx).map(|(a, b)| a * b).sum();
+        if it == iterations {
+            break;
+        }
+        let mut r: Vec<f64> = hx.iter().zip(&x).map(|(h, v)| h - rho * v).collect();
+        factor.0.solve_in_place(&mut r);
+        x.iter_mut().zip(&r).for_each(|(v, w)| *v -= w);
+        untranslate(&mut x);
+    }
+    (rho, x)
 }
 
 /// Moves the Cauchy–Born guess along the previous step's non-affine motion.

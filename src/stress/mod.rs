@@ -93,6 +93,10 @@ pub struct PointState {
     /// checkpoints so a resumed run relaxes exactly as the uninterrupted one).
     #[serde(default)]
     pub preconditioner: Option<HessianFactor>,
+    /// The lowest vibrational mode of the last relaxed configuration, when the service
+    /// estimates it (warm start of the next estimate).
+    #[serde(default)]
+    pub lowest_mode: Option<Vec<f64>>,
     /// The neighbour list of the last relaxation, reused while it stays valid (not saved:
     /// a list only decides which pairs are looked at, never the forces, so a rebuilt one
     /// gives bitwise the same relaxation).
@@ -160,6 +164,7 @@ impl PointState {
             cache: cache::CacheTrack::default(),
             cache_queries: 0,
             preconditioner: None,
+            lowest_mode: None,
             kept_list: KeptList::default(),
         }
     }
@@ -181,6 +186,7 @@ impl PointState {
             cache: cache::CacheTrack::default(),
             cache_queries: 0,
             preconditioner: None,
+            lowest_mode: None,
             kept_list: KeptList::default(),
         }
     }
@@ -203,6 +209,7 @@ impl PointState {
             cache: cache::CacheTrack::default(),
             cache_queries: 0,
             preconditioner: None,
+            lowest_mode: None,
             kept_list: KeptList::default(),
         }
     }
@@ -269,6 +276,9 @@ pub struct StressResult {
     pub max_nonaffine_displacement: f64,
     /// Energy released by the relaxation, per atom.
     pub relaxation_energy_per_atom: f64,
+    /// Lowest vibrational eigenvalue of the relaxed cell (reduced units), when asked for
+    /// ([`ServiceSettings::lowest_mode`]).
+    pub lowest_eigenvalue: Option<f64>,
 }
 
 /// A provider of quadrature-point stresses.
