@@ -154,21 +154,24 @@ fn a_step_across_a_plastic_event_is_not_served() {
 
 /// A cache that relaxes every query and checks against it what it would have served (every
 /// would-be hit within `radius` is a re-check; no error estimate or marker refuses one).
+fn checking_settings(radius: f64) -> CacheSettings {
+    CacheSettings {
+        enabled: true,
+        tolerance: 1.0,
+        trust_radius: radius,
+        max_radius: radius,
+        marker_radius: 0.0,
+        recheck_fraction: 1.0,
+        ..Default::default()
+    }
+}
+
 fn checking_cache(lib: &Library, predictor: Predictor, radius: f64) -> CachedService {
-    CachedService::new(
-        exact(lib),
-        lib,
-        CacheSettings {
-            enabled: true,
-            tolerance: 1.0,
-            trust_radius: radius,
-            max_radius: radius,
-            marker_radius: 0.0,
-            recheck_fraction: 1.0,
-            predictor,
-            ..Default::default()
-        },
-    )
+    let settings = CacheSettings {
+        predictor,
+        ..checking_settings(radius)
+    };
+    CachedService::new(exact(lib), lib, settings)
 }
 
 /// The predictions of a cache that checks every one of them by an exact relaxation (re-check
@@ -354,26 +357,18 @@ fn the_lookahead_flags_queries_only_as_the_basin_ends() {
     // extrapolated lowest eigenvalue must flag the steps just before the first plastic event,
     // and no step far from it.
     let lib = common::reference_library();
-    let svc = CachedService::new(
-        ExactService::new(
-            lib.potential(),
-            ServiceSettings {
-                minimiser: MinimiserKind::Newton,
-                ..Default::default()
-            },
-        ),
-        &lib,
-        CacheSettings {
-            enabled: true,
-            tolerance: 1.0,
-            trust_radius: 4e-2,
-            max_radius: 4e-2,
-            marker_radius: 0.0,
-            recheck_fraction: 1.0,
-            lookahead: 0.5,
+    let newton = ExactService::new(
+        lib.potential(),
+        ServiceSettings {
+            minimiser: MinimiserKind::Newton,
             ..Default::default()
         },
     );
+    let settings = CacheSettings {
+        lookahead: 0.5,
+        ..checking_settings(4e-2)
+    };
+    let svc = CachedService::new(newton, &lib, settings);
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let mut flagged = Vec::new();
     let mut event = None;

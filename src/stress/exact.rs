@@ -341,6 +341,7 @@ fn lowest_mode(
     let mut probe = system.clone();
     let mut shifted = vec![[0.0; 3]; n];
     let mut hx = vec![0.0; 3 * n];
+    let mut r = vec![0.0; 3 * n];
     let mut rho = 0.0;
     for it in 0..=iterations {
         // H·x ≈ −(f(r + ε·x) − f(r))/ε
@@ -364,7 +365,9 @@ fn lowest_mode(
         if it == iterations {
             break;
         }
-        let mut r: Vec<f64> = hx.iter().zip(&x).map(|(h, v)| h - rho * v).collect();
+        r.iter_mut()
+            .zip(hx.iter().zip(&x))
+            .for_each(|(w, (h, v))| *w = h - rho * v);
         factor.0.solve_in_place(&mut r);
         x.iter_mut().zip(&r).for_each(|(v, w)| *v -= w);
         untranslate(&mut x);
