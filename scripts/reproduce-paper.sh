@@ -156,7 +156,7 @@ headline() {
     [ ${#runs[@]} -gt 0 ] || return 0
     echo "## Headline: the notched bar to 10 % with the cache ($(nproc) cores)"
     echo
-    EXACT_COARSE=$OUT/IV-coarse-exact python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
+    EXACT_DIR=$OUT python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
 import csv, json, os, sys
 tol, ablation, runs = sys.argv[1], sys.argv[2], sys.argv[3:]
 print("| run | elements | atoms | steps | wall | exact relaxations | answers | fewer exact | hit rate | peak stress | final strain |")
@@ -189,25 +189,35 @@ else:
     print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}` here: the last one is "
           "docs/ablation/notched-bar.md (`mstz ablate configs/ablation-notched-bar.toml` makes it anew).")
 print()
-# An exact run of the coarse Gmsh bar, if one was made (about 75 minutes here: not run by
-# this script). Same scene and loading as the cached run, cache off:
+# An exact run of a Gmsh bar, if one was made (about 75 minutes for the coarse one here, about
+# 8 hours for the fine one: not run by this script). Same scene and loading as the cached run,
+# cache off:
 # mstz run configs/notched-bar-coarse.toml --out <OUT>/IV-coarse-exact
-# (a shorter reference keeps the loading program and stops with --set time.max_steps=N: a
-# shorter program is another experiment). Its band maps are compared with the cached run's.
-exact = os.environ.get("EXACT_COARSE", "")
-cached = next((r for r in runs if os.path.basename(r) == "IV-coarse"), None)
+# (a shorter reference keeps the loading program and stops with --set time.max_steps=N, or is
+# a run stopped on the way, whose checkpoint `mstz run --resume` continues: a shorter program
+# is another experiment). Its band maps are compared with the cached run's.
 series = lambda path: {int(r["step"]): (float(r["nominal_strain"]), float(r["nominal_stress_mpa"]))
                        for r in csv.DictReader(open(path))}
-if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv")):
+for mesh in ["coarse", "fine"]:
+    exact = os.path.join(os.environ.get("EXACT_DIR", ""), f"IV-{mesh}-exact")
+    cached = next((r for r in runs if os.path.basename(r) == f"IV-{mesh}"), None)
+    if not cached:
+        continue
+    if not os.path.exists(os.path.join(exact, "stress_strain.csv")):
+        hours = "about 75 minutes" if mesh == "coarse" else "about 8 hours"
+        print(f"The exact run of the {mesh} Gmsh bar has not been made ({hours} on this machine).")
+        print()
+        continue
     e, c = series(os.path.join(exact, "stress_strain.csv")), series(os.path.join(cached, "stress_strain.csv"))
     common = sorted(k for k in e if k in c)
     peak = max(common, key=lambda k: e[k][1])
     top = max(abs(e[k][1]) for k in common)
-    se = json.load(open(os.path.join(exact, "summary.json")))
+    sp = os.path.join(exact, "summary.json")
+    se = json.load(open(sp)) if os.path.exists(sp) else {"status": "running"}
     sc = json.load(open(os.path.join(cached, "summary.json")))
     last = common[-1]
     whole = se["status"] == "completed" and last == max(c)
-    print(f"### The coarse Gmsh bar: cached against exact (`{exact}`)")
+    print(f"### The {mesh} Gmsh bar: cached against exact (`{exact}`)")
     print()
     print("Same scene, same loading; the exact run relaxes every quadrature point at every step. "
           "Curve error: max |Δσ| over the recorded steps both runs share, divided by the exact "
@@ -232,8 +242,9 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
           f"{100 * max(c.values(), key=lambda v: v[1])[0]:.2f} % | – |")
     print()
     if not whole:
-        print(f"The exact run stopped at {100 * e[last][0]:.1f} % strain (step {last:,}), before the "
-              "cached run's end: no whole-run ratios.")
+        print(f"The exact run stopped at {100 * e[last][0]:.2f} % strain (step {last:,}; "
+              f"{se['status']}), before the cached run's end: no whole-run ratios, and its "
+              "largest stress so far stands in for the peak.")
         print()
     # The curve error of run `o` against the exact run, up to each mark and over the run.
     def errors(o, common):
@@ -253,7 +264,7 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
     # The noise floor: a second exact run that differs only in the relaxations' starting guess
     # (extrapolated along the path, as the cached run's), if one was made:
     # mstz run configs/notched-bar-coarse.toml --set relaxation.guess=extrapolate --out <OUT>/IV-coarse-exact-extrapolated
-    floor = os.path.join(os.path.dirname(exact), "IV-coarse-exact-extrapolated")
+    floor = exact + "-extrapolated"
     if os.path.exists(os.path.join(floor, "stress_strain.csv")):
         f = series(os.path.join(floor, "stress_strain.csv"))
         shared = sorted(k for k in e if k in f)
@@ -264,26 +275,28 @@ if cached and exact and os.path.exists(os.path.join(exact, "stress_strain.csv"))
               f"{sf.get('wall_seconds', 0):,.0f} s, {sf.get('plastic_events', 0):,} plastic events, "
               f"peak {max(v[1] for v in f.values()):.1f} MPa): " + errors(f, shared) + ".")
         print()
-else:
-    print("The exact run of the coarse Gmsh bar has not been made (about 75 minutes on this machine).")
 print()
 PY
-    local ex=$OUT/IV-coarse-exact
-    if have IV-coarse && [ -f "$ex/summary.json" ] && ls "$ex"/maps/*.csv >/dev/null 2>&1; then
+    local mesh ex
+    for mesh in coarse fine; do
+        ex=$OUT/IV-$mesh-exact
+        have "IV-$mesh" && [ -f "$ex/stress_strain.csv" ] || continue
         local more=() labels="cached (tol $IV_TOL),exact"
-        if [ -f "$OUT/IV-coarse-exact-extrapolated/stress_strain.csv" ]; then
-            more=("$OUT/IV-coarse-exact-extrapolated")
+        if [ -f "$ex-extrapolated/stress_strain.csv" ]; then
+            more=("$ex-extrapolated")
             labels="$labels,exact (extrapolated guess: noise floor)"
         fi
-        "$M" analyse curves "$(run_dir IV-coarse)" "$ex" "${more[@]}" --out "$FIG/fig10-coarse-exact-vs-cached.png" \
-            --title "coarse Gmsh bar: cached against exact" --labels "$labels" >/dev/null
-        echo "![coarse Gmsh bar: cached against exact](validation/fig10-coarse-exact-vs-cached.png)"
+        "$M" analyse curves "$(run_dir "IV-$mesh")" "$ex" "${more[@]}" --out "$FIG/fig10-$mesh-exact-vs-cached.png" \
+            --title "$mesh Gmsh bar: cached against exact" --labels "$labels" >/dev/null
+        echo "![$mesh Gmsh bar: cached against exact](validation/fig10-$mesh-exact-vs-cached.png)"
         echo
-        echo "Bands of the exact run (same analysis as the cached run's in example IV):"
-        echo
-        "$M" analyse bands "$ex"
-        echo
-    fi
+        if ls "$ex"/maps/*.csv >/dev/null 2>&1; then
+            echo "Bands of the exact run (same analysis as the cached run's in example IV):"
+            echo
+            "$M" analyse bands "$ex"
+            echo
+        fi
+    done
 }
 {
     echo "# Validation: the paper's four examples"

@@ -241,6 +241,10 @@ name = "noise"
 role = "noise-floor"
 set = ["relaxation.ftol=1e-9"]
 [[variant]]
+name = "noise2"
+role = "noise-floor"
+set = ["relaxation.guess=extrapolate"]
+[[variant]]
 name = "cached"
 set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
 "#,
@@ -266,8 +270,14 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
         .skip(1)
         .map(|l| l.split(',').collect())
         .collect();
-    assert_eq!(rows.len(), 3);
+    assert_eq!(rows.len(), 4);
     let by = |name: &str| rows.iter().find(|r| r[0] == name).unwrap().clone();
+    // Two noise-floor runs: the floor is the larger of their errors, measure by measure.
+    let column = |name: &str, c: usize| by(name)[c].parse::<f64>().unwrap();
+    for (error, floor) in [(5, 7), (11, 12)] {
+        let largest = column("noise", error).max(column("noise2", error));
+        assert_eq!(column("cached", floor), largest, "{csv}");
+    }
     // The reference against itself has zero error; the cached run served some answers.
     assert_eq!(by("exact")[5].parse::<f64>().unwrap(), 0.0);
     assert!(by("cached")[4].parse::<f64>().unwrap() > 0.0, "{csv}");

@@ -150,11 +150,16 @@ pub fn run(args: AblateArgs) -> Result<()> {
             points: curve.iter().map(|&(t, s)| (t * 1e9, s)).collect(),
         });
     }
-    let noise = rows.iter().find(|r| r.role == Role::NoiseFloor);
-    let (noise_curve, noise_field, noise_to_peak) = noise
-        .map_or((f64::NAN, f64::NAN, f64::NAN), |r| {
-            (r.curve, r.field, r.curve_to_peak)
-        });
+    // The noise floor: the largest error of the noise-floor runs, measure by measure.
+    let floors: Vec<&Row> = rows.iter().filter(|r| r.role == Role::NoiseFloor).collect();
+    let largest = |f: fn(&Row) -> f64| {
+        floors.iter().map(|r| f(r)).fold(
+            f64::NAN,
+            |a: f64, b| if a.is_nan() || b > a { b } else { a },
+        )
+    };
+    let noise_curve = largest(|r| r.curve);
+    let noise_to_peak = largest(|r| r.curve_to_peak);
     let ref_row = rows.iter().find(|r| r.role == Role::Reference);
     let (ref_wall, ref_exact) = ref_row.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
 
@@ -225,27 +230,20 @@ pub fn run(args: AblateArgs) -> Result<()> {
         spec.scene.display(),
         spec.set.join(" "),
         reference.name,
-        noise.map_or_else(
-            || match spec.variants.iter().find(|v| v.role == Role::NoiseFloor) {
-                Some(v) => format!("`{}` (not run yet)", v.name),
-                None => "none".to_string(),
-            },
-            |r| format!(
-                "`{}` (curve {:.3} %, to the peak {:.3} %, field {:.3} %)",
-                r.name,
-                100.0 * noise_curve,
-                100.0 * noise_to_peak,
-                100.0 * noise_field
-            )
-        )
+        noise_floor_text(&spec, &floors)
     );
-    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor (curve / to the peak) | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
-        let within = if noise_curve.is_finite() {
-            if r.curve <= noise_curve { "yes" } else { "no" }
-        } else {
-            "–"
+        let yes = |e: f64, floor: f64| match (floor.is_finite(), e <= floor) {
+            (false, _) => "–",
+            (true, true) => "yes",
+            (true, false) => "no",
         };
+        let within = format!(
+            "{} / {}",
+            yes(r.curve, noise_curve),
+            yes(r.curve_to_peak, noise_to_peak)
+        );
         writeln!(
             md,
             "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} | {} | {} |",
@@ -271,6 +269,41 @@ pub fn run(args: AblateArgs) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// The header's account of the noise floor: each noise-floor run with its errors, the floor
+/// being the largest of them.
+fn noise_floor_text(spec: &AblationSpec, floors: &[&Row]) -> String {
+    let named: Vec<&str> = spec
+        .variants
+        .iter()
+        .filter(|v| v.role == Role::NoiseFloor)
+        .map(|v| v.name.as_str())
+        .collect();
+    if named.is_empty() {
+        return "none".to_string();
+    }
+    let parts: Vec<String> = named
+        .iter()
+        .map(|name| match floors.iter().find(|r| r.name == *name) {
+            Some(r) => format!(
+                "`{}` (curve {:.3} %, to the peak {:.3} %, field {:.3} %)",
+                r.name,
+                100.0 * r.curve,
+                100.0 * r.curve_to_peak,
+                100.0 * r.field
+            ),
+            None => format!("`{name}` (not run yet)"),
+        })
+        .collect();
+    if named.len() == 1 {
+        parts[0].clone()
+    } else {
+        format!(
+            "{}; the floor is the largest of these, measure by measure",
+            parts.join(", ")
+        )
+    }
 }
 
 fn role_name(r: Role) -> &'static str {

@@ -2,10 +2,10 @@
 //! reference variant (normally the exact run, cache off).
 //!
 //! An ablation file (TOML) names the scene, overrides applied to every variant, and the
-//! variants with their own overrides; one variant is the `reference`, one may be the
-//! `noise-floor` (an exact run that differs only in a harmless detail, such as the minimiser
-//! tolerance: trajectories after plastic events are chaotic, so this is the error below
-//! which differences mean nothing).
+//! variants with their own overrides; one variant is the `reference`, any may be a
+//! `noise-floor` (an exact run that differs only in a harmless detail, such as the starting
+//! guess or the minimiser: trajectories after plastic events are chaotic, so the largest error
+//! of these runs is the error below which differences mean nothing).
 //!
 //! Errors of a variant against the reference:
 //! - curve error: max |σ_v(t) − σ_ref(t)| / max |σ_ref| over the common time range, the
@@ -77,15 +77,6 @@ impl AblationSpec {
             return Err(invalid(format!(
                 "exactly one variant needs role = \"reference\" (found {refs})"
             )));
-        }
-        if spec
-            .variants
-            .iter()
-            .filter(|v| v.role == Role::NoiseFloor)
-            .count()
-            > 1
-        {
-            return Err(invalid("at most one variant may be the noise floor".into()));
         }
         let mut names: Vec<&str> = spec.variants.iter().map(|v| v.name.as_str()).collect();
         names.sort_unstable();
