@@ -156,39 +156,46 @@ headline() {
     [ ${#runs[@]} -gt 0 ] || return 0
     echo "## Headline: the notched bar to 10 % with the cache ($(nproc) cores)"
     echo
-    EXACT_DIR=$OUT python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
+    # First the table (MESH empty), then each mesh's comparison with its exact run, figure and
+    # bands after it.
+    local mesh ex
+    for mesh in "" coarse fine; do
+    MESH=$mesh EXACT_DIR=$OUT python3 - "$IV_TOL" runs/ablation-notched-bar/ablation.csv "${runs[@]}" <<'PY'
 import csv, json, os, sys
 tol, ablation, runs = sys.argv[1], sys.argv[2], sys.argv[3:]
-print("| run | elements | atoms | steps | wall | exact relaxations | answers | fewer exact | hit rate | peak stress | final strain |")
-print("|---|---|---|---|---|---|---|---|---|---|---|")
-for r in runs:
-    s = json.load(open(os.path.join(r, "summary.json")))
-    c = s.get("cache") or {}
-    answers = s["exact_relaxations"] + s["cached_answers"]
-    fewer = answers / max(s["exact_relaxations"], 1)
-    print(f"| {os.path.basename(r)} | {s['elements']:,} | {s['atoms_total']:,} | {s['steps']:,} "
-          f"| {s['wall_seconds']:,.0f} s ({s['wall_seconds'] / 60:.1f} min) | {s['exact_relaxations']:,} "
-          f"| {answers:,} | {fewer:.1f}x | {100 * c.get('hit_rate', 0):.1f} % "
-          f"| {s['peak_nominal_stress_mpa']:.1f} MPa | {s['final_nominal_strain']:.3f} |")
-print()
-rows = list(csv.DictReader(open(ablation))) if os.path.exists(ablation) else []
-ref = next((r for r in rows if r["role"] == "reference"), None)
-match = next((r for r in rows if r["variant"] == f"cache-tol-{tol}"), None)
-floor = next((r for r in rows if r["role"] == "noise-floor"), None)
-if ref and match:
-    print(f"Curve error of the same cache settings against an exact run, measured on the 720-element "
-          f"bar to 10 % (`{ablation}`, docs/ablation/notched-bar.md): "
-          + (f"{100 * float(match['curve_error_to_peak']):.1f} % up to the exact run's peak stress"
-             + (f" (noise floor {100 * float(floor['curve_error_to_peak']):.2f} %), " if floor else ", ")
-             if match.get("curve_error_to_peak") else "")
-          + f"{100 * float(match['curve_error']):.1f} % over the whole run"
-          + (f" (noise floor {100 * float(floor['curve_error']):.1f} %)" if floor else "")
-          + f"; {float(match['speedup']):.2f}x less wall time and {float(match['exact_reduction']):.1f}x "
-          f"fewer exact relaxations than the exact run ({float(ref['wall_seconds']):,.0f} s).")
-else:
-    print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}` here: the last one is "
-          "docs/ablation/notched-bar.md (`mstz ablate configs/ablation-notched-bar.toml` makes it anew).")
-print()
+only = os.environ.get("MESH", "")
+if not only:
+    print("| run | elements | atoms | steps | wall | exact relaxations | answers | fewer exact | hit rate | peak stress | final strain |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in runs:
+        s = json.load(open(os.path.join(r, "summary.json")))
+        c = s.get("cache") or {}
+        answers = s["exact_relaxations"] + s["cached_answers"]
+        fewer = answers / max(s["exact_relaxations"], 1)
+        print(f"| {os.path.basename(r)} | {s['elements']:,} | {s['atoms_total']:,} | {s['steps']:,} "
+              f"| {s['wall_seconds']:,.0f} s ({s['wall_seconds'] / 60:.1f} min) | {s['exact_relaxations']:,} "
+              f"| {answers:,} | {fewer:.1f}x | {100 * c.get('hit_rate', 0):.1f} % "
+              f"| {s['peak_nominal_stress_mpa']:.1f} MPa | {s['final_nominal_strain']:.3f} |")
+    print()
+    rows = list(csv.DictReader(open(ablation))) if os.path.exists(ablation) else []
+    ref = next((r for r in rows if r["role"] == "reference"), None)
+    match = next((r for r in rows if r["variant"] == f"cache-tol-{tol}"), None)
+    # The floor columns carry the largest error of the ablation's noise-floor runs.
+    floor = match if match and match.get("noise_floor", "NaN") != "NaN" else None
+    if ref and match:
+        print(f"Curve error of the same cache settings against an exact run, measured on the 720-element "
+              f"bar to 10 % (`{ablation}`, docs/ablation/notched-bar.md): "
+              + (f"{100 * float(match['curve_error_to_peak']):.1f} % up to the exact run's peak stress"
+                 + (f" (noise floor {100 * float(floor['noise_floor_to_peak']):.2f} %), " if floor and floor.get('noise_floor_to_peak') else ", ")
+                 if match.get("curve_error_to_peak") else "")
+              + f"{100 * float(match['curve_error']):.1f} % over the whole run"
+              + (f" (noise floor {100 * float(floor['noise_floor']):.1f} %)" if floor else "")
+              + f"; {float(match['speedup']):.2f}x less wall time and {float(match['exact_reduction']):.1f}x "
+              f"fewer exact relaxations than the exact run ({float(ref['wall_seconds']):,.0f} s).")
+    else:
+        print(f"No ablation with a `cache-tol-{tol}` variant in `{ablation}` here: the last one is "
+              "docs/ablation/notched-bar.md (`mstz ablate configs/ablation-notched-bar.toml` makes it anew).")
+    print()
 # An exact run of a Gmsh bar, if one was made (about 75 minutes for the coarse one here, about
 # 8 hours for the fine one: not run by this script). Same scene and loading as the cached run,
 # cache off:
@@ -198,7 +205,7 @@ print()
 # is another experiment). Its band maps are compared with the cached run's.
 series = lambda path: {int(r["step"]): (float(r["nominal_strain"]), float(r["nominal_stress_mpa"]))
                        for r in csv.DictReader(open(path))}
-for mesh in ["coarse", "fine"]:
+for mesh in [only] if only else []:
     exact = os.path.join(os.environ.get("EXACT_DIR", ""), f"IV-{mesh}-exact")
     cached = next((r for r in runs if os.path.basename(r) == f"IV-{mesh}"), None)
     if not cached:
@@ -275,10 +282,8 @@ for mesh in ["coarse", "fine"]:
               f"{sf.get('wall_seconds', 0):,.0f} s, {sf.get('plastic_events', 0):,} plastic events, "
               f"peak {max(v[1] for v in f.values()):.1f} MPa): " + errors(f, shared) + ".")
         print()
-print()
 PY
-    local mesh ex
-    for mesh in coarse fine; do
+        [ -n "$mesh" ] || continue
         ex=$OUT/IV-$mesh-exact
         have "IV-$mesh" && [ -f "$ex/stress_strain.csv" ] || continue
         local more=() labels="cached (tol $IV_TOL),exact"
