@@ -153,10 +153,11 @@ pub fn run(args: AblateArgs) -> Result<()> {
     // The noise floor: the largest error of the noise-floor runs, measure by measure.
     let floors: Vec<&Row> = rows.iter().filter(|r| r.role == Role::NoiseFloor).collect();
     let largest = |f: fn(&Row) -> f64| {
-        floors.iter().map(|r| f(r)).fold(
-            f64::NAN,
-            |a: f64, b| if a.is_nan() || b > a { b } else { a },
-        )
+        floors
+            .iter()
+            .map(|r| f(r))
+            .reduce(f64::max)
+            .unwrap_or(f64::NAN)
     };
     let noise_curve = largest(|r| r.curve);
     let noise_to_peak = largest(|r| r.curve_to_peak);
