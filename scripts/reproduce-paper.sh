@@ -542,4 +542,4 @@ open(new_path, "w").write("".join(out))
 PY
 fi
 mv docs/validation.md.tmp docs/validation.md
-say "done: docs/validation.md"
+say "done: docs/validation.md ($only, $mode mode: this invocation took $((SECONDS / 3600)) h $((SECONDS % 3600 / 60)) min)"
