@@ -419,6 +419,45 @@ fn newton_keeps_its_factor_across_elastic_steps_and_counts_factorisations() {
     );
 }
 
+/// The refactorisation threshold only decides how stale a preconditioner may get: the same
+/// elastic path (steps of 2e-3, the size of a cached run's served gaps) reaches the same
+/// minima at either threshold, with fewer factorisations at the laxer one.
+#[test]
+fn a_laxer_refactor_threshold_keeps_the_minima_and_factorises_less() {
+    let run = |contraction: f64| {
+        let mut svc = service(1e-10);
+        svc.settings.minimiser = mstz::atomistic::minimise::MinimiserKind::Newton;
+        svc.settings.refactor_contraction = contraction;
+        let mut state = PointState::from_system(0, 0, &reference_glass());
+        let (mut stresses, mut factorisations) = (Vec::new(), 0);
+        // up to the first plastic event (after it the two may end in different basins)
+        for k in 1..=20 {
+            let r = svc.evaluate(&mut state, &shear(k as f64 * 2e-3)).unwrap();
+            if r.plastic_event {
+                break;
+            }
+            stresses.push(r.sigma);
+            factorisations = state.counters.factorisations;
+        }
+        (stresses, factorisations)
+    };
+    let (strict, n_strict) = run(0.7);
+    let (lax, n_lax) = run(0.95);
+    assert!(strict.len() >= 4, "only {} elastic steps", strict.len());
+    assert_eq!(strict.len(), lax.len(), "the first plastic event moved");
+    for (k, (a, b)) in strict.iter().zip(&lax).enumerate() {
+        assert!(
+            (a - b).abs().max() < 1e-7,
+            "step {}: {a} against {b}",
+            k + 1
+        );
+    }
+    assert!(
+        n_lax < n_strict,
+        "factorisations: {n_lax} at 0.95, {n_strict} at 0.7"
+    );
+}
+
 #[test]
 fn lowest_mode_matches_the_dense_hessian_and_falls_before_a_plastic_event() {
     // With `newton`, the service can estimate the relaxed cell's lowest vibrational

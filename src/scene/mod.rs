@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind};
+use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StaleNewton};
 use crate::diagnostics::DiagnosticsSpec;
 use crate::error::ConfigError;
 use crate::fe::NotchedBar;
@@ -163,6 +163,8 @@ pub struct RelaxationSpec {
     /// Largest change of a component of F relaxed in one go; larger requests are split
     /// into equal substeps (0: never split).
     pub max_increment: f64,
+    /// `newton` only: refactorise when a step contracts the gradient by less than this.
+    pub refactor_contraction: f64,
 }
 
 impl Default for RelaxationSpec {
@@ -175,6 +177,7 @@ impl Default for RelaxationSpec {
             plastic_displacement: 0.1,
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
+            refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
         }
     }
 }
@@ -209,6 +212,16 @@ impl RelaxationSpec {
                     ));
                 }
                 self.max_increment
+            },
+            refactor_contraction: {
+                let c = self.refactor_contraction;
+                if !(c > 0.0 && c < 1.0) {
+                    return Err(value_error(
+                        "relaxation.refactor_contraction",
+                        &format!("must be between 0 and 1 (exclusive), found {c}"),
+                    ));
+                }
+                c
             },
             lowest_mode: false,
         })

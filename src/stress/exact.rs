@@ -54,6 +54,10 @@ pub struct ServiceSettings {
     /// along the straight path from the last F in equal substeps no larger than this, as a
     /// quasi-static path would be (0: never substep). FE steps change F by ~1e-4.
     pub max_increment: f64,
+    /// `newton` only: refactorise the Hessian when a step contracts the gradient norm by
+    /// less than this factor (the kept factor has gone stale). Higher: fewer factorisations
+    /// (≈ 20 force evaluations' worth each), more steps on a stale factor.
+    pub refactor_contraction: f64,
     /// Estimate the lowest vibrational eigenvalue of each relaxed cell (`newton` only; set by
     /// a cache that looks ahead for instabilities, not a scene key).
     #[serde(skip)]
@@ -73,6 +77,7 @@ impl Default for ServiceSettings {
             plastic_displacement: 0.1,
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
+            refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
             lowest_mode: false,
         }
     }
@@ -160,6 +165,7 @@ impl ExactService {
         let s = &self.settings;
         let mut report = if s.minimiser == MinimiserKind::Newton {
             let mut m = StaleNewton::with_factor(state.preconditioner.take());
+            m.contraction = s.refactor_contraction;
             let r = relax_fixed_cell(&self.potential, &mut system, &mut ws, &mut m, &s.minimise);
             state.counters.factorisations += m.factorisations as u64;
             state.counters.failed_factorisations += m.failed_factorisations as u64;

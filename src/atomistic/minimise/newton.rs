@@ -310,7 +310,7 @@ impl Default for StaleNewton {
     fn default() -> Self {
         Self {
             line_search: LineSearch::with_curvature(0.9),
-            contraction: 0.7,
+            contraction: Self::DEFAULT_CONTRACTION,
             retry_drop: 0.1,
             factor: None,
             refactor: false,
@@ -326,6 +326,9 @@ impl Default for StaleNewton {
 }
 
 impl StaleNewton {
+    /// The default of [`StaleNewton::contraction`].
+    pub const DEFAULT_CONTRACTION: f64 = 0.7;
+
     /// Start from a factor kept from an earlier relaxation.
     pub fn with_factor(factor: Option<HessianFactor>) -> Self {
         Self {
