@@ -17,7 +17,9 @@ pub struct RunArgs {
     #[arg(required_unless_present = "resume")]
     pub scene: Option<PathBuf>,
     /// Continue the run in this folder from its checkpoint (same scene, library and cache
-    /// settings as it started with; the result is bitwise that of an uninterrupted run).
+    /// settings as it started with; the result is bitwise that of an uninterrupted run, or
+    /// close to it when the checkpoint left out the `newton` factors, see
+    /// `checkpoint.max_factor_mb`).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["scene", "out", "overrides"])]
     pub resume: Option<PathBuf>,
     /// Run folder (default: runs/<scene name>).
