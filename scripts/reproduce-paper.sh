@@ -78,7 +78,8 @@ else
     III=()
     IIIS=()
     IV_RUNS=(coarse fine)
-    # the headline settings (README): tolerance 0.04, starts extrapolated along the path
+    # the headline settings (README): tolerance 0.04, starts extrapolated along the path (the
+    # README's second fine-bar row adds --set cache.lookahead=0.5: closer to exact, slower)
     IV_SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set cache.tolerance=0.04
         --set cache.trust_radius=8e-3 --set cache.max_radius=3.2e-2 --set cache.marker_radius=2e-3)
 fi
@@ -415,7 +416,7 @@ response, and after it the band maps at 10 % measure a broken ligament (the angl
 Comparisons between meshes are therefore made at 4 % and 8 %.
 TEXT
     echo
-    echo "Cache tolerance in these runs: $IV_TOL (reduced stress units; docs/cache.md)."
+    echo "Cache tolerance in these runs: $IV_TOL (reduced stress units; docs/cache.md); all their settings: \`${IV_SETS[*]}\`."
     echo
     curves fig10-bar-curves.png "notched bar: nominal stress-strain" $(for b in "${IV_RUNS[@]}"; do echo "IV-$b"; done)
     echo

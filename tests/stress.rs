@@ -512,3 +512,39 @@ fn lowest_mode_matches_the_dense_hessian_and_falls_before_a_plastic_event() {
     eprintln!("λ 30 steps before the event {before}, last before it {last}");
     assert!(last < 0.5 * before, "λ did not fall: {before} → {last}");
 }
+
+/// The look-ahead's eigenvalue estimate is work like any other: its force evaluations are in
+/// the point's count and in the result's report, and it does not move the minimum the
+/// relaxation found.
+#[test]
+fn the_lowest_mode_estimate_is_counted_and_leaves_the_minimum_alone() {
+    let run = |lowest_mode: bool| {
+        let mut svc = service(1e-10);
+        svc.settings.minimiser = mstz::atomistic::minimise::MinimiserKind::Newton;
+        svc.settings.lowest_mode = lowest_mode;
+        let mut state = PointState::from_system(0, 0, &reference_glass());
+        let (mut out, mut reported) = (Vec::new(), 0);
+        for k in 1..=5 {
+            let r = svc.evaluate(&mut state, &shear(k as f64 * 1e-3)).unwrap();
+            assert_eq!(r.lowest_eigenvalue.is_some(), lowest_mode, "step {k}");
+            out.push(r.sigma);
+            reported += r.relax.evaluations as u64;
+        }
+        // what a run's summary adds up is what the point counted
+        assert_eq!(reported, state.counters.force_evaluations);
+        (out, state.counters)
+    };
+    let (plain, c_plain) = run(false);
+    let (with, c_with) = run(true);
+    assert_eq!(plain, with, "the estimate changed the relaxed stresses");
+    assert_eq!(c_plain.evaluations, c_with.evaluations);
+    eprintln!(
+        "force evaluations of 5 relaxations: {} without the estimate, {} with it",
+        c_plain.force_evaluations, c_with.force_evaluations
+    );
+    // at least one Hessian product per iteration, a few iterations per relaxation
+    assert!(
+        c_with.force_evaluations >= c_plain.force_evaluations + 2 * 5,
+        "{c_plain:?} against {c_with:?}"
+    );
+}

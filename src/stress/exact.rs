@@ -228,9 +228,10 @@ impl ExactService {
         }
         let mut forces = vec![[0.0; 3]; system.len()];
         let ev = ws.evaluate_system(&self.potential, &system, &mut forces, Request::ALL);
-        let lowest_eigenvalue = match &state.preconditioner {
+        // the eigenvalue estimate's force evaluations are counted as the relaxation's work
+        let (lowest_eigenvalue, mode_evaluations) = match &state.preconditioner {
             Some(factor) if s.lowest_mode && s.minimiser == MinimiserKind::Newton => {
-                let (lambda, mode) = lowest_mode(
+                let (lambda, mode, mode_evaluations) = lowest_mode(
                     &self.potential,
                     &system,
                     &mut ws,
@@ -239,9 +240,10 @@ impl ExactService {
                     state.lowest_mode.take(),
                 );
                 state.lowest_mode = Some(mode);
-                Some(lambda)
+                state.counters.force_evaluations += mode_evaluations;
+                (Some(lambda), mode_evaluations)
             }
-            _ => None,
+            _ => (None, 0),
         };
         state.kept_list.0 = Some(ws);
         let sigma = ev.cauchy_stress(&system.cell);
@@ -280,7 +282,10 @@ impl ExactService {
             sigma,
             energy_per_atom: ev.energy / n,
             provenance: Provenance::Relaxed,
-            relax: report,
+            relax: crate::atomistic::minimise::MinimiseReport {
+                evaluations: report.evaluations + mode_evaluations as usize,
+                ..report
+            },
             plastic_event: plastic,
             max_nonaffine_displacement: max_disp,
             relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
@@ -289,9 +294,15 @@ impl ExactService {
     }
 }
 
-/// Preconditioned inverse iterations (PINVIT) of the lowest-mode estimate per relaxation,
-/// each one Hessian product (one force evaluation), warm-started from the point's last mode.
+/// Preconditioned inverse iterations (PINVIT) of the lowest-mode estimate per relaxation at
+/// most, each one Hessian product (one force evaluation) and one solve, warm-started from the
+/// point's last mode.
 const MODE_ITERATIONS: usize = 3;
+
+/// A warm-started estimate stops as soon as an iteration moves the Rayleigh quotient by less
+/// than this fraction of it: between a point's relaxations the mode changes little, and near
+/// an instability, where the estimate matters (ρ → 0), the relative test keeps iterating.
+const MODE_RTOL: f64 = 1e-3;
 
 /// The same from a cold start (a point's first estimate).
 const MODE_ITERATIONS_COLD: usize = 30;
@@ -306,7 +317,7 @@ const MODE_PROBE: f64 = 1e-5;
 /// difference of the forces at the relaxed positions. Near a saddle-node instability this
 /// eigenvalue falls to zero as √(γc − γ) (Maloney & Lemaître), so its square, extrapolated
 /// along the path, says how far the basin reaches. `forces` are those at the relaxed
-/// positions.
+/// positions. Also returns the force evaluations it made (counted in the point's work).
 fn lowest_mode(
     potential: &LennardJones,
     system: &crate::atomistic::System,
@@ -314,7 +325,7 @@ fn lowest_mode(
     forces: &[[f64; 3]],
     factor: &crate::atomistic::minimise::HessianFactor,
     start: Option<Vec<f64>>,
-) -> (f64, Vec<f64>) {
+) -> (f64, Vec<f64>, u64) {
     let n = system.len();
     let untranslate = |x: &mut [f64]| {
         for p in 0..3 {
@@ -326,7 +337,7 @@ fn lowest_mode(
             x.iter_mut().for_each(|v| *v /= norm);
         }
     };
-    let mut iterations = MODE_ITERATIONS;
+    let (mut iterations, mut warm) = (MODE_ITERATIONS, true);
     let mut x = match start {
         Some(v) if v.len() == 3 * n => v,
         // A fixed, deterministic start with a component along every mode, turned towards the
@@ -339,7 +350,7 @@ fn lowest_mode(
                 untranslate(&mut v);
                 factor.0.solve_in_place(&mut v);
             }
-            iterations = MODE_ITERATIONS_COLD;
+            (iterations, warm) = (MODE_ITERATIONS_COLD, false);
             v
         }
     };
@@ -348,7 +359,7 @@ fn lowest_mode(
     let mut shifted = vec![[0.0; 3]; n];
     let mut hx = vec![0.0; 3 * n];
     let mut r = vec![0.0; 3 * n];
-    let mut rho = 0.0;
+    let (mut rho, mut evaluations) = (0.0, 0);
     for it in 0..=iterations {
         // H·x ≈ −(f(r + ε·x) − f(r))/ε
         for ((p, r), d) in probe
@@ -367,8 +378,10 @@ fn lowest_mode(
                 h[k] = -(a[k] - b[k]) / MODE_PROBE;
             }
         }
+        evaluations += 1;
+        let previous = rho;
         rho = x.iter().zip(&hx).map(|(a, b)| a * b).sum();
-        if it == iterations {
+        if it == iterations || (warm && it > 0 && (rho - previous).abs() <= MODE_RTOL * rho.abs()) {
             break;
         }
         r.iter_mut()
@@ -378,7 +391,7 @@ fn lowest_mode(
         x.iter_mut().zip(&r).for_each(|(v, w)| *v -= w);
         untranslate(&mut x);
     }
-    (rho, x)
+    (rho, x, evaluations)
 }
 
 /// Moves the Cauchy–Born guess along the previous step's non-affine motion.

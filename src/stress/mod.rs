@@ -268,6 +268,9 @@ pub struct StressResult {
     pub sigma: Matrix3<f64>,
     pub energy_per_atom: f64,
     pub provenance: Provenance,
+    /// The relaxation's report; its `evaluations` also count those of the look-ahead's
+    /// eigenvalue estimate ([`ServiceSettings::lowest_mode`]), so that run summaries hold all
+    /// the work.
     pub relax: MinimiseReport,
     /// The relaxation left the basin predicted by linear response (see
     /// [`ServiceSettings::plastic_displacement`]).
