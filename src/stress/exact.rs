@@ -294,9 +294,9 @@ impl ExactService {
     }
 }
 
-/// Preconditioned inverse iterations (PINVIT) of the lowest-mode estimate per relaxation at
-/// most, each one Hessian product (one force evaluation) and one solve, warm-started from the
-/// point's last mode.
+/// Most preconditioned inverse iterations (PINVIT) of the lowest-mode estimate per
+/// relaxation, warm-started from the point's last mode; each is one Hessian product (one
+/// force evaluation) and one solve.
 const MODE_ITERATIONS: usize = 3;
 
 /// A warm-started estimate stops as soon as an iteration moves the Rayleigh quotient by less
