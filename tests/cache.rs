@@ -395,3 +395,153 @@ fn the_lookahead_flags_queries_only_as_the_basin_ends() {
         "flagged far from the event at {event}: {flagged:?}"
     );
 }
+
+#[test]
+fn a_lookahead_spacing_leaves_out_recent_estimates_but_not_the_ones_that_decide() {
+    // The same path with `lookahead_spacing` = 2e-3 (ten steps): an exact relaxation within
+    // 2e-3 of the point's last estimate leaves the estimate out, except where the look-ahead
+    // itself asked for the relaxation and at the plastic event (its new basin's first
+    // estimate). The instability is still flagged just before the event.
+    let lib = common::reference_library();
+    let newton = ExactService::new(
+        lib.potential(),
+        ServiceSettings {
+            minimiser: MinimiserKind::Newton,
+            ..Default::default()
+        },
+    );
+    let settings = CacheSettings {
+        lookahead: 0.5,
+        lookahead_spacing: 2e-3,
+        ..checking_settings(4e-2)
+    };
+    let svc = CachedService::new(newton, &lib, settings);
+    let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
+    let (mut flagged, mut estimated) = (Vec::new(), Vec::new());
+    let mut event = None;
+    for k in 1..=1000 {
+        let before = svc.stats();
+        let r = svc.evaluate(&mut point, &shear(2e-4 * k as f64)).unwrap();
+        assert_eq!(r.provenance, Provenance::Relaxed);
+        let after = svc.stats();
+        assert_eq!(
+            after.lowest_mode_estimates + after.lowest_mode_skipped,
+            before.lowest_mode_estimates + before.lowest_mode_skipped + 1,
+            "step {k}: every exact relaxation either estimates or leaves it out"
+        );
+        assert_eq!(
+            r.lowest_eigenvalue.is_some(),
+            after.lowest_mode_estimates > before.lowest_mode_estimates
+        );
+        if r.lowest_eigenvalue.is_some() {
+            estimated.push(k);
+        }
+        if after.exact_lookahead > before.exact_lookahead {
+            flagged.push(k);
+            assert!(
+                r.lowest_eigenvalue.is_some(),
+                "step {k} was flagged but not estimated"
+            );
+        }
+        if r.plastic_event {
+            assert!(
+                r.lowest_eigenvalue.is_some(),
+                "the event at {k} was not estimated"
+            );
+            event = Some(k);
+            break;
+        }
+    }
+    let event = event.expect("an event within 20 % shear");
+    eprintln!("event at step {event}, flagged {flagged:?}, estimated {estimated:?}");
+    // Away from the end of the basin, one estimate in ten steps.
+    let early: Vec<_> = estimated.iter().filter(|&&k| k + 30 < event).collect();
+    assert!(
+        early.windows(2).all(|w| w[1] - w[0] >= 10),
+        "estimated closer than the spacing: {early:?}"
+    );
+    assert!(
+        estimated.len() < event / 3,
+        "{} estimates in {event} steps",
+        estimated.len()
+    );
+    assert!(
+        !flagged.is_empty(),
+        "nothing flagged before the event at {event}"
+    );
+    assert!(
+        flagged.iter().all(|&k| k + 15 >= event),
+        "flagged far from the event at {event}: {flagged:?}"
+    );
+}
+
+#[test]
+fn a_one_evaluation_estimate_tracks_the_converged_one_and_still_flags_the_basin_end() {
+    // With `lookahead_evaluations` = 1 each warm estimate is the Rayleigh quotient of the
+    // mode one update old: an upper bound on λ that, updated at every relaxation, must stay
+    // close to the converged estimate along the path and flag the same end of the basin, for
+    // about a third of the estimate's force evaluations.
+    let lib = common::reference_library();
+    let run = |evaluations: usize| {
+        let newton = ExactService::new(
+            lib.potential(),
+            ServiceSettings {
+                minimiser: MinimiserKind::Newton,
+                ..Default::default()
+            },
+        );
+        let settings = CacheSettings {
+            lookahead: 0.5,
+            lookahead_evaluations: evaluations,
+            ..checking_settings(4e-2)
+        };
+        let svc = CachedService::new(newton, &lib, settings);
+        let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
+        let (mut lambdas, mut flagged) = (Vec::new(), Vec::new());
+        for k in 1..=1000 {
+            let before = svc.stats().exact_lookahead;
+            let r = svc.evaluate(&mut point, &shear(2e-4 * k as f64)).unwrap();
+            if svc.stats().exact_lookahead > before {
+                flagged.push(k);
+            }
+            if r.plastic_event {
+                break;
+            }
+            lambdas.push(r.lowest_eigenvalue.expect("newton estimates"));
+        }
+        (lambdas, flagged, point.counters.force_evaluations)
+    };
+    let (converged, flagged_converged, work_converged) = run(0);
+    let (single, flagged_single, work_single) = run(1);
+    let event = converged.len() + 1;
+    eprintln!(
+        "event at step {event}: flagged {flagged_converged:?} converged, {flagged_single:?} one \
+         evaluation; force evaluations {work_converged} against {work_single}"
+    );
+    assert_eq!(
+        single.len(),
+        converged.len(),
+        "the estimate moved the event"
+    );
+    // (λ ≈ 2.3 on most of the path, falling to ≈ 0.1 at its end, where the upper bound
+    // is off by most)
+    let worst = single
+        .iter()
+        .zip(&converged)
+        .map(|(a, b)| (a - b).abs() / (0.03 * b + 0.05))
+        .fold(0.0f64, f64::max);
+    eprintln!("largest difference of λ, in units of 3 % + 0.05: {worst:.3}");
+    assert!(worst < 1.0, "one-evaluation λ off by {worst:.3} units");
+    assert!(
+        !flagged_single.is_empty(),
+        "nothing flagged before the event at {event}"
+    );
+    assert!(
+        flagged_single.iter().all(|&k| k + 15 >= event),
+        "flagged far from the event at {event}: {flagged_single:?}"
+    );
+    assert!(
+        work_single < work_converged,
+        "{work_single} ≥ {work_converged}"
+    );
+}

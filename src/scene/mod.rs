@@ -224,6 +224,7 @@ impl RelaxationSpec {
                 c
             },
             lowest_mode: false,
+            lowest_mode_evaluations: 0,
         })
     }
 }

@@ -90,6 +90,18 @@ pub struct CacheSettings {
     /// gradient of λ² (measured with the cell's curvature) stand in. 0: off (default; 0.5
     /// tried: docs/cache.md).
     pub lookahead: f64,
+    /// With `lookahead`: an exact relaxation closer than this (strain distance) to the
+    /// point's last eigenvalue estimate on its branch, and closer than half the distance
+    /// that estimate allows to be served, leaves the estimate out and keeps the last one's
+    /// extrapolated limit, unless the look-ahead itself asked for the relaxation (the limit
+    /// is reached) or it finds a plastic event (a new basin's first estimate).
+    /// 0: estimate at every exact relaxation (default).
+    pub lookahead_spacing: f64,
+    /// With `lookahead`: most force evaluations of an estimate warm-started from the point's
+    /// last mode, each followed by one update of the mode (so the iteration continues at
+    /// the next estimate); 0: iterate each estimate to convergence, at most 4 evaluations
+    /// (default). A point's first estimate always iterates up to 30 times.
+    pub lookahead_evaluations: usize,
 }
 
 /// How an entry's stress is extended to a nearby strain (design.md section 5).
@@ -133,6 +145,8 @@ impl Default for CacheSettings {
             save: true,
             predictor: Predictor::default(),
             lookahead: 0.0,
+            lookahead_spacing: 0.0,
+            lookahead_evaluations: 0,
         }
     }
 }
@@ -180,6 +194,12 @@ impl CacheSettings {
                 self.lookahead
             ));
         }
+        if !(self.lookahead_spacing >= 0.0 && self.lookahead_spacing.is_finite()) {
+            return Err(format!(
+                "cache.lookahead_spacing must be finite and >= 0, found {}",
+                self.lookahead_spacing
+            ));
+        }
         if self.capacity == 0 {
             return Err("cache.capacity must be >= 1".into());
         }
@@ -210,12 +230,17 @@ pub struct CacheTrack {
     pub prev_e: [f64; 6],
     #[serde(default)]
     pub prev_s: [f64; 6],
-    /// Lowest eigenvalue at the last exact state (0: unknown) and how far from that state
-    /// the point may be served before the extrapolated instability (none: no limit).
+    /// Lowest eigenvalue at the last estimate on the branch (0: unknown) and how far from
+    /// that estimate's strain `mode_e` the point may be served before the extrapolated
+    /// instability (none: no limit); `mode_estimates` counts the branch's estimates.
     #[serde(default)]
     pub last_lambda: f64,
     #[serde(default)]
     pub lookahead_limit: Option<f64>,
+    #[serde(default)]
+    pub mode_e: [f64; 6],
+    #[serde(default)]
+    pub mode_estimates: u32,
 }
 
 /// How an answer was obtained.
@@ -245,6 +270,12 @@ pub struct CacheStats {
     /// Relaxed because the point's extrapolated lowest eigenvalue said an instability is near.
     #[serde(default)]
     pub exact_lookahead: u64,
+    /// Exact relaxations (with `lookahead`) that estimated the lowest eigenvalue, and those
+    /// that left it out (`lookahead_spacing`, or no Hessian factor kept to estimate with).
+    #[serde(default)]
+    pub lowest_mode_estimates: u64,
+    #[serde(default)]
+    pub lowest_mode_skipped: u64,
     pub exact_recheck: u64,
     pub exact_disabled: u64,
     /// Exact results not stored because they missed the force tolerance.
@@ -695,6 +726,7 @@ impl CachedService {
     pub fn new(mut exact: ExactService, library: &Library, settings: CacheSettings) -> Self {
         let fingerprint = library.to_bytes().map(|b| crc32fast::hash(&b)).unwrap_or(0);
         exact.settings.lowest_mode = settings.enabled && settings.lookahead > 0.0;
+        exact.settings.lowest_mode_evaluations = settings.lookahead_evaluations;
         Self {
             exact,
             settings,
@@ -811,11 +843,11 @@ impl CachedService {
         let own = state
             .cache
             .lookahead_limit
-            .is_some_and(|l| (e - V6::from(state.cache.last_e)).norm() > l);
-        // Before a point has two exact states on its path, its cell's virgin basin tells.
+            .is_some_and(|l| (e - V6::from(state.cache.mode_e)).norm() > l);
+        // Before a point has two estimates on its path, its cell's virgin basin tells.
         let virgin = self.settings.lookahead > 0.0
             && state.cache.branch == 0
-            && !state.cache.has_prev
+            && state.cache.mode_estimates < 2
             && self
                 .cell_curvature(state.cell_id)
                 .and_then(|k| k.virgin_reach(&e))
@@ -874,6 +906,26 @@ impl CachedService {
         }
     }
 
+    /// Whether the point's last eigenvalue estimate is close enough to this exact relaxation
+    /// to stand for it (`lookahead_spacing`, and half the distance the last estimate allows
+    /// to be served: λ² bends down towards an instability, so a limit extrapolated from
+    /// far off is too long and is refined as the point nears it); never when the look-ahead
+    /// asked for the relaxation.
+    fn estimate_recent(&self, state: &PointState, lookup: &Lookup) -> bool {
+        let s = &self.settings;
+        let near = s.lookahead_spacing.min(
+            state
+                .cache
+                .lookahead_limit
+                .map_or(f64::INFINITY, |l| 0.5 * l),
+        );
+        s.lookahead > 0.0
+            && s.lookahead_spacing > 0.0
+            && lookup.served != Served::Lookahead
+            && state.cache.mode_estimates > 0
+            && (lookup.e - V6::from(state.cache.mode_e)).norm() < near
+    }
+
     /// Stores one exact result (sequential phase) and updates the point's record.
     fn record(
         &self,
@@ -887,6 +939,13 @@ impl CachedService {
         store.stats.count(lookup.served);
         if !s.enabled {
             return;
+        }
+        if s.lookahead > 0.0 {
+            if result.lowest_eigenvalue.is_some() {
+                store.stats.lowest_mode_estimates += 1;
+            } else {
+                store.stats.lowest_mode_skipped += 1;
+            }
         }
         if !result.relax.stop.is_converged() {
             store.stats.not_stored_unconverged += 1;
@@ -944,17 +1003,21 @@ impl CachedService {
             state.cache.has_prev = false;
             state.cache.last_lambda = result.lowest_eigenvalue.unwrap_or(0.0);
             state.cache.lookahead_limit = None;
+            state.cache.mode_e = e.into();
+            state.cache.mode_estimates = u32::from(result.lowest_eigenvalue.is_some());
         } else {
             if s.lookahead > 0.0
                 && let Some(lambda) = result.lowest_eigenvalue
             {
                 state.cache.lookahead_limit = lookahead_limit(
-                    state.cache.has_last.then_some(state.cache.last_lambda),
+                    (state.cache.mode_estimates > 0).then_some(state.cache.last_lambda),
                     lambda,
-                    (e - V6::from(state.cache.last_e)).norm(),
+                    (e - V6::from(state.cache.mode_e)).norm(),
                 )
                 .map(|d| s.lookahead * d);
                 state.cache.last_lambda = lambda;
+                state.cache.mode_e = e.into();
+                state.cache.mode_estimates = state.cache.mode_estimates.saturating_add(1);
             }
             if let Some((pred, d)) = lookup.prediction {
                 let err = (pred - s_exact).norm();
@@ -1244,7 +1307,12 @@ impl StressService for CachedService {
                 }
                 match (l.served, &l.prediction) {
                     (Served::Hit, Some((pred, _))) => Ok(Self::served_result(s, f, pred)),
-                    _ => self.exact.evaluate(s, f),
+                    _ => {
+                        s.skip_lowest_mode = self.estimate_recent(s, l);
+                        let r = self.exact.evaluate(s, f);
+                        s.skip_lowest_mode = false;
+                        r
+                    }
                 }
             })
             .collect();

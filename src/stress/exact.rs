@@ -62,6 +62,12 @@ pub struct ServiceSettings {
     /// a cache that looks ahead for instabilities, not a scene key).
     #[serde(skip)]
     pub lowest_mode: bool,
+    /// Most force evaluations of a warm-started estimate, each followed by one update of the
+    /// mode kept for the next estimate (0: iterate to convergence, at most
+    /// [`MODE_ITERATIONS`] updates, as by default). Set by the cache
+    /// (`cache.lookahead_evaluations`).
+    #[serde(skip)]
+    pub lowest_mode_evaluations: usize,
 }
 
 /// Below this det F a cell is too compressed to mean anything (atoms overlap): the request is
@@ -79,6 +85,7 @@ impl Default for ServiceSettings {
             max_increment: 0.02,
             refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
             lowest_mode: false,
+            lowest_mode_evaluations: 0,
         }
     }
 }
@@ -228,24 +235,6 @@ impl ExactService {
         }
         let mut forces = vec![[0.0; 3]; system.len()];
         let ev = ws.evaluate_system(&self.potential, &system, &mut forces, Request::ALL);
-        // the eigenvalue estimate's force evaluations are counted as the relaxation's work
-        let (lowest_eigenvalue, mode_evaluations) = match &state.preconditioner {
-            Some(factor) if s.lowest_mode && s.minimiser == MinimiserKind::Newton => {
-                let (lambda, mode, mode_evaluations) = lowest_mode(
-                    &self.potential,
-                    &system,
-                    &mut ws,
-                    &forces,
-                    factor,
-                    state.lowest_mode.take(),
-                );
-                state.lowest_mode = Some(mode);
-                state.counters.force_evaluations += mode_evaluations;
-                (Some(lambda), mode_evaluations)
-            }
-            _ => (None, 0),
-        };
-        state.kept_list.0 = Some(ws);
         let sigma = ev.cauchy_stress(&system.cell);
         let p = first_piola_kirchhoff(&sigma, f).ok_or(StressError::Inverted { point, det })?;
         if p.iter().any(|v| !v.is_finite()) {
@@ -262,6 +251,28 @@ impl ExactService {
         if plastic {
             state.counters.plastic_events += 1;
         }
+        // The eigenvalue estimate, unless the caller left it out for this relaxation (never
+        // at a plastic event: a new basin needs its first estimate); its force evaluations
+        // are counted as the relaxation's work.
+        let wanted = !state.skip_lowest_mode || plastic;
+        let (lowest_eigenvalue, mode_evaluations) = match &state.preconditioner {
+            Some(factor) if s.lowest_mode && wanted && s.minimiser == MinimiserKind::Newton => {
+                let (lambda, mode, mode_evaluations) = lowest_mode(
+                    &self.potential,
+                    &system,
+                    &mut ws,
+                    &forces,
+                    factor,
+                    state.lowest_mode.take(),
+                    s.lowest_mode_evaluations,
+                );
+                state.lowest_mode = Some(mode);
+                state.counters.force_evaluations += mode_evaluations;
+                (Some(lambda), mode_evaluations)
+            }
+            _ => (None, 0),
+        };
+        state.kept_list.0 = Some(ws);
         // store the new history: scaled positions (and the previous ones), not wrapped: an
         // atom that crosses a face keeps continuous coordinates, so the next relaxation starts
         // where the kept neighbour list expects it (a wrapped atom jumps by a box vector and
@@ -318,6 +329,9 @@ const MODE_PROBE: f64 = 1e-5;
 /// eigenvalue falls to zero as √(γc − γ) (Maloney & Lemaître), so its square, extrapolated
 /// along the path, says how far the basin reaches. `forces` are those at the relaxed
 /// positions. Also returns the force evaluations it made (counted in the point's work).
+/// With `budget > 0` a warm start makes at most `budget` evaluations and updates the mode
+/// after each, the last update only for the next estimate: the iteration is spread along the
+/// path, and ρ is the Rayleigh quotient of a mode one update old (an upper bound on λ).
 fn lowest_mode(
     potential: &LennardJones,
     system: &crate::atomistic::System,
@@ -325,6 +339,7 @@ fn lowest_mode(
     forces: &[[f64; 3]],
     factor: &crate::atomistic::minimise::HessianFactor,
     start: Option<Vec<f64>>,
+    budget: usize,
 ) -> (f64, Vec<f64>, u64) {
     let n = system.len();
     let untranslate = |x: &mut [f64]| {
@@ -381,7 +396,9 @@ fn lowest_mode(
         evaluations += 1;
         let previous = rho;
         rho = x.iter().zip(&hx).map(|(a, b)| a * b).sum();
-        if it == iterations || (warm && it > 0 && (rho - previous).abs() <= MODE_RTOL * rho.abs()) {
+        let converged = warm && it > 0 && (rho - previous).abs() <= MODE_RTOL * rho.abs();
+        let spread = warm && budget > 0;
+        if !spread && (it == iterations || converged) {
             break;
         }
         r.iter_mut()
@@ -390,6 +407,9 @@ fn lowest_mode(
         factor.0.solve_in_place(&mut r);
         x.iter_mut().zip(&r).for_each(|(v, w)| *v -= w);
         untranslate(&mut x);
+        if spread && (it + 1 >= budget || converged) {
+            break;
+        }
     }
     (rho, x, evaluations)
 }

@@ -102,6 +102,11 @@ pub struct PointState {
     /// gives bitwise the same relaxation).
     #[serde(skip)]
     pub kept_list: KeptList,
+    /// Set by a caller for the next evaluation: the lowest-mode estimate may be left out
+    /// (it is still made if the relaxation finds a plastic event). A caching service sets
+    /// it where the point's last estimate is recent ([`cache::CacheSettings::lookahead_spacing`]).
+    #[serde(skip)]
+    pub skip_lowest_mode: bool,
 }
 
 /// A neighbour list kept between a point's relaxations. It is a cache: two states are equal
@@ -166,6 +171,7 @@ impl PointState {
             preconditioner: None,
             lowest_mode: None,
             kept_list: KeptList::default(),
+            skip_lowest_mode: false,
         }
     }
 
@@ -188,6 +194,7 @@ impl PointState {
             preconditioner: None,
             lowest_mode: None,
             kept_list: KeptList::default(),
+            skip_lowest_mode: false,
         }
     }
 
@@ -211,6 +218,7 @@ impl PointState {
             preconditioner: None,
             lowest_mode: None,
             kept_list: KeptList::default(),
+            skip_lowest_mode: false,
         }
     }
 
