@@ -350,13 +350,8 @@ fn the_virgin_curvature_predicts_a_fresh_point_better_than_the_tangent() {
     );
 }
 
-#[test]
-fn the_lookahead_flags_queries_only_as_the_basin_ends() {
-    // Along a shear path relaxed at every step (re-check fraction 1: every query is relaxed,
-    // and counted as a look-ahead relaxation when the limit, not the draw, decided it), the
-    // extrapolated lowest eigenvalue must flag the steps just before the first plastic event,
-    // and no step far from it.
-    let lib = common::reference_library();
+/// A cache around the `newton` service (the one that estimates the lowest eigenvalue).
+fn newton_cache(lib: &Library, settings: CacheSettings) -> CachedService {
     let newton = ExactService::new(
         lib.potential(),
         ServiceSettings {
@@ -364,11 +359,35 @@ fn the_lookahead_flags_queries_only_as_the_basin_ends() {
             ..Default::default()
         },
     );
-    let settings = CacheSettings {
-        lookahead: 0.5,
-        ..checking_settings(4e-2)
-    };
-    let svc = CachedService::new(newton, &lib, settings);
+    CachedService::new(newton, lib, settings)
+}
+
+/// The look-ahead flagged some steps before the plastic event at step `event`, none far from it.
+fn assert_flagged_just_before(flagged: &[usize], event: usize) {
+    assert!(
+        !flagged.is_empty(),
+        "nothing flagged before the event at {event}"
+    );
+    assert!(
+        flagged.iter().all(|&k| k + 15 >= event),
+        "flagged far from the event at {event}: {flagged:?}"
+    );
+}
+
+#[test]
+fn the_lookahead_flags_queries_only_as_the_basin_ends() {
+    // Along a shear path relaxed at every step (re-check fraction 1: every query is relaxed,
+    // and counted as a look-ahead relaxation when the limit, not the draw, decided it), the
+    // extrapolated lowest eigenvalue must flag the steps just before the first plastic event,
+    // and no step far from it.
+    let lib = common::reference_library();
+    let svc = newton_cache(
+        &lib,
+        CacheSettings {
+            lookahead: 0.5,
+            ..checking_settings(4e-2)
+        },
+    );
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let mut flagged = Vec::new();
     let mut event = None;
@@ -386,14 +405,7 @@ fn the_lookahead_flags_queries_only_as_the_basin_ends() {
     }
     let event = event.expect("an event within 20 % shear");
     eprintln!("event at step {event}, look-ahead flagged {flagged:?}");
-    assert!(
-        !flagged.is_empty(),
-        "nothing flagged before the event at {event}"
-    );
-    assert!(
-        flagged.iter().all(|&k| k + 15 >= event),
-        "flagged far from the event at {event}: {flagged:?}"
-    );
+    assert_flagged_just_before(&flagged, event);
 }
 
 #[test]
@@ -403,19 +415,14 @@ fn a_lookahead_spacing_leaves_out_recent_estimates_but_not_the_ones_that_decide(
     // itself asked for the relaxation and at the plastic event (its new basin's first
     // estimate). The instability is still flagged just before the event.
     let lib = common::reference_library();
-    let newton = ExactService::new(
-        lib.potential(),
-        ServiceSettings {
-            minimiser: MinimiserKind::Newton,
-            ..Default::default()
+    let svc = newton_cache(
+        &lib,
+        CacheSettings {
+            lookahead: 0.5,
+            lookahead_spacing: 2e-3,
+            ..checking_settings(4e-2)
         },
     );
-    let settings = CacheSettings {
-        lookahead: 0.5,
-        lookahead_spacing: 2e-3,
-        ..checking_settings(4e-2)
-    };
-    let svc = CachedService::new(newton, &lib, settings);
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let (mut flagged, mut estimated) = (Vec::new(), Vec::new());
     let mut event = None;
@@ -465,14 +472,7 @@ fn a_lookahead_spacing_leaves_out_recent_estimates_but_not_the_ones_that_decide(
         "{} estimates in {event} steps",
         estimated.len()
     );
-    assert!(
-        !flagged.is_empty(),
-        "nothing flagged before the event at {event}"
-    );
-    assert!(
-        flagged.iter().all(|&k| k + 15 >= event),
-        "flagged far from the event at {event}: {flagged:?}"
-    );
+    assert_flagged_just_before(&flagged, event);
 }
 
 #[test]
@@ -480,22 +480,17 @@ fn a_one_evaluation_estimate_tracks_the_converged_one_and_still_flags_the_basin_
     // With `lookahead_evaluations` = 1 each warm estimate is the Rayleigh quotient of the
     // mode one update old: an upper bound on λ that, updated at every relaxation, must stay
     // close to the converged estimate along the path and flag the same end of the basin, for
-    // about a third of the estimate's force evaluations.
+    // fewer force evaluations (one per warm estimate instead of 2 to 4).
     let lib = common::reference_library();
     let run = |evaluations: usize| {
-        let newton = ExactService::new(
-            lib.potential(),
-            ServiceSettings {
-                minimiser: MinimiserKind::Newton,
-                ..Default::default()
+        let svc = newton_cache(
+            &lib,
+            CacheSettings {
+                lookahead: 0.5,
+                lookahead_evaluations: evaluations,
+                ..checking_settings(4e-2)
             },
         );
-        let settings = CacheSettings {
-            lookahead: 0.5,
-            lookahead_evaluations: evaluations,
-            ..checking_settings(4e-2)
-        };
-        let svc = CachedService::new(newton, &lib, settings);
         let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
         let (mut lambdas, mut flagged) = (Vec::new(), Vec::new());
         for k in 1..=1000 {
@@ -532,14 +527,7 @@ fn a_one_evaluation_estimate_tracks_the_converged_one_and_still_flags_the_basin_
         .fold(0.0f64, f64::max);
     eprintln!("largest difference of λ, in units of 3 % + 0.05: {worst:.3}");
     assert!(worst < 1.0, "one-evaluation λ off by {worst:.3} units");
-    assert!(
-        !flagged_single.is_empty(),
-        "nothing flagged before the event at {event}"
-    );
-    assert!(
-        flagged_single.iter().all(|&k| k + 15 >= event),
-        "flagged far from the event at {event}: {flagged_single:?}"
-    );
+    assert_flagged_just_before(&flagged_single, event);
     assert!(
         work_single < work_converged,
         "{work_single} ≥ {work_converged}"

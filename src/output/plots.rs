@@ -159,16 +159,49 @@ pub fn scatter_plot(
                 });
         }
         for (i, p) in finite.iter().enumerate() {
-            let colour = COLOURS[i % COLOURS.len()];
-            chart
-                .draw_series(std::iter::once(Circle::new((p.x, p.y), 7, colour.filled())))
-                .map_err(text)?
-                .label(p.label.as_str())
-                .legend(move |(x, y)| Circle::new((x + 12, y), 6, colour.filled()));
+            let (c, shape) = marker_of(i);
+            let colour = COLOURS[c];
+            let at = (p.x, p.y);
+            match shape {
+                Marker::Circle => chart
+                    .draw_series(std::iter::once(Circle::new(at, 7, colour.filled())))
+                    .map_err(text)?
+                    .label(p.label.as_str())
+                    .legend(move |(x, y)| Circle::new((x + 12, y), 6, colour.filled())),
+                Marker::Triangle => chart
+                    .draw_series(std::iter::once(TriangleMarker::new(at, 9, colour.filled())))
+                    .map_err(text)?
+                    .label(p.label.as_str())
+                    .legend(move |(x, y)| TriangleMarker::new((x + 12, y), 8, colour.filled())),
+                Marker::Cross => chart
+                    .draw_series(std::iter::once(Cross::new(at, 7, colour.stroke_width(3))))
+                    .map_err(text)?
+                    .label(p.label.as_str())
+                    .legend(move |(x, y)| Cross::new((x + 12, y), 6, colour.stroke_width(3))),
+            };
         }
         legend(&mut chart, 16, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
+}
+
+/// Shapes of scatter-plot markers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Marker {
+    Circle,
+    Triangle,
+    Cross,
+}
+
+/// Colour index and shape of the `i`-th scatter point: the ten colours as filled circles,
+/// then as triangles, then as crosses, so that up to 30 points are told apart.
+fn marker_of(i: usize) -> (usize, Marker) {
+    let shape = match (i / COLOURS.len()) % 3 {
+        0 => Marker::Circle,
+        1 => Marker::Triangle,
+        _ => Marker::Cross,
+    };
+    (i % COLOURS.len(), shape)
 }
 
 /// Colours of atom clusters, in the paper's order (Fig. 1): blue, green, yellow, orange,
@@ -727,6 +760,31 @@ mod tests {
         let bytes = std::fs::read(path).expect("png exists");
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
         bytes.len() as u64
+    }
+
+    #[test]
+    fn scatter_plots_tell_apart_up_to_thirty_points() {
+        let markers: std::collections::HashSet<_> = (0..30).map(marker_of).collect();
+        assert_eq!(markers.len(), 30);
+        let dir = tempfile::tempdir().expect("temp dir");
+        let points: Vec<Labelled> = (0..25)
+            .map(|i| Labelled {
+                label: format!("variant {i}"),
+                x: 10.0 + i as f64,
+                y: (i as f64 * 0.7).sin().abs() * 5.0,
+            })
+            .collect();
+        let path = dir.path().join("pareto.png");
+        scatter_plot(
+            &path,
+            "25 variants",
+            "wall (s)",
+            "error (%)",
+            &points,
+            Some(("floor", 1.0)),
+        )
+        .expect("plot");
+        assert!(png_size(&path) > 10_000);
     }
 
     #[test]
