@@ -1425,6 +1425,44 @@ mod tests {
     }
 
     #[test]
+    fn negative_or_non_finite_lookahead_settings_are_refused_by_name() {
+        let cases = [
+            (
+                CacheSettings {
+                    lookahead: -0.5,
+                    ..Default::default()
+                },
+                "cache.lookahead must",
+            ),
+            (
+                CacheSettings {
+                    lookahead_spacing: f64::NAN,
+                    ..Default::default()
+                },
+                "cache.lookahead_spacing must",
+            ),
+            (
+                CacheSettings {
+                    lookahead_spacing: -1e-3,
+                    ..Default::default()
+                },
+                "cache.lookahead_spacing must",
+            ),
+        ];
+        for (settings, name) in cases {
+            let err = settings.validate().unwrap_err();
+            assert!(err.contains(name), "{err}");
+        }
+        let fine = CacheSettings {
+            lookahead: 0.75,
+            lookahead_spacing: 4e-3,
+            lookahead_evaluations: 1,
+            ..Default::default()
+        };
+        assert_eq!(fine.validate(), Ok(()));
+    }
+
+    #[test]
     fn lookahead_extrapolates_the_square_of_the_lowest_eigenvalue() {
         // λ² = 4·(γc − γ) with γc = 0.01: λ = 0.2 at γ = 0, √0.02 at 0.005
         let d = lookahead_limit(Some(0.2), 0.02f64.sqrt(), 0.005).unwrap();
