@@ -176,29 +176,20 @@ impl CacheSettings {
                 self.min_radius, self.event_radius, self.max_radius
             ));
         }
-        if !(self.marker_radius >= 0.0 && self.marker_radius.is_finite()) {
-            return Err(format!(
-                "cache.marker_radius must be finite and >= 0, found {}",
-                self.marker_radius
-            ));
-        }
         if !(0.0..=1.0).contains(&self.recheck_fraction) {
             return Err(format!(
                 "cache.recheck_fraction must be in [0, 1], found {}",
                 self.recheck_fraction
             ));
         }
-        if !(self.lookahead >= 0.0 && self.lookahead.is_finite()) {
-            return Err(format!(
-                "cache.lookahead must be finite and >= 0, found {}",
-                self.lookahead
-            ));
-        }
-        if !(self.lookahead_spacing >= 0.0 && self.lookahead_spacing.is_finite()) {
-            return Err(format!(
-                "cache.lookahead_spacing must be finite and >= 0, found {}",
-                self.lookahead_spacing
-            ));
+        for (name, v) in [
+            ("marker_radius", self.marker_radius),
+            ("lookahead", self.lookahead),
+            ("lookahead_spacing", self.lookahead_spacing),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("cache.{name} must be finite and >= 0, found {v}"));
+            }
         }
         if self.capacity == 0 {
             return Err("cache.capacity must be >= 1".into());
