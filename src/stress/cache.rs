@@ -1276,6 +1276,7 @@ impl StressService for CachedService {
             states
                 .par_iter()
                 .zip(fs.par_iter())
+                .with_max_len(super::BATCH_GRAIN)
                 .map(|(s, f)| self.lookup(&store, s, f))
                 .collect()
         };
@@ -1284,6 +1285,7 @@ impl StressService for CachedService {
             .par_iter_mut()
             .zip(fs.par_iter())
             .zip(lookups.par_iter())
+            .with_max_len(super::BATCH_GRAIN)
             .map(|((s, f), l)| {
                 s.cache_queries += 1;
                 if f.iter().any(|v| !v.is_finite()) {

@@ -29,6 +29,13 @@ use crate::atomistic::minimise::{HessianFactor, MinimiseReport, StopReason};
 use crate::atomistic::{Cell, System};
 use crate::rs_cell::GlassCell;
 
+/// Most points one rayon job of a batch takes. Left to itself rayon splits a batch into a few
+/// pieces per thread and cannot split a piece once it runs, so at the end of a step one
+/// thread sat idle while the other finished a quarter of the points (9 % of the relaxation
+/// time on two threads, fine notched bar); pieces of 8 points leave a tail of at most a few
+/// relaxations, for a rayon job per 8 points (4 and 16 measured the same: docs/cache.md).
+pub(crate) const BATCH_GRAIN: usize = 8;
+
 /// Errors of the stress service; each names the quadrature point.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum StressError {
@@ -326,6 +333,7 @@ pub trait StressService: Send + Sync {
         states
             .par_iter_mut()
             .zip(fs.par_iter())
+            .with_max_len(BATCH_GRAIN)
             .map(|(s, f)| self.evaluate(s, f))
             .collect()
     }
