@@ -78,10 +78,13 @@ else
     III=()
     IIIS=()
     IV_RUNS=(coarse fine)
-    # the headline settings (README): tolerance 0.04, starts extrapolated along the path (the
-    # README's second fine-bar row adds --set cache.lookahead=0.5: closer to exact, slower)
+    # the headline settings (README): tolerance 0.04, starts extrapolated along the path, the
+    # instability look-ahead at 0.75 of the extrapolated distance with its one-evaluation
+    # estimate, and the laxer refactorisation threshold (docs/cache.md; stop 16)
     IV_SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set cache.tolerance=0.04
-        --set cache.trust_radius=8e-3 --set cache.max_radius=3.2e-2 --set cache.marker_radius=2e-3)
+        --set cache.trust_radius=8e-3 --set cache.max_radius=3.2e-2 --set cache.marker_radius=2e-3
+        --set cache.lookahead=0.75 --set cache.lookahead_evaluations=1
+        --set cache.lookahead_spacing=4e-3 --set relaxation.refactor_contraction=0.95)
 fi
 # the cache tolerance of example IV, for the text
 IV_TOL=$(printf '%s\n' "${IV_SETS[@]}" | sed -n 's/^cache.tolerance=//p')
