@@ -12,8 +12,8 @@ use mstz::atomistic::minimise::MinimiserKind;
 use mstz::rs_cell::Library;
 use mstz::stress::cache::{CacheFileError, Predictor};
 use mstz::stress::{
-    CacheSettings, CachedService, ExactService, PointState, Provenance, ServiceSettings,
-    StressService, random_rotation,
+    CacheSettings, CacheStats, CachedService, ExactService, PointState, Provenance,
+    ServiceSettings, StressResult, StressService, random_rotation,
 };
 
 fn exact(lib: &Library) -> ExactService {
@@ -362,6 +362,24 @@ fn newton_cache(lib: &Library, settings: CacheSettings) -> CachedService {
     CachedService::new(newton, lib, settings)
 }
 
+/// Walks the point along the shear path in steps of 2e-4 until its first plastic event, calling
+/// `step(k, result, stats before, stats after)` at every step; returns the event's step.
+fn walk_to_event(
+    svc: &CachedService,
+    point: &mut PointState,
+    mut step: impl FnMut(usize, &StressResult, &CacheStats, &CacheStats),
+) -> usize {
+    for k in 1..=1000 {
+        let before = svc.stats();
+        let r = svc.evaluate(point, &shear(2e-4 * k as f64)).unwrap();
+        step(k, &r, &before, &svc.stats());
+        if r.plastic_event {
+            return k;
+        }
+    }
+    panic!("no event within 20 % shear");
+}
+
 /// The look-ahead flagged some steps before the plastic event at step `event`, none far from it.
 fn assert_flagged_just_before(flagged: &[usize], event: usize) {
     assert!(
@@ -390,20 +408,12 @@ fn the_lookahead_flags_queries_only_as_the_basin_ends() {
     );
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let mut flagged = Vec::new();
-    let mut event = None;
-    for k in 1..=1000 {
-        let before = svc.stats().exact_lookahead;
-        let r = svc.evaluate(&mut point, &shear(2e-4 * k as f64)).unwrap();
+    let event = walk_to_event(&svc, &mut point, |k, r, before, after| {
         assert_eq!(r.provenance, Provenance::Relaxed);
-        if svc.stats().exact_lookahead > before {
+        if after.exact_lookahead > before.exact_lookahead {
             flagged.push(k);
         }
-        if r.plastic_event {
-            event = Some(k);
-            break;
-        }
-    }
-    let event = event.expect("an event within 20 % shear");
+    });
     eprintln!("event at step {event}, look-ahead flagged {flagged:?}");
     assert_flagged_just_before(&flagged, event);
 }
@@ -425,12 +435,8 @@ fn a_lookahead_spacing_leaves_out_recent_estimates_but_not_the_ones_that_decide(
     );
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let (mut flagged, mut estimated) = (Vec::new(), Vec::new());
-    let mut event = None;
-    for k in 1..=1000 {
-        let before = svc.stats();
-        let r = svc.evaluate(&mut point, &shear(2e-4 * k as f64)).unwrap();
+    let event = walk_to_event(&svc, &mut point, |k, r, before, after| {
         assert_eq!(r.provenance, Provenance::Relaxed);
-        let after = svc.stats();
         assert_eq!(
             after.lowest_mode_estimates + after.lowest_mode_skipped,
             before.lowest_mode_estimates + before.lowest_mode_skipped + 1,
@@ -455,11 +461,8 @@ fn a_lookahead_spacing_leaves_out_recent_estimates_but_not_the_ones_that_decide(
                 r.lowest_eigenvalue.is_some(),
                 "the event at {k} was not estimated"
             );
-            event = Some(k);
-            break;
         }
-    }
-    let event = event.expect("an event within 20 % shear");
+    });
     eprintln!("event at step {event}, flagged {flagged:?}, estimated {estimated:?}");
     // Away from the end of the basin, one estimate in ten steps.
     let early: Vec<_> = estimated.iter().filter(|&&k| k + 30 < event).collect();
