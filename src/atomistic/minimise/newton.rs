@@ -273,6 +273,18 @@ impl std::fmt::Debug for HessianFactor {
     }
 }
 
+/// Largest atomic force below which a slow contraction no longer asks for a new factor:
+/// 1000 times the force tolerance (within three decades of convergence the contraction
+/// ratio of the last steps is mostly round-off, and a factorisation costs ≈ 20 force
+/// evaluations), but never above 1e-5. Without the cap a loose tolerance switched the test
+/// off for most of a relaxation — at `ftol = 1e-4` (floor 0.1) a stale factor was kept
+/// however slowly it contracted: the exact cyclic-shear cube took 594,173 force evaluations
+/// against 244,929 with the cap (docs/ablation/cyclic-shear.md). At the scenes' 1e-8 and
+/// below the cap changes nothing.
+pub(crate) fn stale_test_floor(ftol: f64) -> f64 {
+    (1e3 * ftol).min(1e-5)
+}
+
 /// Modified Newton with a stale factor, accelerated by L-BFGS corrections.
 ///
 /// Each step is the L-BFGS two-loop direction with the kept factor's inverse as the initial
@@ -444,7 +456,7 @@ impl Minimiser for StaleNewton {
         let g_new = dot(&state.grad, &state.grad).sqrt();
         // Slow contraction means the factor is stale — unless the gradient is already near
         // the round-off floor, where the ratio says nothing about the factor.
-        let floor = 1e3 * settings.ftol * (state.grad.len() as f64 / 3.0).sqrt();
+        let floor = stale_test_floor(settings.ftol) * (state.grad.len() as f64 / 3.0).sqrt();
         if g_new > self.contraction * g_norm && g_norm > floor {
             self.refactor = true;
         }
@@ -518,6 +530,61 @@ mod tests {
                 2.0,
             ])))
         }
+    }
+
+    /// `½ xᵀA x − bᵀx` with its Hessian.
+    struct Quadratic {
+        a: DMatrix<f64>,
+        b: DVector<f64>,
+    }
+
+    impl Objective for Quadratic {
+        fn dim(&self) -> usize {
+            self.b.len()
+        }
+        fn evaluate(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
+            let x = DVector::from_column_slice(x);
+            let g = &self.a * &x - &self.b;
+            grad.copy_from_slice(g.as_slice());
+            0.5 * x.dot(&(&self.a * &x)) - self.b.dot(&x)
+        }
+        fn hessian(&mut self, _x: &[f64]) -> Option<DMatrix<f64>> {
+            Some(self.a.clone())
+        }
+    }
+
+    #[test]
+    fn a_loose_tolerance_still_replaces_a_stale_factor() {
+        // A kept factor of another Hessian (the same eigenvalues 1…30 in reverse order): it
+        // contracts slowly. The largest force starts at 0.05, well inside 1000·ftol for
+        // ftol = 1e-4, where the stale-factor test used to be switched off: the relaxation
+        // crawled on the old factor and its L-BFGS corrections. With the floor capped at 1e-5
+        // the first slow step asks for a factor, and Newton's steps finish.
+        let n = 30;
+        let diag = |k: usize| 30f64.powf(k as f64 / (n - 1) as f64);
+        let a = DMatrix::from_fn(n, n, |i, j| if i == j { diag(i) } else { 0.0 });
+        let old = DMatrix::from_fn(n, n, |i, j| if i == j { diag(n - 1 - i) } else { 0.0 });
+        let b = DVector::from_fn(n, |i, _| 0.05 * if i % 2 == 0 { 1.0 } else { -0.7 });
+        let settings = MinimiseSettings {
+            ftol: 1e-4,
+            ..Default::default()
+        };
+        let stale = LowerFactor::factorise(&old).unwrap();
+        let mut m = StaleNewton::with_factor(Some(HessianFactor(Arc::new(stale))));
+        let mut problem = Quadratic { a, b };
+        let (_, report) = super::super::minimise(&mut m, &mut problem, vec![0.0; n], &settings);
+        assert!(report.stop.is_converged(), "{report:?}");
+        assert!(
+            m.factorisations >= 1,
+            "the stale factor was kept: {report:?}"
+        );
+        assert!(report.evaluations <= 12, "{report:?}");
+        assert_eq!(
+            stale_test_floor(1e-8),
+            1e-5,
+            "the scenes' tolerance is not capped"
+        );
+        assert!((stale_test_floor(1e-10) - 1e-7).abs() < 1e-20);
     }
 
     #[test]
