@@ -1280,34 +1280,63 @@ impl StressService for CachedService {
                 .map(|(s, f)| self.lookup(&store, s, f))
                 .collect()
         };
-        // Phase 2: serve hits, relax the rest.
-        let results: Vec<Result<StressResult, StressError>> = states
+        // Phase 2: serve hits, relax the rest. The relaxations run as single jobs, those after
+        // the longest strain gaps first (a longest-first schedule: the large gaps hold most
+        // of the plastic events, the relaxations each step waits for); each point is relaxed
+        // alone and the results go back in point order, so the order changes no result.
+        let checked = |s: &PointState, f: &Matrix3<f64>| -> Result<(), StressError> {
+            if f.iter().any(|v| !v.is_finite()) {
+                return Err(StressError::NonFiniteInput { point: s.point });
+            }
+            let det = f.determinant();
+            if !(det > 0.0) {
+                return Err(StressError::Inverted {
+                    point: s.point,
+                    det,
+                });
+            }
+            Ok(())
+        };
+        let is_hit = |l: &Lookup| matches!((l.served, &l.prediction), (Served::Hit, Some(_)));
+        let mut results: Vec<Option<Result<StressResult, StressError>>> = states
             .par_iter_mut()
             .zip(fs.par_iter())
             .zip(lookups.par_iter())
             .with_max_len(super::BATCH_GRAIN)
             .map(|((s, f), l)| {
                 s.cache_queries += 1;
-                if f.iter().any(|v| !v.is_finite()) {
-                    return Err(StressError::NonFiniteInput { point: s.point });
-                }
-                let det = f.determinant();
-                if !(det > 0.0) {
-                    return Err(StressError::Inverted {
-                        point: s.point,
-                        det,
-                    });
-                }
-                match (l.served, &l.prediction) {
-                    (Served::Hit, Some((pred, _))) => Ok(Self::served_result(s, f, pred)),
-                    _ => {
-                        s.skip_lowest_mode = self.estimate_recent(s, l);
-                        let r = self.exact.evaluate(s, f);
-                        s.skip_lowest_mode = false;
-                        r
+                match (checked(s, f), &l.prediction) {
+                    (Err(e), _) => Some(Err(e)),
+                    (Ok(()), Some((pred, _))) if is_hit(l) => {
+                        Some(Ok(Self::served_result(s, f, pred)))
                     }
+                    _ => None,
                 }
             })
+            .collect();
+        let mut pending: Vec<(usize, &mut PointState)> = states
+            .iter_mut()
+            .enumerate()
+            .filter(|(i, _)| results[*i].is_none())
+            .collect();
+        let gap = |i: usize, s: &PointState| (fs[i] - s.last_f).abs().max();
+        pending.sort_by(|(i, a), (j, b)| gap(*j, b).total_cmp(&gap(*i, a)).then(i.cmp(j)));
+        let relaxed: Vec<(usize, Result<StressResult, StressError>)> = pending
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|(i, s)| {
+                s.skip_lowest_mode = self.estimate_recent(s, &lookups[i]);
+                let r = self.exact.evaluate(s, &fs[i]);
+                s.skip_lowest_mode = false;
+                (i, r)
+            })
+            .collect();
+        for (i, r) in relaxed {
+            results[i] = Some(r);
+        }
+        let results: Vec<Result<StressResult, StressError>> = results
+            .into_iter()
+            .map(|r| r.expect("every point served or relaxed"))
             .collect();
         // Phase 3: store exact results in point order.
         let mut store = self.store.write().expect("cache lock");
