@@ -1297,7 +1297,6 @@ impl StressService for CachedService {
             }
             Ok(())
         };
-        let is_hit = |l: &Lookup| matches!((l.served, &l.prediction), (Served::Hit, Some(_)));
         let mut results: Vec<Option<Result<StressResult, StressError>>> = states
             .par_iter_mut()
             .zip(fs.par_iter())
@@ -1305,26 +1304,27 @@ impl StressService for CachedService {
             .with_max_len(super::BATCH_GRAIN)
             .map(|((s, f), l)| {
                 s.cache_queries += 1;
-                match (checked(s, f), &l.prediction) {
-                    (Err(e), _) => Some(Err(e)),
-                    (Ok(()), Some((pred, _))) if is_hit(l) => {
-                        Some(Ok(Self::served_result(s, f, pred)))
-                    }
+                if let Err(e) = checked(s, f) {
+                    return Some(Err(e));
+                }
+                match (l.served, &l.prediction) {
+                    (Served::Hit, Some((pred, _))) => Some(Ok(Self::served_result(s, f, pred))),
                     _ => None,
                 }
             })
             .collect();
-        let mut pending: Vec<(usize, &mut PointState)> = states
+        // (gap, point, state) of the points to relax, longest gap first
+        let mut pending: Vec<(f64, usize, &mut PointState)> = states
             .iter_mut()
             .enumerate()
             .filter(|(i, _)| results[*i].is_none())
+            .map(|(i, s)| ((fs[i] - s.last_f).abs().max(), i, s))
             .collect();
-        let gap = |i: usize, s: &PointState| (fs[i] - s.last_f).abs().max();
-        pending.sort_by(|(i, a), (j, b)| gap(*j, b).total_cmp(&gap(*i, a)).then(i.cmp(j)));
+        pending.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         let relaxed: Vec<(usize, Result<StressResult, StressError>)> = pending
             .into_par_iter()
             .with_max_len(1)
-            .map(|(i, s)| {
+            .map(|(_, i, s)| {
                 s.skip_lowest_mode = self.estimate_recent(s, &lookups[i]);
                 let r = self.exact.evaluate(s, &fs[i]);
                 s.skip_lowest_mode = false;
