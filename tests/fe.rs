@@ -44,6 +44,7 @@ impl StressService for Svk {
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,
+            seconds: 0.0,
         })
     }
 }

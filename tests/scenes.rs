@@ -141,6 +141,34 @@ fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap()
 }
 
+/// The summary's `relaxation_times` against the relaxation phase it was measured in: a
+/// step's longest relaxation runs inside the step, and no thread relaxes longer than the
+/// phase lasts, so the schedule bound can't exceed the phase's wall time.
+fn relaxation_times_are_consistent(summary: &serde_json::Value) {
+    let t = &summary["relaxation_times"];
+    let get = |k: &str| {
+        t[k].as_f64()
+            .unwrap_or_else(|| panic!("relaxation_times.{k}: {t}"))
+    };
+    let (core, plastic) = (get("core_seconds"), get("plastic_event_seconds"));
+    let (longest, bound) = (
+        get("longest_per_step_seconds"),
+        get("schedule_bound_seconds"),
+    );
+    let phase = summary["phases_seconds"]["relaxation"].as_f64().unwrap();
+    let threads = summary["threads"].as_f64().unwrap();
+    assert!(core > 0.0 && plastic >= 0.0 && plastic <= core, "{t}");
+    assert!(longest > 0.0 && longest <= bound, "{t}");
+    assert!(
+        bound <= phase,
+        "schedule bound {bound} s > relaxation phase {phase} s"
+    );
+    assert!(
+        core <= threads * phase,
+        "{core} core-s in {phase} s on {threads} threads"
+    );
+}
+
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let dir = common::scratch("scene-threads");
@@ -163,6 +191,7 @@ fn results_do_not_depend_on_the_thread_count() {
         assert_eq!(summary["status"], "completed");
         assert_eq!(summary["threads"].to_string(), threads);
         assert!(summary["steps"].as_u64().unwrap() > 3);
+        relaxation_times_are_consistent(&summary);
         csvs.push(std::fs::read_to_string(out.join("stress_strain.csv")).unwrap());
     }
     assert_eq!(csvs[0], csvs[1], "1 and 2 threads differ");
@@ -289,6 +318,23 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
         evals("exact") > 0 && evals("cached") < evals("exact"),
         "{csv}"
     );
+    // Where the time went: the speed-up ceiling is the reference's wall time over the
+    // variant's schedule bound, which no run beats (the bound is at most its own wall time).
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let at = |col: &str| header.iter().position(|h| *h == col).unwrap();
+    for name in ["exact", "cached"] {
+        let (speedup, ceiling) = (
+            column(name, at("speedup")),
+            column(name, at("speedup_ceiling")),
+        );
+        assert!(column(name, at("schedule_bound_seconds")) > 0.0, "{csv}");
+        assert!(
+            speedup <= ceiling * 1.001,
+            "{name}: {speedup} > {ceiling}\n{csv}"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("ablation.md")).unwrap();
+    assert!(md.contains("### Where the relaxation time went"), "{md}");
     // A mistake in a variant's overrides is named before anything runs.
     std::fs::write(
         &file,

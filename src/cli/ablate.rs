@@ -48,6 +48,39 @@ struct Row {
     /// Force evaluations and Hessian factorisations of all relaxations (the cost of a run).
     force_evaluations: u64,
     factorisations: u64,
+    /// The run's `relaxation_times` (NaN where its summary has none).
+    times: Times,
+    /// Wall time of the run's relaxation phase.
+    relaxation_phase: f64,
+}
+
+/// A run's `relaxation_times` from its summary (seconds).
+struct Times {
+    core: f64,
+    plastic: f64,
+    longest: f64,
+    bound: f64,
+}
+
+impl Times {
+    fn of(summary: &serde_json::Value) -> Self {
+        let t = &summary["relaxation_times"];
+        let get = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+        Self {
+            core: get("core_seconds"),
+            plastic: get("plastic_event_seconds"),
+            longest: get("longest_per_step_seconds"),
+            bound: get("schedule_bound_seconds"),
+        }
+    }
+
+    /// The four times as CSV fields, in the header's order.
+    fn csv_fields(&self) -> String {
+        format!(
+            "{:.3},{:.3},{:.3},{:.3}",
+            self.core, self.plastic, self.longest, self.bound
+        )
+    }
 }
 
 pub fn run(args: AblateArgs) -> Result<()> {
@@ -144,6 +177,10 @@ pub fn run(args: AblateArgs) -> Result<()> {
             status: summary["status"].as_str().unwrap_or("?").to_string(),
             force_evaluations: summary["force_evaluations"].as_u64().unwrap_or(0),
             factorisations: summary["factorisations"].as_u64().unwrap_or(0),
+            times: Times::of(&summary),
+            relaxation_phase: summary["phases_seconds"]["relaxation"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
         });
         curves.push(Series {
             label: v.name.clone(),
@@ -165,12 +202,12 @@ pub fn run(args: AblateArgs) -> Result<()> {
     let (ref_wall, ref_exact) = ref_row.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
 
     let mut csv = String::from(
-        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations\n",
+        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations,relaxation_core_seconds,plastic_event_seconds,longest_per_step_seconds,schedule_bound_seconds,speedup_ceiling\n",
     );
     for r in &rows {
         writeln!(
             csv,
-            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{}",
+            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{},{},{:.3}",
             r.name,
             role_name(r.role),
             r.wall,
@@ -185,7 +222,9 @@ pub fn run(args: AblateArgs) -> Result<()> {
             r.curve_to_peak,
             noise_to_peak,
             r.force_evaluations,
-            r.factorisations
+            r.factorisations,
+            r.times.csv_fields(),
+            ref_wall / r.times.bound
         )?;
     }
     std::fs::create_dir_all(&out)?;
@@ -263,6 +302,22 @@ pub fn run(args: AblateArgs) -> Result<()> {
         )?;
     }
     md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves. Force evaluations and factorisations (of the `newton` minimiser's Hessian, ≈ 20 force evaluations' worth each): the work of all relaxations.\n");
+    md.push_str("\n### Where the relaxation time went\n\n| variant | wall (s) | relaxation phase (s) | relaxations (core-s) | in plastic events (core-s) | longest per step (s) | schedule bound (s) | speed-up ceiling |\n|---|---|---|---|---|---|---|---|\n");
+    for r in &rows {
+        writeln!(
+            md,
+            "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2}× |",
+            r.name,
+            r.wall,
+            r.relaxation_phase,
+            r.times.core,
+            r.times.plastic,
+            r.times.longest,
+            r.times.bound,
+            ref_wall / r.times.bound
+        )?;
+    }
+    md.push_str("\nWhere the time went: each exact relaxation's wall time on its thread, added up (core-s), the part in relaxations that found a plastic event, the longest relaxation of each step added up over the steps, and the schedule bound — over the steps, the larger of the longest relaxation and the step's total over the threads: no order of the same relaxations finishes sooner. Speed-up ceiling: the reference's wall time over the variant's schedule bound, the most that variant could reach by scheduling alone.\n");
     mstz::io::write_atomically(&out.join("ablation.md"), md.as_bytes())?;
     println!("{md}");
     println!(

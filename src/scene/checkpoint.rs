@@ -17,13 +17,13 @@ use serde::{Deserialize, Serialize};
 
 use super::Scene;
 use super::loading::Program;
-use super::run::Phases;
+use super::run::{Phases, RelaxationTimes};
 use crate::diagnostics::snapshots::Recorder;
 use crate::io::framed::{self, FileError};
 use crate::stress::PointState;
 
 const MAGIC: &[u8; 8] = b"MSTZCKPT";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// The checkpoint's file name in a run folder.
 pub const FILE_NAME: &str = "checkpoint.mstzckpt";
@@ -39,6 +39,7 @@ pub struct LoopState {
     pub trough: f64,
     pub exact: u64,
     pub force_evals: u64,
+    pub relaxation_times: RelaxationTimes,
     pub v_drive: f64,
     pub leg: usize,
     pub u: Vec<Vector3<f64>>,

@@ -31,7 +31,7 @@ use crate::io::vtu::{PvdWriter, VtuField, write_vtu};
 use crate::output::plots::{Series, field_map_xz, line_plot};
 use crate::rs_cell::Library;
 use crate::stress::{
-    ExactService, PointState, Provenance, StressError, StressService, random_rotation,
+    ExactService, PointState, Provenance, StressError, StressResult, StressService, random_rotation,
 };
 
 /// Why a run stopped early.
@@ -77,6 +77,42 @@ pub struct Phases {
     pub diagnostics: f64,
 }
 
+/// Where the relaxation phase's time went, from each exact relaxation's own wall time on its
+/// thread: how much of it is work, how much plastic events, and how short the phase could be
+/// on this many threads with the same relaxations scheduled perfectly (each relaxation on
+/// one thread, a step's relaxations all finished before the next step's start). The ratio
+/// of a reference run's wall time to a variant's `schedule_bound_seconds` is the most that
+/// variant could gain by scheduling alone (`mstz ablate` reports it as the ceiling).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct RelaxationTimes {
+    /// All relaxations' wall times added up (core-seconds).
+    pub core_seconds: f64,
+    /// The part of `core_seconds` spent in relaxations that found a plastic event.
+    pub plastic_event_seconds: f64,
+    /// The longest relaxation of each step, added up over the steps.
+    pub longest_per_step_seconds: f64,
+    /// Over the steps, the larger of the step's longest relaxation and its relaxations'
+    /// total divided by the thread count: no schedule finishes the relaxations sooner.
+    pub schedule_bound_seconds: f64,
+}
+
+impl RelaxationTimes {
+    /// Adds one step's results, relaxed on `threads` threads.
+    pub fn add_step<E>(&mut self, results: &[Result<StressResult, E>], threads: usize) {
+        let (mut total, mut longest) = (0.0f64, 0.0f64);
+        for r in results.iter().flatten() {
+            total += r.seconds;
+            longest = longest.max(r.seconds);
+            if r.plastic_event {
+                self.plastic_event_seconds += r.seconds;
+            }
+        }
+        self.core_seconds += total;
+        self.longest_per_step_seconds += longest;
+        self.schedule_bound_seconds += longest.max(total / threads.max(1) as f64);
+    }
+}
+
 /// What `summary.json` holds.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -114,6 +150,8 @@ pub struct Summary {
     pub library_cells_used: usize,
     pub threads: usize,
     pub phases_seconds: Phases,
+    /// The relaxation phase's time, relaxation by relaxation ([`RelaxationTimes`]).
+    pub relaxation_times: RelaxationTimes,
     pub outputs: Vec<String>,
     /// The stress service's own counters (the cache's hits and fallbacks by reason).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -303,6 +341,7 @@ struct Runner<'a> {
     trough: f64,
     exact: u64,
     force_evals: u64,
+    relaxation_times: RelaxationTimes,
     curve: Vec<(f64, f64)>,
     csv: std::io::BufWriter<std::fs::File>,
     pvd: Option<PvdWriter>,
@@ -524,6 +563,7 @@ impl<'a> Runner<'a> {
             trough: 0.0,
             exact: 0,
             force_evals: 0,
+            relaxation_times: RelaxationTimes::default(),
             curve: vec![(0.0, 0.0)],
             csv,
             pvd: None,
@@ -583,6 +623,7 @@ impl<'a> Runner<'a> {
         self.trough = s.trough;
         self.exact = s.exact;
         self.force_evals = s.force_evals;
+        self.relaxation_times = s.relaxation_times;
         self.v_drive = s.v_drive;
         self.leg = s.leg;
         self.kin.u = s.u.clone();
@@ -655,6 +696,7 @@ impl<'a> Runner<'a> {
                 trough: self.trough,
                 exact: self.exact,
                 force_evals: self.force_evals,
+                relaxation_times: self.relaxation_times,
                 v_drive: self.v_drive,
                 leg: self.leg,
                 u: self.kin.u.clone(),
@@ -757,6 +799,8 @@ impl<'a> Runner<'a> {
             let relax_start = Instant::now();
             let results = service.evaluate_batch(&mut self.states, &self.f);
             self.phases.relaxation += relax_start.elapsed().as_secs_f64();
+            self.relaxation_times
+                .add_step(&results, rayon::current_num_threads());
 
             let fe_start = Instant::now();
             let mut p = Vec::with_capacity(results.len());
@@ -1284,6 +1328,7 @@ impl<'a> Runner<'a> {
             library_cells_used: self.cells_used,
             threads: rayon::current_num_threads(),
             phases_seconds: self.phases,
+            relaxation_times: self.relaxation_times,
             outputs: {
                 let mut o = self.outputs.clone();
                 o.push("summary.json".into());
@@ -1303,5 +1348,56 @@ impl<'a> Runner<'a> {
             Some(e) => Err(e),
             None => Ok(summary),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::atomistic::minimise::MinimiseReport;
+
+    fn relaxed(seconds: f64, plastic_event: bool) -> Result<StressResult, StressError> {
+        Ok(StressResult {
+            p: Matrix3::zeros(),
+            sigma: Matrix3::zeros(),
+            energy_per_atom: 0.0,
+            provenance: Provenance::Relaxed,
+            relax: MinimiseReport::not_run(),
+            plastic_event,
+            max_nonaffine_displacement: 0.0,
+            relaxation_energy_per_atom: 0.0,
+            lowest_eigenvalue: None,
+            seconds,
+        })
+    }
+
+    #[test]
+    fn the_schedule_bound_is_the_longest_relaxation_or_the_share_of_a_thread() {
+        let mut t = RelaxationTimes::default();
+        // one long plastic event among short relaxations: the step waits for the event
+        t.add_step(
+            &[relaxed(4.0, true), relaxed(1.0, false), relaxed(1.0, false)],
+            2,
+        );
+        assert_eq!(t.schedule_bound_seconds, 4.0);
+        // even work: the step takes its total over the threads
+        let failed: Result<StressResult, StressError> = Err(StressError::NonFinite { point: 3 });
+        t.add_step(
+            &[
+                relaxed(1.0, false),
+                relaxed(1.0, false),
+                relaxed(1.0, false),
+                failed,
+            ],
+            2,
+        );
+        assert_eq!(t.schedule_bound_seconds, 4.0 + 1.5);
+        assert_eq!(t.core_seconds, 9.0);
+        assert_eq!(t.plastic_event_seconds, 4.0);
+        assert_eq!(t.longest_per_step_seconds, 5.0);
+        // on one thread the bound is the work itself
+        let mut one = RelaxationTimes::default();
+        one.add_step(&[relaxed(4.0, true), relaxed(1.0, false)], 1);
+        assert_eq!(one.schedule_bound_seconds, one.core_seconds);
     }
 }

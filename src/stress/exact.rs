@@ -135,15 +135,18 @@ impl StressService for ExactService {
             let n = (jump / max).ceil() as usize;
             let start = state.last_f;
             let mut evaluations = 0;
+            let mut seconds = 0.0;
             let mut plastic = false;
             for k in 1..n {
                 let fk = start + (f - start) * (k as f64 / n as f64);
                 let r = self.relax(state, &fk)?;
                 evaluations += r.relax.evaluations;
+                seconds += r.seconds;
                 plastic |= r.plastic_event;
             }
             let mut r = self.relax(state, f)?;
             r.relax.evaluations += evaluations;
+            r.seconds += seconds;
             r.plastic_event |= plastic;
             state.counters.substeps += n as u64 - 1;
             return Ok(r);
@@ -155,6 +158,7 @@ impl StressService for ExactService {
 impl ExactService {
     /// One relaxation at `f` from the point's last state (inputs already checked).
     fn relax(&self, state: &mut PointState, f: &Matrix3<f64>) -> Result<StressResult, StressError> {
+        let started = std::time::Instant::now();
         let point = state.point;
         let det = f.determinant();
         let mut system = state
@@ -301,6 +305,7 @@ impl ExactService {
             max_nonaffine_displacement: max_disp,
             relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
             lowest_eigenvalue,
+            seconds: started.elapsed().as_secs_f64(),
         })
     }
 }

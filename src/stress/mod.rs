@@ -274,8 +274,9 @@ pub enum Provenance {
     Cached,
 }
 
-/// What one evaluation returns.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// What one evaluation returns. Two results are equal when their answers are: the time a
+/// relaxation took is left out of the comparison.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct StressResult {
     /// First Piola–Kirchhoff stress (reduced units).
     pub p: Matrix3<f64>,
@@ -297,6 +298,35 @@ pub struct StressResult {
     /// Lowest vibrational eigenvalue of the relaxed cell (reduced units), when asked for
     /// ([`ServiceSettings::lowest_mode`]).
     pub lowest_eigenvalue: Option<f64>,
+    /// Wall time of the relaxation on its thread (s); 0 for an answer that needed none.
+    #[serde(default)]
+    pub seconds: f64,
+}
+
+impl PartialEq for StressResult {
+    fn eq(&self, other: &Self) -> bool {
+        let Self {
+            p,
+            sigma,
+            energy_per_atom,
+            provenance,
+            relax,
+            plastic_event,
+            max_nonaffine_displacement,
+            relaxation_energy_per_atom,
+            lowest_eigenvalue,
+            seconds: _,
+        } = self;
+        *p == other.p
+            && *sigma == other.sigma
+            && *energy_per_atom == other.energy_per_atom
+            && *provenance == other.provenance
+            && *relax == other.relax
+            && *plastic_event == other.plastic_event
+            && *max_nonaffine_displacement == other.max_nonaffine_displacement
+            && *relaxation_energy_per_atom == other.relaxation_energy_per_atom
+            && *lowest_eigenvalue == other.lowest_eigenvalue
+    }
 }
 
 /// A provider of quadrature-point stresses.
