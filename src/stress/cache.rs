@@ -1285,19 +1285,6 @@ impl StressService for CachedService {
         // the longest strain gaps first (a longest-first schedule: the large gaps hold most
         // of the plastic events, the relaxations each step waits for); each point is relaxed
         // alone and the results go back in point order, so the order changes no result.
-        let checked = |s: &PointState, f: &Matrix3<f64>| -> Result<(), StressError> {
-            if f.iter().any(|v| !v.is_finite()) {
-                return Err(StressError::NonFiniteInput { point: s.point });
-            }
-            let det = f.determinant();
-            if !(det > 0.0) {
-                return Err(StressError::Inverted {
-                    point: s.point,
-                    det,
-                });
-            }
-            Ok(())
-        };
         let mut results: Vec<Option<Result<StressResult, StressError>>> = states
             .par_iter_mut()
             .zip(fs.par_iter())
@@ -1305,7 +1292,7 @@ impl StressService for CachedService {
             .with_max_len(super::BATCH_GRAIN)
             .map(|((s, f), l)| {
                 s.cache_queries += 1;
-                if let Err(e) = checked(s, f) {
+                if let Err(e) = super::checked_determinant(s.point, f) {
                     return Some(Err(e));
                 }
                 match (l.served, &l.prediction) {

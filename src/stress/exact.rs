@@ -113,13 +113,7 @@ impl StressService for ExactService {
         f: &Matrix3<f64>,
     ) -> Result<StressResult, StressError> {
         let point = state.point;
-        if f.iter().any(|v| !v.is_finite()) {
-            return Err(StressError::NonFiniteInput { point });
-        }
-        let det = f.determinant();
-        if !(det > 0.0) {
-            return Err(StressError::Inverted { point, det });
-        }
+        let det = super::checked_determinant(point, f)?;
         if det < MIN_DET_F {
             return Err(StressError::Degenerate { point, det });
         }

@@ -64,6 +64,19 @@ pub enum StressError {
     NonFinite { point: usize },
 }
 
+/// The checks every service makes of a requested deformation gradient: finite, and not
+/// inverted. Returns det F.
+pub(crate) fn checked_determinant(point: usize, f: &Matrix3<f64>) -> Result<f64, StressError> {
+    if f.iter().any(|v| !v.is_finite()) {
+        return Err(StressError::NonFiniteInput { point });
+    }
+    let det = f.determinant();
+    if !(det > 0.0) {
+        return Err(StressError::Inverted { point, det });
+    }
+    Ok(det)
+}
+
 /// One quadrature point's RS-cell and its history.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PointState {
