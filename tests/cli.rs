@@ -237,3 +237,119 @@ fn mixture_from_a_config_file_and_aqs_csv() {
         assert!((s - e).abs() < 1e-12, "{strains:?}");
     }
 }
+
+/// `aqs` and `point --relax` default to `newton`: the same minima as L-BFGS (stresses to
+/// 1e-8 along a short shear path) with fewer force evaluations; `--minimiser` and its alias
+/// `--minimizer` are both accepted.
+#[test]
+fn relaxing_commands_default_to_newton_and_reach_lbfgs_minima() {
+    let dir = common::scratch("cli-newton");
+    let run = |extra: &[&str]| {
+        let csv = dir.join(format!("aqs{}.csv", extra.len()));
+        let mut args = vec![
+            "aqs", "--cell", GLASS, "--path", "shear-xz", "--max", "0.02", "--step", "2e-3",
+            "--out",
+        ];
+        args.push(csv.to_str().unwrap());
+        args.extend_from_slice(extra);
+        let (ok, _, err) = mstz(&args);
+        assert!(ok, "{err}");
+        let rows: Vec<Vec<f64>> = std::fs::read_to_string(&csv)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        rows
+    };
+    let default = run(&[]);
+    let lbfgs = run(&["--minimiser", "lbfgs"]);
+    let newton = run(&["--minimizer", "newton"]);
+    assert_eq!(default, newton, "the default is not newton");
+    assert_eq!(default.len(), lbfgs.len());
+    for (a, b) in default.iter().zip(&lbfgs) {
+        for c in 3..9 {
+            assert!(
+                (a[c] - b[c]).abs() < 1e-8,
+                "step {}: {} vs {}",
+                a[0],
+                a[c],
+                b[c]
+            );
+        }
+    }
+    let evals = |rows: &[Vec<f64>]| rows.iter().map(|r| r[9]).sum::<f64>();
+    assert!(evals(&default) < 0.5 * evals(&lbfgs));
+
+    let point = |extra: &[&str]| {
+        let mut args = vec!["point", "--cell", GLASS, "--json", "--relax"];
+        args.extend_from_slice(&["--deform", "1,0,0.01,0,1,0,0,0,1"]);
+        args.extend_from_slice(extra);
+        let (ok, out, err) = mstz(&args);
+        assert!(ok, "{err}");
+        serde_json::from_str::<serde_json::Value>(out.trim()).unwrap()
+    };
+    let (a, b) = (point(&[]), point(&["--minimiser", "lbfgs"]));
+    assert!(a["force_evals"].as_u64() < b["force_evals"].as_u64());
+    assert!((a["stress"][4].as_f64().unwrap() - b["stress"][4].as_f64().unwrap()).abs() < 1e-8);
+}
+
+/// Help texts: every minimiser listed, defaults as written, the default job described.
+#[test]
+fn help_texts_list_choices_and_defaults_as_written() {
+    let (ok, out, _) = mstz(&["--help"]);
+    assert!(ok);
+    assert!(out.contains("With no command"), "{out}");
+    for cmd in ["aqs", "point"] {
+        let (ok, out, _) = mstz(&[cmd, "--help"]);
+        assert!(ok);
+        for name in ["newton", "lbfgs", "cg", "fire"] {
+            assert!(out.contains(name), "{cmd} --help lacks {name}:\n{out}");
+        }
+        assert!(out.contains("[default: newton]"), "{out}");
+        assert!(out.contains("[default: 1e-10]"), "{out}");
+        assert!(!out.contains("0.0000000001"), "{out}");
+    }
+    let (ok, out, _) = mstz(&["library", "import", "--help"]);
+    assert!(ok && out.contains("--relax-to-zero-stress"), "{out}");
+}
+
+/// `mesh info` states the unit it assumes, and `--scale` changes it; a bad `--set` key is
+/// named with the override that holds it.
+#[test]
+fn mesh_units_and_override_errors_are_stated() {
+    let mesh = "configs/meshes/notched-bar-coarse.msh";
+    let (ok, out, err) = mstz(&["mesh", "info", mesh]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("one mesh unit = 1e0 m") && out.contains("3.0000e0 x"),
+        "{out}"
+    );
+    let (ok, out, err) = mstz(&["mesh", "info", mesh, "--scale", "1e-3"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("one mesh unit = 1e-3 m") && out.contains("3.0000e-3 x"),
+        "{out}"
+    );
+    assert!(out.contains("2.7600e-10 m³"), "{out}");
+
+    let dir = common::scratch("cli-set");
+    let (ok, _, err) = mstz(&[
+        "run",
+        "configs/cube-shear.toml",
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "loading.rate=1e8",
+        "--set",
+        "output.fieldz_at=[0.01]",
+        "--set",
+        "time.safety=0.5",
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("--set output.fieldz_at=[0.01]") && err.contains("fieldz_at"),
+        "{err}"
+    );
+    assert!(!err.contains("(in ["), "{err}");
+}

@@ -25,7 +25,17 @@ use mstz::rs_cell::{Library, default_library_path};
 /// With no command, runs the default job: builds the default RS-cell library under cache/
 /// if it is missing, then runs a quick multiscale load–unload loop into runs/default.
 #[derive(Debug, Parser)]
-#[command(name = "mstz", version, about, long_about = None)]
+#[command(
+    name = "mstz",
+    version,
+    about,
+    long_about = None,
+    after_help = "With no command, mstz runs the default job: it builds the default RS-cell \
+                  library under cache/ if it is missing (16 glasses, a few minutes), then runs \
+                  the embedded scene configs/default.toml (a 48-element cube loaded to 8 %, \
+                  unloaded, compressed to -4 % and unloaded) into runs/default, and prints \
+                  where its plot and ParaView series are."
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -117,11 +127,12 @@ impl PotentialArgs {
 /// Options of a relaxation.
 #[derive(Debug, Clone, clap::Args)]
 pub struct MinimiserArgs {
-    /// Minimiser: cg, fire or lbfgs.
-    #[arg(long, alias = "minimiser", default_value = "lbfgs")]
-    pub minimizer: String,
+    /// Minimiser: newton (a kept Cholesky factor of the Hessian under L-BFGS steps; the
+    /// fastest, ≈1.1 MB of memory at 250 atoms), lbfgs, cg (the paper's) or fire.
+    #[arg(long, alias = "minimizer", default_value = "newton", value_parser = minimiser_name)]
+    pub minimiser: String,
     /// Convergence tolerance on the largest atomic force (reduced units).
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, default_value = "1e-10")]
     pub ftol: f64,
     /// Iteration budget of one relaxation.
     #[arg(long, default_value_t = 20_000)]
@@ -130,7 +141,7 @@ pub struct MinimiserArgs {
 
 impl MinimiserArgs {
     pub fn kind(&self) -> Result<MinimiserKind> {
-        Ok(MinimiserKind::parse(&self.minimizer)?)
+        Ok(MinimiserKind::parse(&self.minimiser)?)
     }
 
     pub fn settings(&self) -> Result<mstz::atomistic::minimise::MinimiseSettings> {
@@ -144,6 +155,13 @@ impl MinimiserArgs {
             ..Default::default()
         })
     }
+}
+
+/// clap's check of a minimiser's name, so that a wrong one is refused with the list.
+fn minimiser_name(name: &str) -> Result<String, String> {
+    MinimiserKind::parse(name)
+        .map(|kind| kind.name().to_string())
+        .map_err(|e| e.to_string())
 }
 
 /// `FILE` (a LAMMPS data file) or `library:K` (cell K of the library at `library`).

@@ -478,25 +478,11 @@ impl Scene {
         let scene = if overrides.is_empty() {
             scene
         } else {
-            let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
                 path: name.clone(),
                 message: e.to_string(),
             })?;
-            for o in overrides {
-                apply_override(&mut table, o)?;
-            }
-            let merged = toml::to_string(&table).expect("a TOML table serialises");
-            // Line numbers would point into the merged text, not the file: give the key.
-            toml::from_str(&merged).map_err(|e: toml::de::Error| {
-                let key = e
-                    .span()
-                    .map(|span| table_of(&merged, span.start))
-                    .unwrap_or_default();
-                ConfigError::Parse {
-                    path: format!("{name} with --set {}", overrides.join(" --set ")),
-                    message: format!("{}{key}", e.message()),
-                }
-            })?
+            Self::with_overrides(table, &name, overrides)?
         };
         if let MeshSpec::Gmsh { file, .. } = &scene.mesh {
             let resolved = Self::resolve(path, file);
@@ -515,6 +501,43 @@ impl Scene {
             },
         })?;
         Ok(scene)
+    }
+
+    /// The scene of a file's table (which parsed as a scene) with `--set` overrides applied in
+    /// order. The file parsed alone, so an error comes from the overrides: the one whose
+    /// omission lets the rest parse is named with the message (all of them when none is).
+    fn with_overrides(
+        table: toml::Table,
+        name: &str,
+        overrides: &[String],
+    ) -> Result<Self, ConfigError> {
+        let parse = |skip: Option<usize>| -> Result<Scene, ConfigError> {
+            let mut t = table.clone();
+            for (k, o) in overrides.iter().enumerate() {
+                if Some(k) != skip {
+                    apply_override(&mut t, o)?;
+                }
+            }
+            let merged = toml::to_string(&t).expect("a TOML table serialises");
+            toml::from_str(&merged).map_err(|e: toml::de::Error| ConfigError::Parse {
+                path: String::new(),
+                message: e.message().to_string(),
+            })
+        };
+        let message = match parse(None) {
+            Ok(scene) => return Ok(scene),
+            Err(ConfigError::Parse { message, .. }) => message,
+            Err(other) => return Err(other),
+        };
+        let culprit = (0..overrides.len()).find(|&k| parse(Some(k)).is_ok());
+        let named = match culprit {
+            Some(k) => overrides[k].clone(),
+            None => overrides.join(" --set "),
+        };
+        Err(ConfigError::Parse {
+            path: format!("{name} with --set {named}"),
+            message,
+        })
     }
 
     /// Checks values that types cannot.
@@ -617,16 +640,6 @@ impl Scene {
             scene_path.parent().unwrap_or(Path::new(".")).join(file)
         }
     }
-}
-
-/// ` (in [table])` for the table header above byte `offset` of a TOML text, or "".
-fn table_of(text: &str, offset: usize) -> String {
-    text[..offset.min(text.len())]
-        .lines()
-        .rev()
-        .find(|l| l.trim_start().starts_with('['))
-        .map(|l| format!(" (in {})", l.trim()))
-        .unwrap_or_default()
 }
 
 /// Applies `a.b.c=value` to a TOML table; the value is parsed as TOML (number, bool, array,
