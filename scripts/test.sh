@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The full test suite, exactly as CI runs it. Installs what the tests need on a fresh
-# Debian machine (LAMMPS, for the parity tests), then runs every test in release mode.
+# Debian machine (LAMMPS for the parity tests, Chromium for the cluster report, meshio in a
+# Python virtual environment for the VTU reader test), then runs every test in release mode.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,6 +18,25 @@ if [ ${#missing[@]} -gt 0 ]; then
     $SUDO apt-get update -qq
     $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
+# Python packages the tests use (meshio reads the VTU files back), from PyPI into a virtual
+# environment under target/ (Debian's python3-venv where the venv module is missing).
+venv=target/test-venv
+if ! "$venv/bin/python" -c "import meshio, numpy" >/dev/null 2>&1; then
+    if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" >/dev/null 2>&1; then
+        echo "[test.sh] installing Debian package: python3-venv"
+        SUDO=""
+        if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+        export DEBIAN_FRONTEND=noninteractive
+        $SUDO apt-get update -qq
+        $SUDO apt-get install -y -qq python3-venv >/dev/null
+    fi
+    echo "[test.sh] making $venv with meshio and numpy from PyPI"
+    rm -rf "$venv"
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet --disable-pip-version-check meshio numpy
+fi
+export MSTZ_TEST_PYTHON="$PWD/$venv/bin/python"
+echo "[test.sh] $("$MSTZ_TEST_PYTHON" -c 'import meshio; print("meshio", meshio.__version__)')"
 echo "[test.sh] $(lmp -h | grep -m1 'Large-scale' || true)"
 echo "[test.sh] $(cargo --version)"
 

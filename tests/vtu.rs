@@ -1,112 +1,232 @@
-//! VTU/PVD output of the committed coarse Gmsh mesh, checked with Python's XML parser (the
-//! check is skipped, with a note, where `python3` is not available).
+//! VTU/PVD output read back by a real reader: meshio (from PyPI), in every encoding, on the
+//! committed coarse Gmsh mesh and on a run's snapshots. `scripts/test.sh` installs meshio into
+//! a virtual environment and names its interpreter in `MSTZ_TEST_PYTHON`; there a missing
+//! reader fails the test. Run alone without it, the test looks for meshio in `python3` and
+//! skips, with a note, where there is none.
+
+mod common;
 
 use std::path::Path;
 use std::process::Command;
 
 use mstz::io::gmsh::read_msh;
-use mstz::io::vtu::{PvdWriter, VtuField, write_vtu};
+use mstz::io::vtu::{PvdWriter, VtuEncoding, VtuField, write_vtu};
 
-/// Parses `vtu` and `pvd` with xml.dom.minidom and checks counts, attributes and array
-/// lengths; prints "ok" on success.
+/// Reads `vtu` with meshio and compares every array with `expected` (JSON: points, tets,
+/// point and cell arrays by name, with their dtype kind); checks the `.pvd` with ElementTree.
+/// Prints "ok" on success.
 const CHECK: &str = r#"
-import sys, xml.dom.minidom as m
-vtu, pvd, n_points, n_cells = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-doc = m.parse(vtu)
-root = doc.documentElement
-assert root.tagName == "VTKFile" and root.getAttribute("type") == "UnstructuredGrid"
-piece = doc.getElementsByTagName("Piece")[0]
-assert int(piece.getAttribute("NumberOfPoints")) == n_points
-assert int(piece.getAttribute("NumberOfCells")) == n_cells
-def values(a):
-    return "".join(c.data for c in a.childNodes if c.nodeType == c.TEXT_NODE).split()
-arrays = {a.getAttribute("Name"): a for a in doc.getElementsByTagName("DataArray")}
-expect = {"u": 3 * n_points, "stress": 9 * n_cells, "volume": n_cells,
-          "connectivity": 4 * n_cells, "offsets": n_cells, "types": n_cells}
-for name, count in expect.items():
-    got = len(values(arrays[name]))
-    assert got == count, (name, got, count)
-assert arrays["stress"].getAttribute("NumberOfComponents") == "9"
-assert set(values(arrays["types"])) == {"10"}
-pts = doc.getElementsByTagName("Points")[0].getElementsByTagName("DataArray")[0]
-assert len(values(pts)) == 3 * n_points
-assert max(int(v) for v in values(arrays["connectivity"])) == n_points - 1
-vol = sum(float(v) for v in values(arrays["volume"]))
-assert abs(vol - 2.76e-10) < 1e-12, vol
-c = m.parse(pvd)
-sets = c.getElementsByTagName("DataSet")
-assert [s.getAttribute("file") for s in sets] == ["fields/step0.vtu", "fields/step1.vtu"]
-assert float(sets[1].getAttribute("timestep")) == 1.5e-9
+import sys, json, meshio, numpy as np, xml.etree.ElementTree as ET
+vtu, expected_path, pvd = sys.argv[1], sys.argv[2], sys.argv[3]
+want = json.load(open(expected_path))
+m = meshio.read(vtu)
+assert np.array_equal(m.points, np.array(want["points"])), "points"
+assert [b.type for b in m.cells] == ["tetra"], [b.type for b in m.cells]
+assert np.array_equal(m.cells[0].data, np.array(want["tets"])), "connectivity"
+for name, (kind, values) in want["point_data"].items():
+    got = m.point_data[name]
+    assert got.dtype.kind == kind, (name, got.dtype)
+    assert np.array_equal(got.reshape(len(got), -1), np.array(values, dtype=float if kind == "f" else int).reshape(len(got), -1), equal_nan=(kind == "f")), name
+for name, (kind, values) in want["cell_data"].items():
+    got = m.cell_data[name][0]
+    assert got.dtype.kind == kind, (name, got.dtype)
+    assert np.array_equal(got.reshape(len(got), -1), np.array(values, dtype=float if kind == "f" else int).reshape(len(got), -1), equal_nan=(kind == "f")), name
+if pvd != "-":
+    sets = ET.parse(pvd).getroot().find("Collection").findall("DataSet")
+    assert [s.get("file") for s in sets] == want["pvd_files"], [s.get("file") for s in sets]
 print("ok")
 "#;
 
-fn python_available() -> bool {
-    Command::new("python3")
-        .args(["-c", "import xml.dom.minidom"])
+/// The interpreter with meshio, or None (the check is skipped) outside scripts/test.sh.
+fn reader() -> Option<String> {
+    if let Ok(python) = std::env::var("MSTZ_TEST_PYTHON") {
+        return Some(python);
+    }
+    let found = Command::new("python3")
+        .args(["-c", "import meshio, numpy"])
         .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
+        .is_ok_and(|o| o.status.success());
+    if found {
+        Some("python3".into())
+    } else {
+        println!("note: python3 with meshio not found (scripts/test.sh installs it); skipped");
+        None
+    }
+}
+
+fn check(python: &str, vtu: &Path, expected: &serde_json::Value, pvd: Option<&Path>) {
+    let json_path = vtu.with_extension("expected.json");
+    std::fs::write(&json_path, expected.to_string()).expect("expected values");
+    let out = Command::new(python)
+        .arg("-c")
+        .arg(CHECK)
+        .arg(vtu)
+        .arg(&json_path)
+        .arg(pvd.map_or("-".into(), |p| p.display().to_string()))
+        .output()
+        .expect("the reader runs");
+    assert!(
+        out.status.success() && String::from_utf8_lossy(&out.stdout).trim() == "ok",
+        "meshio check of {} failed:\n{}\n{}",
+        vtu.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
-fn vtu_and_pvd_parse_as_xml() {
+fn meshio_reads_every_encoding_exactly() {
+    let Some(python) = reader() else { return };
     let mesh_path =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes/notched-bar-coarse.msh");
     let mesh = read_msh(&mesh_path, 1e-3).expect("mesh");
     let dir = tempfile::tempdir().expect("temp dir");
-    let (np, nc) = (mesh.node_count(), mesh.element_count());
+    let nc = mesh.element_count();
     let u: Vec<f64> = mesh
         .nodes
         .iter()
-        .flat_map(|p| [p.x * 1e-3, 0.0, -p.z * 1e-4])
+        .flat_map(|p| [p.x * 1e-3 / 3.0, 0.0, -p.z * 1e-4])
         .collect();
-    let stress: Vec<f64> = (0..9 * nc).map(|i| (i % 9) as f64 * 1e6 + 0.125).collect();
+    let mut stress: Vec<f64> = (0..9 * nc).map(|i| (i % 9) as f64 * 1e6 + 0.1).collect();
+    stress[4] = f64::NAN;
     let volume: Vec<f64> = (0..nc).map(|e| mesh.volume(e)).collect();
+    let events: Vec<i32> = (0..nc as i32).map(|e| (e * 7919) % 13 - 2).collect();
+    let expected = serde_json::json!({
+        "points": mesh.nodes.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+        "tets": mesh.tets,
+        "point_data": { "u": ["f", u] },
+        // JSON has no NaN: the reader's NaN is compared as null → NaN by numpy
+        "cell_data": {
+            "stress": ["f", stress.iter().map(|v| if v.is_nan() { None } else { Some(*v) }).collect::<Vec<_>>()],
+            "volume": ["f", volume],
+            "plastic_events": ["i", events],
+        },
+        "pvd_files": ["fields/zlib.vtu", "fields/binary.vtu", "fields/ascii.vtu"],
+    });
     let mut pvd = PvdWriter::new(&dir.path().join("fields.pvd"));
-    for (step, time) in [(0, 0.0), (1, 1.5e-9)] {
-        let name = format!("fields/step{step}.vtu");
+    for (k, (encoding, name)) in [
+        (VtuEncoding::Zlib, "zlib"),
+        (VtuEncoding::Binary, "binary"),
+        (VtuEncoding::Ascii, "ascii"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let file = format!("fields/{name}.vtu");
         write_vtu(
-            &dir.path().join(&name),
+            &dir.path().join(&file),
             &mesh.nodes,
             &mesh.tets,
-            &[VtuField {
-                name: "u",
-                components: 3,
-                data: &u,
-            }],
+            &[VtuField::float("u", 3, &u)],
             &[
-                VtuField {
-                    name: "stress",
-                    components: 9,
-                    data: &stress,
-                },
-                VtuField {
-                    name: "volume",
-                    components: 1,
-                    data: &volume,
-                },
+                VtuField::float("stress", 9, &stress),
+                VtuField::float("volume", 1, &volume),
+                VtuField::int("plastic_events", 1, &events),
             ],
+            encoding,
         )
         .expect("vtu");
-        pvd.add(time, &name).expect("pvd");
+        pvd.add(k as f64 * 1.5e-9, &file).expect("pvd");
     }
-    if !python_available() {
-        println!("note: python3 with xml.dom.minidom not found; XML parse check skipped");
-        return;
+    for name in ["zlib", "binary", "ascii"] {
+        let vtu = dir.path().join(format!("fields/{name}.vtu"));
+        check(&python, &vtu, &expected, Some(pvd.path()));
     }
-    let out = Command::new("python3")
-        .arg("-c")
-        .arg(CHECK)
-        .arg(dir.path().join("fields/step1.vtu"))
-        .arg(pvd.path())
-        .arg(np.to_string())
-        .arg(nc.to_string())
-        .output()
-        .expect("python3 runs");
+    let size = |name: &str| {
+        std::fs::metadata(dir.path().join(format!("fields/{name}.vtu")))
+            .expect("written")
+            .len()
+    };
     assert!(
-        out.status.success() && String::from_utf8_lossy(&out.stdout).trim() == "ok",
-        "python check failed:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
+        size("zlib") < size("binary") && size("binary") < size("ascii"),
+        "sizes zlib {} binary {} ascii {}",
+        size("zlib"),
+        size("binary"),
+        size("ascii")
+    );
+}
+
+/// A short run with `output.fields_every`: the regular series is listed in fields.pvd, the
+/// final snapshot once, and each file holds the run's own numbers (the last one against
+/// `final_stress.csv`), integer fields as integers.
+#[test]
+fn a_run_writes_a_regular_series_that_meshio_reads() {
+    let Some(python) = reader() else { return };
+    let dir = common::scratch("vtu-series");
+    let lib = common::save_library(&common::reference_library(), &dir);
+    let scene = dir.join("scene.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "library = \"{}\"\n[mesh]\nkind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\n\
+             divisions = [1, 1, 1]\n[loading]\naxis = \"z\"\ncomponent = \"z\"\nrate = 2e8\n\
+             program = [{{ strain = 0.05 }}]\n[time]\nmax_steps = 7\n[output]\nprogress = false\n",
+            lib.display()
+        ),
+    )
+    .expect("scene");
+    let out = dir.join("run");
+    let (ok, _, err) = common::mstz(&[
+        "run",
+        scene.to_str().expect("utf-8"),
+        "--quiet",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--set",
+        "output.fields_every=3",
+        "--set",
+        "output.vtu_encoding=\"zlib\"",
+    ]);
+    assert!(ok, "{err}");
+    let dir = out;
+    let pvd = std::fs::read_to_string(dir.join("fields.pvd")).expect("fields.pvd");
+    let files: Vec<&str> = pvd
+        .match_indices("file=\"")
+        .map(|(i, m)| {
+            let rest = &pvd[i + m.len()..];
+            &rest[..rest.find('"').expect("quote")]
+        })
+        .collect();
+    assert_eq!(
+        files,
+        [
+            "fields/step_0000003.vtu",
+            "fields/step_0000006.vtu",
+            "fields/step_0000007.vtu"
+        ]
+    );
+    let script = r#"
+import sys, meshio, numpy as np
+m = meshio.read(sys.argv[1])
+ev = m.cell_data["plastic_events"][0]
+cell = m.cell_data["rs_cell"][0]
+assert ev.dtype.kind == "i" and cell.dtype.kind == "i", (ev.dtype, cell.dtype)
+assert len(ev) == 6 and ev.min() >= 0 and cell.min() >= 0
+s = m.cell_data["cauchy_stress_mpa"][0].reshape(-1, 9)
+print(" ".join(repr(float(v)) for v in s[:, 2]))
+"#;
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg(script)
+        .arg(dir.join("fields/step_0000007.vtu"))
+        .output()
+        .expect("reader runs");
+    assert!(
+        out.status.success(),
+        "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let szz: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .map(|t| t.parse().expect("number"))
+        .collect();
+    let csv = std::fs::read_to_string(dir.join("final_stress.csv")).expect("final_stress.csv");
+    let want: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(3).expect("szz").parse().expect("number"))
+        .collect();
+    assert_eq!(szz.len(), 6);
+    assert!(szz.iter().any(|v| *v != 0.0));
+    assert_eq!(szz, want, "the VTU's σzz against final_stress.csv");
 }

@@ -1,29 +1,87 @@
 //! ParaView output: VTK XML unstructured grids (`.vtu`) of linear tetrahedra and `.pvd`
 //! collections that make a time series of them.
 //!
-//! Written by hand (ASCII, every `f64` in shortest round-trip `{:e}` form, so values are
-//! exact); ParaView and meshio read it. Fields have 1 (scalar), 3 (vector) or 9 (tensor,
-//! row-major) components; ParaView shows 9-component arrays as tensors. Non-finite values
-//! are written as `NaN`/`inf`/`-inf`. Every file is written atomically.
+//! Written by hand. Three encodings ([`VtuEncoding`]): `zlib` (the default) and `binary`
+//! put every array in one `<AppendedData encoding="base64">` block after the XML (the
+//! arrays' raw little-endian bytes, zlib-compressed in 32 KiB blocks or not, with VTK's
+//! UInt64 headers); `ascii` writes every `f64` in shortest round-trip `{:e}` form. All three
+//! keep values exact. Fields are `Float64` or `Int32` with 1 (scalar), 3 (vector) or 9
+//! (tensor, row-major) components; ParaView shows 9-component arrays as tensors. Non-finite
+//! floats are kept (`NaN`/`inf` in ASCII). ParaView, VTK and meshio read every encoding.
+//! Every file is written atomically.
 
 use std::fmt::Write as _;
-use std::io;
+use std::io::{self, Write as _};
 use std::path::{Path, PathBuf};
 
+use base64::Engine as _;
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 
 use super::write_atomically;
 
 /// VTK cell type of a linear tetrahedron.
 const VTK_TETRA: u8 = 10;
 
-/// One named data array: `data.len()` must be the point or cell count × `components`.
+/// Uncompressed size of one zlib block (VTK's default).
+const ZLIB_BLOCK: usize = 1 << 15;
+
+/// How the arrays of a `.vtu` file are stored.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VtuEncoding {
+    /// Appended binary data, base64, zlib-compressed (smallest; VTK's `vtkZLibDataCompressor`).
+    #[default]
+    Zlib,
+    /// Appended binary data, base64, uncompressed.
+    Binary,
+    /// Inline ASCII text (largest; readable by eye).
+    Ascii,
+}
+
+/// The values of one data array.
+#[derive(Debug, Clone, Copy)]
+pub enum VtuData<'a> {
+    Float64(&'a [f64]),
+    Int32(&'a [i32]),
+}
+
+impl VtuData<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Self::Float64(v) => v.len(),
+            Self::Int32(v) => v.len(),
+        }
+    }
+}
+
+/// One named data array: its length must be the point or cell count × `components`.
 #[derive(Debug, Clone, Copy)]
 pub struct VtuField<'a> {
     pub name: &'a str,
     /// 1, 3 or 9.
     pub components: usize,
-    pub data: &'a [f64],
+    pub data: VtuData<'a>,
+}
+
+impl<'a> VtuField<'a> {
+    /// A `Float64` array.
+    pub fn float(name: &'a str, components: usize, data: &'a [f64]) -> Self {
+        Self {
+            name,
+            components,
+            data: VtuData::Float64(data),
+        }
+    }
+
+    /// An `Int32` array.
+    pub fn int(name: &'a str, components: usize, data: &'a [i32]) -> Self {
+        Self {
+            name,
+            components,
+            data: VtuData::Int32(data),
+        }
+    }
 }
 
 /// Writes an unstructured grid of tetrahedra with point and cell fields to `path`.
@@ -35,6 +93,7 @@ pub fn write_vtu(
     tets: &[[u32; 4]],
     point_fields: &[VtuField],
     cell_fields: &[VtuField],
+    encoding: VtuEncoding,
 ) -> io::Result<()> {
     check_fields(point_fields, points.len(), "point")?;
     check_fields(cell_fields, tets.len(), "cell")?;
@@ -48,7 +107,7 @@ pub fn write_vtu(
             points.len()
         )));
     }
-    let xml = vtu_xml(points, tets, point_fields, cell_fields);
+    let xml = vtu_xml(points, tets, point_fields, cell_fields, encoding)?;
     write_atomically(path, xml.as_bytes())
 }
 
@@ -78,104 +137,195 @@ fn invalid(message: String) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidInput, message)
 }
 
+/// An array's values as VTK names its type, and as text or little-endian bytes.
+enum Values {
+    Float64(Vec<f64>),
+    Int64(Vec<i64>),
+    Int32(Vec<i32>),
+    UInt8(Vec<u8>),
+}
+
+impl Values {
+    fn of(data: VtuData) -> Self {
+        match data {
+            VtuData::Float64(v) => Self::Float64(v.to_vec()),
+            VtuData::Int32(v) => Self::Int32(v.to_vec()),
+        }
+    }
+
+    fn type_name(&self) -> &'static str {
+        match self {
+            Self::Float64(_) => "Float64",
+            Self::Int64(_) => "Int64",
+            Self::Int32(_) => "Int32",
+            Self::UInt8(_) => "UInt8",
+        }
+    }
+
+    fn bytes(&self) -> Vec<u8> {
+        match self {
+            Self::Float64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Self::Int64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Self::Int32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Self::UInt8(v) => v.clone(),
+        }
+    }
+
+    /// The values as ASCII text, `per_line` to a line.
+    fn push_text(&self, s: &mut String, per_line: usize) {
+        let words: Vec<String> = match self {
+            Self::Float64(v) => v.iter().map(|x| format!("{x:e}")).collect(),
+            Self::Int64(v) => v.iter().map(i64::to_string).collect(),
+            Self::Int32(v) => v.iter().map(i32::to_string).collect(),
+            Self::UInt8(v) => v.iter().map(u8::to_string).collect(),
+        };
+        for line in words.chunks(per_line.max(1)) {
+            s.push_str("         ");
+            for w in line {
+                s.push(' ');
+                s.push_str(w);
+            }
+            s.push('\n');
+        }
+    }
+}
+
+/// The document being built: XML, and the appended base64 block of binary encodings.
+struct Document {
+    xml: String,
+    appended: String,
+    encoding: VtuEncoding,
+}
+
+impl Document {
+    /// One `DataArray` (`name` none for the points' coordinates).
+    fn array(&mut self, name: Option<&str>, components: usize, values: &Values) -> io::Result<()> {
+        let mut tag = format!("        <DataArray type=\"{}\"", values.type_name());
+        if let Some(name) = name {
+            let _ = write!(tag, " Name=\"{}\"", xml_escape(name));
+        }
+        if components > 1 {
+            let _ = write!(tag, " NumberOfComponents=\"{components}\"");
+        }
+        match self.encoding {
+            VtuEncoding::Ascii => {
+                let _ = writeln!(self.xml, "{tag} format=\"ascii\">");
+                let per_line = if components > 1 { components } else { 16 };
+                values.push_text(&mut self.xml, per_line);
+                self.xml.push_str("        </DataArray>\n");
+            }
+            VtuEncoding::Binary | VtuEncoding::Zlib => {
+                let _ = writeln!(
+                    self.xml,
+                    "{tag} format=\"appended\" offset=\"{}\"/>",
+                    self.appended.len()
+                );
+                let bytes = values.bytes();
+                if self.encoding == VtuEncoding::Zlib {
+                    self.push_compressed(&bytes)?;
+                } else {
+                    // One UInt64 byte count, then the data, encoded together.
+                    let mut block = (bytes.len() as u64).to_le_bytes().to_vec();
+                    block.extend_from_slice(&bytes);
+                    self.push_base64(&block);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// VTK's compressed layout: a header [blocks, block size, last block's size, each
+    /// block's compressed size] (UInt64), encoded on its own, then the compressed blocks.
+    fn push_compressed(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let mut compressed = Vec::new();
+        let mut header = vec![0u64; 3];
+        for block in bytes.chunks(ZLIB_BLOCK) {
+            let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+            z.write_all(block)?;
+            let out = z.finish()?;
+            header.push(out.len() as u64);
+            compressed.extend_from_slice(&out);
+        }
+        header[0] = (header.len() - 3) as u64;
+        header[1] = ZLIB_BLOCK as u64;
+        header[2] = match bytes.len() % ZLIB_BLOCK {
+            0 if !bytes.is_empty() => ZLIB_BLOCK as u64,
+            r => r as u64,
+        };
+        let header: Vec<u8> = header.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.push_base64(&header);
+        self.push_base64(&compressed);
+        Ok(())
+    }
+
+    fn push_base64(&mut self, bytes: &[u8]) {
+        base64::engine::general_purpose::STANDARD.encode_string(bytes, &mut self.appended);
+    }
+}
+
 /// The whole `.vtu` document.
 fn vtu_xml(
     points: &[Vector3<f64>],
     tets: &[[u32; 4]],
     point_fields: &[VtuField],
     cell_fields: &[VtuField],
-) -> String {
-    let mut s = String::with_capacity(64 * (points.len() + tets.len() * (1 + cell_fields.len())));
-    s.push_str("<?xml version=\"1.0\"?>\n");
-    s.push_str("<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n");
-    s.push_str("  <UnstructuredGrid>\n");
+    encoding: VtuEncoding,
+) -> io::Result<String> {
+    let mut doc = Document {
+        xml: String::with_capacity(4096),
+        appended: String::new(),
+        encoding,
+    };
+    let compressor = if encoding == VtuEncoding::Zlib {
+        " compressor=\"vtkZLibDataCompressor\""
+    } else {
+        ""
+    };
+    doc.xml.push_str("<?xml version=\"1.0\"?>\n");
     let _ = writeln!(
-        s,
+        doc.xml,
+        "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\"{compressor}>"
+    );
+    doc.xml.push_str("  <UnstructuredGrid>\n");
+    let _ = writeln!(
+        doc.xml,
         "    <Piece NumberOfPoints=\"{}\" NumberOfCells=\"{}\">",
         points.len(),
         tets.len()
     );
-    push_field_group(&mut s, "PointData", point_fields);
-    push_field_group(&mut s, "CellData", cell_fields);
-    s.push_str("      <Points>\n");
+    for (tag, fields) in [("PointData", point_fields), ("CellData", cell_fields)] {
+        if fields.is_empty() {
+            continue;
+        }
+        let _ = writeln!(doc.xml, "      <{tag}>");
+        for f in fields {
+            doc.array(Some(f.name), f.components, &Values::of(f.data))?;
+        }
+        let _ = writeln!(doc.xml, "      </{tag}>");
+    }
+    doc.xml.push_str("      <Points>\n");
     let coords: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-    push_floats(&mut s, None, 3, &coords);
-    s.push_str("      </Points>\n      <Cells>\n");
-    push_ints(
-        &mut s,
-        "connectivity",
-        "Int64",
-        tets.iter().flatten().map(|&n| n as u64),
-    );
-    push_ints(
-        &mut s,
-        "offsets",
-        "Int64",
-        (1..=tets.len() as u64).map(|k| 4 * k),
-    );
-    push_ints(
-        &mut s,
-        "types",
-        "UInt8",
-        std::iter::repeat_n(VTK_TETRA as u64, tets.len()),
-    );
-    s.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
-    s
-}
-
-/// `<PointData>` or `<CellData>` with its arrays; nothing when there are none.
-fn push_field_group(s: &mut String, tag: &str, fields: &[VtuField]) {
-    if fields.is_empty() {
-        return;
+    doc.array(None, 3, &Values::Float64(coords))?;
+    doc.xml.push_str("      </Points>\n      <Cells>\n");
+    let connectivity = tets.iter().flatten().map(|&n| i64::from(n)).collect();
+    doc.array(Some("connectivity"), 1, &Values::Int64(connectivity))?;
+    let offsets = (1..=tets.len() as i64).map(|k| 4 * k).collect();
+    doc.array(Some("offsets"), 1, &Values::Int64(offsets))?;
+    doc.array(
+        Some("types"),
+        1,
+        &Values::UInt8(vec![VTK_TETRA; tets.len()]),
+    )?;
+    doc.xml
+        .push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n");
+    if !doc.appended.is_empty() {
+        doc.xml
+            .push_str("  <AppendedData encoding=\"base64\">\n   _");
+        doc.xml.push_str(&doc.appended);
+        doc.xml.push_str("\n  </AppendedData>\n");
     }
-    let _ = writeln!(s, "      <{tag}>");
-    for f in fields {
-        push_floats(s, Some(f.name), f.components, f.data);
-    }
-    let _ = writeln!(s, "      </{tag}>");
-}
-
-/// A Float64 `DataArray`, one tuple per line.
-fn push_floats(s: &mut String, name: Option<&str>, components: usize, data: &[f64]) {
-    let name = name
-        .map(|n| format!(" Name=\"{}\"", xml_escape(n)))
-        .unwrap_or_default();
-    let _ = writeln!(
-        s,
-        "        <DataArray type=\"Float64\"{name} NumberOfComponents=\"{components}\" format=\"ascii\">"
-    );
-    for tuple in data.chunks(components) {
-        s.push_str("         ");
-        for v in tuple {
-            let _ = write!(s, " {v:e}");
-        }
-        s.push('\n');
-    }
-    s.push_str("        </DataArray>\n");
-}
-
-/// An integer `DataArray`, 16 values per line.
-fn push_ints(s: &mut String, name: &str, ty: &str, values: impl Iterator<Item = u64>) {
-    let _ = writeln!(
-        s,
-        "        <DataArray type=\"{ty}\" Name=\"{name}\" format=\"ascii\">"
-    );
-    let mut line = 0;
-    for v in values {
-        if line == 0 {
-            s.push_str("         ");
-        }
-        let _ = write!(s, " {v}");
-        line += 1;
-        if line == 16 {
-            s.push('\n');
-            line = 0;
-        }
-    }
-    if line != 0 {
-        s.push('\n');
-    }
-    s.push_str("        </DataArray>\n");
+    doc.xml.push_str("</VTKFile>\n");
+    Ok(doc.xml)
 }
 
 /// Escapes the characters XML attribute values cannot hold literally.
@@ -282,23 +432,12 @@ mod tests {
             &path,
             &points,
             &tets,
-            &[VtuField {
-                name: "u",
-                components: 3,
-                data: &u,
-            }],
+            &[VtuField::float("u", 3, &u)],
             &[
-                VtuField {
-                    name: "stress",
-                    components: 9,
-                    data: &stress,
-                },
-                VtuField {
-                    name: "von <Mises>",
-                    components: 1,
-                    data: &vm,
-                },
+                VtuField::float("stress", 9, &stress),
+                VtuField::float("von <Mises>", 1, &vm),
             ],
+            VtuEncoding::Ascii,
         )
         .expect("writes");
         let xml = std::fs::read_to_string(&path).expect("reads");
@@ -332,20 +471,122 @@ mod tests {
         assert!(xml.contains("Name=\"offsets\" format=\"ascii\">\n          4 8\n"));
     }
 
+    /// The appended block of a binary document, and each array's offset into it.
+    fn appended(xml: &str) -> (Vec<usize>, &str) {
+        let offsets = xml
+            .match_indices("offset=\"")
+            .map(|(i, m)| {
+                let rest = &xml[i + m.len()..];
+                rest[..rest.find('"').expect("quote")]
+                    .parse()
+                    .expect("offset")
+            })
+            .collect();
+        let block = xml.find("<AppendedData").expect("appended data");
+        let start = block + xml[block..].find('_').expect("marker") + 1;
+        let end = start + xml[start..].find('\n').expect("end of data");
+        (offsets, &xml[start..end])
+    }
+
+    /// Decodes one array of a binary document as VTK does.
+    fn decode(data: &str, offset: usize, zlib: bool) -> Vec<u8> {
+        use std::io::Read as _;
+        let b64 = base64::engine::general_purpose::STANDARD;
+        let data = &data[offset..];
+        // base64 of n bytes takes 4·ceil(n/3) characters
+        let chars = |n: usize| 4 * n.div_ceil(3);
+        let word = |bytes: &[u8], k: usize| {
+            u64::from_le_bytes(bytes[8 * k..8 * k + 8].try_into().expect("8 bytes")) as usize
+        };
+        if !zlib {
+            let first = b64.decode(&data[..chars(8)]).expect("header");
+            let n = word(&first, 0);
+            let all = b64.decode(&data[..chars(8 + n)]).expect("data");
+            return all[8..].to_vec();
+        }
+        let first = b64.decode(&data[..chars(8)]).expect("header");
+        let blocks = word(&first, 0);
+        let header_chars = chars(8 * (3 + blocks));
+        let header = b64.decode(&data[..header_chars]).expect("header");
+        let sizes: Vec<usize> = (0..blocks).map(|k| word(&header, 3 + k)).collect();
+        let total: usize = sizes.iter().sum();
+        let body = b64
+            .decode(&data[header_chars..header_chars + chars(total)])
+            .expect("blocks");
+        let mut out = Vec::new();
+        let mut at = 0;
+        for size in sizes {
+            let mut z = flate2::read::ZlibDecoder::new(&body[at..at + size]);
+            z.read_to_end(&mut out).expect("inflates");
+            at += size;
+        }
+        assert_eq!(word(&header, 1), ZLIB_BLOCK);
+        out
+    }
+
+    #[test]
+    fn binary_encodings_round_trip_exactly() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let (points, tets) = two_tets();
+        // more than one zlib block, with non-finite values
+        let big = 5000;
+        let mut points = points;
+        points.extend((0..big).map(|k| Vector3::new(k as f64 * 1e-3, 1.0 / 3.0, -2.0)));
+        let mut u: Vec<f64> = (0..3 * points.len()).map(|i| (i as f64).sin()).collect();
+        u[7] = f64::NAN;
+        u[8] = f64::NEG_INFINITY;
+        let events = [3i32, -1];
+        for (encoding, zlib) in [(VtuEncoding::Binary, false), (VtuEncoding::Zlib, true)] {
+            let path = dir.path().join(format!("{encoding:?}.vtu"));
+            write_vtu(
+                &path,
+                &points,
+                &tets,
+                &[VtuField::float("u", 3, &u)],
+                &[VtuField::int("events", 1, &events)],
+                encoding,
+            )
+            .expect("writes");
+            let xml = std::fs::read_to_string(&path).expect("reads");
+            assert_eq!(xml.contains("vtkZLibDataCompressor"), zlib);
+            assert!(xml.contains("type=\"Int32\" Name=\"events\""));
+            let (offsets, data) = appended(&xml);
+            // u, events, points, connectivity, offsets, types
+            assert_eq!(offsets.len(), 6);
+            let back: Vec<f64> = decode(data, offsets[0], zlib)
+                .chunks(8)
+                .map(|b| f64::from_le_bytes(b.try_into().expect("8")))
+                .collect();
+            assert_eq!(back.len(), u.len());
+            for (a, b) in back.iter().zip(&u) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+            let ev: Vec<i32> = decode(data, offsets[1], zlib)
+                .chunks(4)
+                .map(|b| i32::from_le_bytes(b.try_into().expect("4")))
+                .collect();
+            assert_eq!(ev, events);
+            let conn: Vec<i64> = decode(data, offsets[3], zlib)
+                .chunks(8)
+                .map(|b| i64::from_le_bytes(b.try_into().expect("8")))
+                .collect();
+            assert_eq!(conn, vec![0, 1, 2, 3, 1, 2, 3, 4]);
+            assert_eq!(decode(data, offsets[5], zlib), vec![VTK_TETRA; 2]);
+        }
+    }
+
     #[test]
     fn refuses_bad_fields() {
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join("bad.vtu");
         let (points, tets) = two_tets();
         let short = [1.0; 3];
-        let f = [VtuField {
-            name: "s",
-            components: 1,
-            data: &short,
-        }];
-        assert!(write_vtu(&path, &points, &tets, &[], &f).is_err());
-        let two = [[0, 1, 2, 9]];
-        assert!(write_vtu(&path, &points, &two, &[], &[]).is_err());
+        let f = [VtuField::float("s", 1, &short)];
+        for encoding in [VtuEncoding::Ascii, VtuEncoding::Zlib] {
+            assert!(write_vtu(&path, &points, &tets, &[], &f, encoding).is_err());
+            let two = [[0, 1, 2, 9]];
+            assert!(write_vtu(&path, &points, &two, &[], &[], encoding).is_err());
+        }
         assert!(!path.exists());
     }
 

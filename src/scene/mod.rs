@@ -18,6 +18,7 @@ use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StaleNewton};
 use crate::diagnostics::DiagnosticsSpec;
 use crate::error::ConfigError;
 use crate::fe::NotchedBar;
+use crate::io::vtu::VtuEncoding;
 use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
 use crate::units::Units;
 use loading::{Leg, Program};
@@ -419,6 +420,10 @@ pub struct OutputSpec {
     pub every: usize,
     /// Nominal strains at which to write a VTU snapshot (each time the strain crosses one).
     pub fields_at: Vec<f64>,
+    /// Also a VTU snapshot every this many steps, for a regular series (0: none).
+    pub fields_every: usize,
+    /// How the VTU files store their arrays.
+    pub vtu_encoding: VtuEncoding,
     /// Nominal strains at which to draw X–Z maps of the equivalent shear strain.
     pub maps_at: Vec<f64>,
     /// Write a VTU snapshot of the final state.
@@ -432,6 +437,8 @@ impl Default for OutputSpec {
         Self {
             every: 1,
             fields_at: Vec::new(),
+            fields_every: 0,
+            vtu_encoding: VtuEncoding::default(),
             maps_at: Vec::new(),
             final_fields: true,
             progress: true,

@@ -852,7 +852,9 @@ impl<'a> Runner<'a> {
             }
             let now = self.strain;
             let crossed = |v: &f64| (previous - v) * (now - v) <= 0.0 && previous != *v;
-            if self.scene.output.fields_at.iter().any(crossed) {
+            let every = self.scene.output.fields_every;
+            let regular = every > 0 && self.step.is_multiple_of(every);
+            if regular || self.scene.output.fields_at.iter().any(crossed) {
                 self.write_fields()?;
             }
             let maps: Vec<f64> = self
@@ -1096,6 +1098,15 @@ impl<'a> Runner<'a> {
     fn write_fields(&mut self) -> Result<(), RunError> {
         let dir = self.out.join("fields");
         let name = format!("step_{:07}.vtu", self.step);
+        let listed = format!("fields/{name}");
+        if let Some(pvd) = &self.pvd
+            && pvd
+                .entries()
+                .last()
+                .is_some_and(|(_, file)| *file == listed)
+        {
+            return Ok(()); // this step's snapshot is written (the final one after a regular one)
+        }
         let path = dir.join(&name);
         let io_err = |e: std::io::Error, p: &Path| RunError::Output {
             path: p.display().to_string(),
@@ -1114,67 +1125,29 @@ impl<'a> Runner<'a> {
         let s = flat(&self.sigma, 1e-6);
         let vm: Vec<f64> = self.sigma.iter().map(|s| von_mises(s) * 1e-6).collect();
         let eq = self.equivalent_strains();
-        let plastic: Vec<f64> = self
+        let plastic: Vec<i32> = self
             .states
             .iter()
-            .map(|s| s.counters.plastic_events as f64)
+            .map(|s| i32::try_from(s.counters.plastic_events).unwrap_or(i32::MAX))
             .collect();
-        let cell_id: Vec<f64> = self.states.iter().map(|s| s.cell_id as f64).collect();
-        let u: Vec<f64> = self
-            .kin
-            .u
+        let cell_id: Vec<i32> = self
+            .states
             .iter()
-            .flat_map(|v| v.iter().copied().collect::<Vec<_>>())
+            .map(|s| i32::try_from(s.cell_id).unwrap_or(i32::MAX))
             .collect();
-        let v: Vec<f64> = self
-            .kin
-            .v
-            .iter()
-            .flat_map(|v| v.iter().copied().collect::<Vec<_>>())
-            .collect();
+        let u: Vec<f64> = self.kin.u.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+        let v: Vec<f64> = self.kin.v.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
         let cells = [
-            VtuField {
-                name: "F",
-                components: 9,
-                data: &f,
-            },
-            VtuField {
-                name: "cauchy_stress_mpa",
-                components: 9,
-                data: &s,
-            },
-            VtuField {
-                name: "von_mises_stress_mpa",
-                components: 1,
-                data: &vm,
-            },
-            VtuField {
-                name: "equivalent_shear_strain",
-                components: 1,
-                data: &eq,
-            },
-            VtuField {
-                name: "plastic_events",
-                components: 1,
-                data: &plastic,
-            },
-            VtuField {
-                name: "rs_cell",
-                components: 1,
-                data: &cell_id,
-            },
+            VtuField::float("F", 9, &f),
+            VtuField::float("cauchy_stress_mpa", 9, &s),
+            VtuField::float("von_mises_stress_mpa", 1, &vm),
+            VtuField::float("equivalent_shear_strain", 1, &eq),
+            VtuField::int("plastic_events", 1, &plastic),
+            VtuField::int("rs_cell", 1, &cell_id),
         ];
         let points = [
-            VtuField {
-                name: "displacement_m",
-                components: 3,
-                data: &u,
-            },
-            VtuField {
-                name: "velocity_m_per_s",
-                components: 3,
-                data: &v,
-            },
+            VtuField::float("displacement_m", 3, &u),
+            VtuField::float("velocity_m_per_s", 3, &v),
         ];
         // Reference coordinates with a displacement field: ParaView's "Warp By Vector" shows
         // the deformed shape, and element fields stay on the mesh the user knows.
@@ -1184,6 +1157,7 @@ impl<'a> Runner<'a> {
             &self.model.mesh.tets,
             &points,
             &cells,
+            self.scene.output.vtu_encoding,
         )
         .map_err(|e| io_err(e, &path))?;
         let pvd_path = self.out.join("fields.pvd");
@@ -1192,7 +1166,7 @@ impl<'a> Runner<'a> {
             self.outputs.push("fields.pvd".into());
         }
         let pvd = self.pvd.as_mut().expect("just set");
-        pvd.add(self.time, &format!("fields/{name}"))
+        pvd.add(self.time, &listed)
             .map_err(|e| io_err(e, &pvd_path))?;
         Ok(())
     }
