@@ -23,6 +23,7 @@ fn bench(c: &mut Criterion) {
         cells: vec![GlassCell::from_system(0, &glass, &potential)],
         built_by: "bench".into(),
         build_seconds: 0.0,
+        sources: Vec::new(),
     };
     let settings = ServiceSettings {
         minimise: mstz::atomistic::minimise::MinimiseSettings {

@@ -88,6 +88,12 @@ pub enum LibraryError {
     NoSuchCell { id: usize, len: usize },
     #[error("cannot encode library: {0}")]
     Encode(String),
+    /// A data file given to `library import` that is not a usable glass.
+    #[error("{path}: {message}")]
+    Import { path: String, message: String },
+    /// A data file given to `library import` that does not parse.
+    #[error(transparent)]
+    Read(AtomisticError),
 }
 
 /// Any mstz error.

@@ -130,3 +130,156 @@ fn unknown_library_keys_are_named() {
         .to_string();
     assert!(e.contains("quench_rat"), "{e}");
 }
+
+/// `mstz library import`: LAMMPS data files become a library that a run uses; a stressed
+/// glass relaxed to zero stress returns to the reference glass's density; each bad file is
+/// named, and nothing is written.
+#[test]
+fn imported_glasses_are_checked_relaxed_and_run() {
+    use mstz::io::lammps_data::write_data_file;
+    let dir = common::scratch("library-import");
+    let glass = common::reference_glass();
+    let good = dir.join("good.data");
+    write_data_file(&glass, &good, "reference glass", 2).unwrap();
+    // the same glass compressed by 2 % and sheared by 1 %: stressed
+    let mut squeezed = glass.clone();
+    squeezed
+        .deform(&common::mat([
+            0.98, 0.0, 0.01, 0.0, 0.98, 0.0, 0.0, 0.0, 0.98,
+        ]))
+        .unwrap();
+    let stressed = dir.join("stressed.data");
+    write_data_file(&squeezed, &stressed, "stressed glass", 2).unwrap();
+    let out = dir.join("imported.mstzlib");
+    let (ok, _, err) = common::mstz(&[
+        "library",
+        "import",
+        good.to_str().unwrap(),
+        stressed.to_str().unwrap(),
+        "--relax-to-zero-stress",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let lib = Library::load(&out).unwrap();
+    assert_eq!(lib.cells.len(), 2);
+    assert_eq!(lib.sources.len(), 2);
+    for c in &lib.cells {
+        assert!(c.zero_stress.converged);
+        let worst = c.residual_stress.iter().fold(0.0f64, |m, s| m.max(s.abs()));
+        assert!(worst <= 1e-8, "cell {}: residual stress {worst:e}", c.id);
+        let m = c.moduli.expect("moduli");
+        assert!(m.shear > 5.0 && m.bulk > 20.0, "{m:?}");
+    }
+    let (d0, d1) = (lib.cells[0].density, lib.cells[1].density);
+    assert!((d1 - d0).abs() < 1e-2 * d0, "densities {d0} and {d1}");
+    assert!((d0 - glass.density()).abs() < 1e-6 * d0);
+
+    // Without the flag the cell is kept: the stressed glass stays stressed.
+    let fixed = dir.join("fixed.mstzlib");
+    let (ok, _, err) = common::mstz(&[
+        "library",
+        "import",
+        stressed.to_str().unwrap(),
+        "--out",
+        fixed.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(err.contains("residual stress"), "no warning: {err}");
+    let lib_fixed = Library::load(&fixed).unwrap();
+    let c = &lib_fixed.cells[0];
+    assert!((c.density - squeezed.density()).abs() < 1e-9 * c.density);
+    assert!(c.residual_stress[0] < -0.5, "{:?}", c.residual_stress);
+    assert!(c.max_force <= 1e-10);
+
+    // The imported library feeds a run.
+    let scene = dir.join("scene.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "library = \"{}\"\n[mesh]\nkind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\n\
+             divisions = [1, 1, 1]\n[loading]\naxis = \"z\"\ncomponent = \"z\"\nrate = 2e8\n\
+             program = [{{ strain = 0.01 }}]\n[time]\nmax_steps = 4\n[output]\nprogress = false\n",
+            out.display()
+        ),
+    )
+    .unwrap();
+    let run = dir.join("run");
+    let (ok, _, err) = common::mstz(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["steps"], 4);
+
+    // Bad files: each named, even after a good one; nothing written.
+    let text = std::fs::read_to_string(&good).unwrap();
+    let atoms_at = text.find("Atoms").unwrap();
+    let (head, atoms) = text.split_at(atoms_at);
+    let mut lines: Vec<String> = atoms.lines().map(String::from).collect();
+    // the first atom line: "id type x y z"
+    let first = lines
+        .iter()
+        .position(|l| l.split_whitespace().count() >= 5)
+        .unwrap();
+    let with_first = |f: &dyn Fn(&[&str]) -> String| {
+        let mut l = lines.clone();
+        let w: Vec<&str> = lines[first].split_whitespace().collect();
+        l[first] = f(&w);
+        format!("{head}{}\n", l.join("\n"))
+    };
+    let second: Vec<String> = lines[first + 1]
+        .split_whitespace()
+        .map(String::from)
+        .collect();
+    let overlap = with_first(&|w| {
+        format!(
+            "{} {} {} {} {}",
+            w[0], w[1], second[2], second[3], second[4]
+        )
+    });
+    let far = with_first(&|w| format!("{} {} 2e10 {} {}", w[0], w[1], w[3], w[4]));
+    let nan = with_first(&|w| format!("{} {} nan {} {}", w[0], w[1], w[3], w[4]));
+    let type3 = text.replacen("2 atom types", "3 atom types", 1);
+    for l in lines.iter_mut() {
+        let w: Vec<&str> = l.split_whitespace().collect();
+        if w.len() >= 5 && w[1] == "2" {
+            *l = format!("{} 1 {} {} {}", w[0], w[2], w[3], w[4]);
+        }
+    }
+    let one_type = format!("{head}{}\n", lines.join("\n"));
+    let cases = [
+        ("overlap.data", overlap, "overlap"),
+        ("far.data", far, "cell lengths"),
+        ("nan.data", nan, "not"),
+        ("type3.data", type3, "atom types"),
+        ("one-type.data", one_type, "types 1 and 2"),
+        (
+            "truncated.data",
+            text[..text.len() / 2].to_string(),
+            "truncated.data",
+        ),
+    ];
+    for (name, body, needle) in cases {
+        let bad = dir.join(name);
+        std::fs::write(&bad, body).unwrap();
+        let target = dir.join(format!("{name}.mstzlib"));
+        let (ok, _, err) = common::mstz(&[
+            "library",
+            "import",
+            good.to_str().unwrap(),
+            bad.to_str().unwrap(),
+            "--out",
+            target.to_str().unwrap(),
+        ]);
+        assert!(!ok, "{name} was accepted");
+        assert!(err.contains(name) && err.contains(needle), "{name}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(!target.exists(), "{name}: a library was written");
+    }
+}

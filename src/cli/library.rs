@@ -1,4 +1,4 @@
-//! `mstz library build | list | export`, and the default job.
+//! `mstz library build | import | list | export`, and the default job.
 
 use std::path::{Path, PathBuf};
 
@@ -8,7 +8,7 @@ use clap::Subcommand;
 use super::library_path;
 use mstz::atomistic::{CutoffKind, Mixture};
 use mstz::io::lammps_data::write_data_file;
-use mstz::rs_cell::{Library, LibrarySpec};
+use mstz::rs_cell::{ImportOptions, Library, LibrarySpec, import_library};
 
 #[derive(Debug, Subcommand)]
 pub enum LibraryCommand {
@@ -38,6 +38,31 @@ pub enum LibraryCommand {
         /// Output file.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Build a library from LAMMPS data files (atomic style, two atom types), one glass per
+    /// file: each is checked and relaxed; a bad file is named and nothing is written.
+    Import {
+        /// LAMMPS data files, in the order of the library's cells.
+        #[arg(required = true, value_name = "FILE.data")]
+        files: Vec<PathBuf>,
+        /// Relax atoms and cell to zero stress (default: the atoms only, at each file's cell).
+        #[arg(long)]
+        relax_to_zero_stress: bool,
+        /// Mixture of the glasses: kob-andersen (default), paper-literal, or a TOML file.
+        #[arg(long)]
+        mixture: Option<String>,
+        /// Cutoff treatment: smooth (default), shifted, truncated.
+        #[arg(long)]
+        cutoff: Option<String>,
+        /// Largest atomic force after relaxation (reduced units).
+        #[arg(long, default_value = "1e-10")]
+        ftol: f64,
+        /// Output library file.
+        #[arg(long)]
+        out: PathBuf,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -115,6 +140,54 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
             build_and_save(&spec, &out, threads)?;
             Ok(())
         }
+        LibraryCommand::Import {
+            files,
+            relax_to_zero_stress,
+            mixture,
+            cutoff,
+            ftol,
+            out,
+            threads,
+        } => {
+            if !(ftol.is_finite() && ftol > 0.0) {
+                bail!("--ftol must be finite and > 0, found {ftol}");
+            }
+            let mixture = match mixture {
+                Some(m) => Mixture::from_name_or_file(&m)?,
+                None => Mixture::kob_andersen(),
+            };
+            let cutoff = match cutoff {
+                Some(c) => CutoffKind::parse(&c)?,
+                None => CutoffKind::Smooth,
+            };
+            let options = ImportOptions {
+                relax_to_zero_stress,
+                ftol,
+                ..ImportOptions::default()
+            };
+            let pool = thread_pool(threads)?;
+            let lib = pool.install(|| import_library(&files, mixture, cutoff, options, true))?;
+            lib.save(&out)?;
+            for (c, file) in lib.cells.iter().zip(&files) {
+                let worst = c.residual_stress.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if worst > 1e-4 {
+                    eprintln!(
+                        "warning: {}: residual stress up to {worst:.3e} (LJ units) at the file's \
+                         cell; --relax-to-zero-stress relaxes the cell too",
+                        file.display()
+                    );
+                }
+            }
+            eprintln!(
+                "wrote {} ({} cells from {} files in {:.1} s; `mstz library list --library {}` shows them)",
+                out.display(),
+                lib.cells.len(),
+                files.len(),
+                lib.build_seconds,
+                out.display()
+            );
+            Ok(())
+        }
         LibraryCommand::List { library, json } => {
             let path = library_path(&library);
             let lib = Library::load(&path)?;
@@ -137,14 +210,17 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
     }
 }
 
+/// A pool of `threads` workers (all cores when none is given).
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        b = b.num_threads(t);
+    }
+    Ok(b.build()?)
+}
+
 pub fn build_and_save(spec: &LibrarySpec, out: &Path, threads: Option<usize>) -> Result<Library> {
-    let pool = {
-        let mut b = rayon::ThreadPoolBuilder::new();
-        if let Some(t) = threads {
-            b = b.num_threads(t);
-        }
-        b.build()?
-    };
+    let pool = thread_pool(threads)?;
     eprintln!(
         "building {} glasses ({} {}, quench rate {:.3e}/tau, {} MD steps each) on {} threads",
         spec.cells,
@@ -192,6 +268,7 @@ fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {
                     "residual_stress": c.residual_stress,
                     "density": c.density,
                     "max_force": c.max_force,
+                    "source": lib.sources.get(c.id),
                 })
             })
             .collect();
@@ -201,13 +278,17 @@ fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {
         );
         return Ok(());
     }
+    let origin = if lib.sources.is_empty() {
+        format!("quench rate {:.3e}/tau", lib.spec.protocol.quench_rate)
+    } else {
+        format!("imported from {} LAMMPS data files", lib.sources.len())
+    };
     println!(
-        "{}: {} cells, {} {}, quench rate {:.3e}/tau, built in {:.1} s",
+        "{}: {} cells, {} {}, {origin}, built in {:.1} s",
         path.display(),
         lib.cells.len(),
         lib.spec.mixture.name,
         lib.spec.cutoff.name(),
-        lib.spec.protocol.quench_rate,
         lib.build_seconds
     );
     println!(

@@ -153,6 +153,9 @@ pub struct Library {
     /// mstz version that built the library.
     pub built_by: String,
     pub build_seconds: f64,
+    /// The data files an imported library was read from (empty for a quenched one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sources: Vec<String>,
 }
 
 /// Seed of cell `id` in a library with master seed `seed` (independent of thread count).
@@ -237,6 +240,7 @@ impl Library {
             cells: cells?,
             built_by: env!("CARGO_PKG_VERSION").into(),
             build_seconds: start.elapsed().as_secs_f64(),
+            sources: Vec::new(),
         })
     }
 

@@ -139,6 +139,7 @@ pub fn reference_library() -> mstz::rs_cell::Library {
         cells: vec![cell],
         built_by: "tests".into(),
         build_seconds: 0.0,
+        sources: Vec::new(),
     }
 }
 
