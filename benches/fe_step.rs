@@ -1,7 +1,7 @@
 //! The finite-element part of one explicit step, without the relaxations: prescribed
 //! velocities, displacement update, F of every element, internal forces, velocity update.
 //! On the committed fine notched-bar mesh (9,358 tetrahedra); the time per element is
-//! printed. The whole-run cost, relaxations included, is `scripts/bench-notched-bar.sh`.
+//! printed. The whole-run cost, relaxations included, is `scripts/bench.sh bar`.
 
 use std::path::Path;
 
