@@ -78,9 +78,9 @@ else
     III=()
     IIIS=()
     IV_RUNS=(coarse fine)
-    # the headline settings (README): tolerance 0.04, starts extrapolated along the path, the
-    # instability look-ahead at 0.75 of the extrapolated distance with its one-evaluation
-    # estimate, and the laxer refactorisation threshold (docs/cache.md; stop 16)
+    # the settings of the Gmsh-bar runs (docs/cache.md): tolerance 0.04, starts extrapolated
+    # along the path, the instability look-ahead at 0.75 of the extrapolated distance with its
+    # one-evaluation estimate, and the laxer refactorisation threshold
     IV_SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set cache.tolerance=0.04
         --set cache.trust_radius=8e-3 --set cache.max_radius=3.2e-2 --set cache.marker_radius=2e-3
         --set cache.lookahead=0.75 --set cache.lookahead_evaluations=1
@@ -232,7 +232,9 @@ for mesh in [only] if only else []:
     print()
     print("Same scene, same loading; the exact run relaxes every quadrature point at every step. "
           "Curve error: max |Δσ| over the recorded steps both runs share, divided by the exact "
-          f"run's largest |σ| ({top:.1f} MPa).")
+          f"run's largest |σ| ({top:.1f} MPa). The exact run is made separately, not by this script, "
+          "so the wall-time ratio compares runs made at different times and is not a paired "
+          "measurement (docs/benchmarks.md).")
     print()
     print("| | exact | cached | exact / cached |")
     print("|---|---|---|---|")
