@@ -14,7 +14,7 @@
 #           both over the first CACHE_STEPS steps
 #   bar     the coarse notched bar's first BAR_STEPS steps, newton (the scene's) against lbfgs
 #
-# Environment: REPEATS (3), CACHE_STEPS (300), BAR_STEPS (5), AQS_STEPS (250).
+# Environment: REPEATS (3), CACHE_STEPS (400), BAR_STEPS (5), AQS_STEPS (250).
 # Needs LAMMPS (`lmp`, Debian's lammps package) for aqs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -31,7 +31,7 @@ for arg in "$@"; do
     esac
 done
 REPEATS=${REPEATS:-3}
-CACHE_STEPS=${CACHE_STEPS:-300}
+CACHE_STEPS=${CACHE_STEPS:-400}
 BAR_STEPS=${BAR_STEPS:-5}
 AQS_STEPS=${AQS_STEPS:-250}
 if [ "$REPEATS" -lt 3 ]; then
