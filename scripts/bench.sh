@@ -181,6 +181,8 @@ LMP
             printf '| mstz %s | %.3f | %s | **%s×** | %s |\n' "$m" "$t" "$ev" "$(ratio "$lmp_t" "$t")" "$diff"
         done
         echo
+        echo "A σxz difference of round-off size means the same basins all along the path; one of order 0.1 means that minimiser left LAMMPS's trajectory at a plastic event for another, equally valid basin (the dynamics of FIRE can)."
+        echo
         echo "One relaxation after a shear of $dgamma (the relaxation loop only: LAMMPS's \"Loop time\", mstz's \`relax_seconds\`):"
         echo
         echo "| code | ms | force evaluations | LAMMPS / mstz |"
@@ -232,7 +234,7 @@ bench_cache() {
     {
         stamp "scripts/bench.sh cache"
         echo
-        echo "\`$scene\` (3,395 elements, \`newton\`), the first $CACHE_STEPS steps (to a nominal strain of $(med exact 6)); a window, not the whole run to 10 %: a full exact run takes over an hour here. Cached: the headline settings of docs/cache.md (\`${CACHED_SETS[*]}\`). $REPEATS repeats, each running exact and then cached; medians."
+        echo "\`$scene\` (3,395 elements, \`newton\`), the first $CACHE_STEPS steps (to a nominal strain of $(awk -v e="$(med exact 5)" 'BEGIN {printf "%.2f %%", 100 * e}')); a window, not the whole run to 10 %: a full exact run takes over an hour here. Cached: the headline settings of docs/cache.md (\`${CACHED_SETS[*]}\`). $REPEATS repeats, each running exact and then cached; medians."
         echo
         echo "| run | wall time (s) | exact relaxations | force evaluations |"
         echo "|---|---|---|---|"
