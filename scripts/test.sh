@@ -33,7 +33,7 @@ if ! "$venv/bin/python" -c "import meshio, numpy" >/dev/null 2>&1; then
     echo "[test.sh] making $venv with meshio and numpy from PyPI"
     rm -rf "$venv"
     python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet --disable-pip-version-check meshio numpy
+    "$venv/bin/pip" install --quiet --disable-pip-version-check "meshio==5.3.5" "numpy>=1.24,<3"
 fi
 export MSTZ_TEST_PYTHON="$PWD/$venv/bin/python"
 echo "[test.sh] $("$MSTZ_TEST_PYTHON" -c 'import meshio; print("meshio", meshio.__version__)')"

@@ -290,7 +290,7 @@ fn relaxing_commands_default_to_newton_and_reach_lbfgs_minima() {
         serde_json::from_str::<serde_json::Value>(out.trim()).unwrap()
     };
     let (a, b) = (point(&[]), point(&["--minimiser", "lbfgs"]));
-    assert!(a["force_evals"].as_u64() < b["force_evals"].as_u64());
+    assert!(a["force_evals"].as_u64().unwrap() < b["force_evals"].as_u64().unwrap());
     assert!((a["stress"][4].as_f64().unwrap() - b["stress"][4].as_f64().unwrap()).abs() < 1e-8);
 }
 

@@ -7,14 +7,17 @@
 //! MSTZ_UPDATE_GOLDEN=1 cargo test --release --test golden
 //! ```
 //!
-//! The runs use the default library (cache/library.mstzlib, built if missing; bitwise the
-//! same on any thread count). The `newton` solves use the CPU's AVX2/FMA kernels where it
+//! The runs use the default library (`LibrarySpec::default()`, bitwise the same on any
+//! thread count): cache/library.mstzlib when it is that library, else one built once under
+//! target/. The `newton` solves use the CPU's AVX2/FMA kernels where it
 //! has them, so the pinned bits are those of an x86_64 CPU with AVX2 and FMA.
 
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use mstz::rs_cell::{Library, LibrarySpec};
 
 use serde::{Deserialize, Serialize};
 
@@ -90,12 +93,33 @@ fn runs() -> Vec<(&'static str, Vec<&'static str>)> {
     ]
 }
 
+/// The default library: cache/library.mstzlib if it is one (another `library build` may
+/// have replaced it), else target/golden-library.mstzlib, built here when it is missing.
+fn default_library() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let is_default = |p: &Path| Library::load(p).is_ok_and(|l| l.spec == LibrarySpec::default());
+    for path in [
+        root.join("cache/library.mstzlib"),
+        root.join("target/golden-library.mstzlib"),
+    ] {
+        if is_default(&path) {
+            return path;
+        }
+    }
+    let path = root.join("target/golden-library.mstzlib");
+    let lib = Library::build(&LibrarySpec::default(), false).expect("the default library builds");
+    lib.save(&path).expect("the library is saved");
+    path
+}
+
 /// Runs one pinned scene and reads what is pinned of it.
-fn measure(name: &str, args: &[&str]) -> Golden {
+fn measure(name: &str, args: &[&str], library: &Path) -> Golden {
     let dir = common::scratch(&format!("golden-{name}"));
     let out = dir.join("run");
+    let library = format!("library=\"{}\"", library.display());
     let mut all = vec!["run", "--quiet", "--out", out.to_str().expect("utf-8")];
     all.extend_from_slice(args);
+    all.extend_from_slice(&["--set", &library]);
     let (ok, _, err) = common::mstz(&all);
     assert!(ok, "{name}: {err}");
     let csv = std::fs::read(out.join("stress_strain.csv")).expect("stress_strain.csv");
@@ -130,16 +154,22 @@ fn pinned_cpu() -> bool {
 
 #[test]
 fn pinned_runs_give_the_pinned_physics() {
-    if !pinned_cpu() && std::env::var_os("MSTZ_UPDATE_GOLDEN").is_none() {
+    let update = std::env::var_os("MSTZ_UPDATE_GOLDEN").is_some();
+    if !pinned_cpu() {
+        assert!(
+            !update,
+            "pin the golden outputs on x86_64 with AVX2 and FMA only"
+        );
         println!("note: the golden outputs are pinned on x86_64 with AVX2 and FMA; skipped");
         return;
     }
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(GOLDEN);
+    let library = default_library();
     let measured: BTreeMap<String, Golden> = runs()
         .iter()
-        .map(|(name, args)| (name.to_string(), measure(name, args)))
+        .map(|(name, args)| (name.to_string(), measure(name, args, &library)))
         .collect();
-    if std::env::var_os("MSTZ_UPDATE_GOLDEN").is_some() {
+    if update {
         let text = format!(
             "# Golden outputs of tests/golden.rs; regenerate with\n\
              # MSTZ_UPDATE_GOLDEN=1 cargo test --release --test golden\n\n{}",

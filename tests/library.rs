@@ -256,7 +256,7 @@ fn imported_glasses_are_checked_relaxed_and_run() {
     let cases = [
         ("overlap.data", overlap, "overlap"),
         ("far.data", far, "cell lengths"),
-        ("nan.data", nan, "not"),
+        ("nan.data", nan, "not finite"),
         ("type3.data", type3, "atom types"),
         ("one-type.data", one_type, "types 1 and 2"),
         (

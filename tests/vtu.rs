@@ -146,13 +146,9 @@ fn meshio_reads_every_encoding_exactly() {
     );
 }
 
-/// A short run with `output.fields_every`: the regular series is listed in fields.pvd, the
-/// final snapshot once, and each file holds the run's own numbers (the last one against
-/// `final_stress.csv`), integer fields as integers.
-#[test]
-fn a_run_writes_a_regular_series_that_meshio_reads() {
-    let Some(python) = reader() else { return };
-    let dir = common::scratch("vtu-series");
+/// A short run of `steps` steps with `output.fields_every = 3` into a scratch folder.
+fn series_run(steps: usize) -> std::path::PathBuf {
+    let dir = common::scratch(&format!("vtu-series-{steps}"));
     let lib = common::save_library(&common::reference_library(), &dir);
     let scene = dir.join("scene.toml");
     std::fs::write(
@@ -160,7 +156,8 @@ fn a_run_writes_a_regular_series_that_meshio_reads() {
         format!(
             "library = \"{}\"\n[mesh]\nkind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\n\
              divisions = [1, 1, 1]\n[loading]\naxis = \"z\"\ncomponent = \"z\"\nrate = 2e8\n\
-             program = [{{ strain = 0.05 }}]\n[time]\nmax_steps = 7\n[output]\nprogress = false\n",
+             program = [{{ strain = 0.05 }}]\n[time]\nmax_steps = {steps}\n[output]\n\
+             progress = false\n",
             lib.display()
         ),
     )
@@ -178,17 +175,34 @@ fn a_run_writes_a_regular_series_that_meshio_reads() {
         "output.vtu_encoding=\"zlib\"",
     ]);
     assert!(ok, "{err}");
-    let dir = out;
-    let pvd = std::fs::read_to_string(dir.join("fields.pvd")).expect("fields.pvd");
-    let files: Vec<&str> = pvd
-        .match_indices("file=\"")
+    out
+}
+
+/// The files a run's fields.pvd lists, in order.
+fn pvd_files(run: &Path) -> Vec<String> {
+    let pvd = std::fs::read_to_string(run.join("fields.pvd")).expect("fields.pvd");
+    pvd.match_indices("file=\"")
         .map(|(i, m)| {
             let rest = &pvd[i + m.len()..];
-            &rest[..rest.find('"').expect("quote")]
+            rest[..rest.find('"').expect("quote")].to_string()
         })
-        .collect();
+        .collect()
+}
+
+/// Runs with `output.fields_every`: the regular series is listed in fields.pvd, the final
+/// snapshot once (also when it falls on a regular one), and each file holds the run's own
+/// numbers (the last one against `final_stress.csv`), integer fields as integers.
+#[test]
+fn a_run_writes_a_regular_series_that_meshio_reads() {
+    let Some(python) = reader() else { return };
+    let dir = series_run(6);
     assert_eq!(
-        files,
+        pvd_files(&dir),
+        ["fields/step_0000003.vtu", "fields/step_0000006.vtu"]
+    );
+    let dir = series_run(7);
+    assert_eq!(
+        pvd_files(&dir),
         [
             "fields/step_0000003.vtu",
             "fields/step_0000006.vtu",
@@ -203,7 +217,7 @@ cell = m.cell_data["rs_cell"][0]
 assert ev.dtype.kind == "i" and cell.dtype.kind == "i", (ev.dtype, cell.dtype)
 assert len(ev) == 6 and ev.min() >= 0 and cell.min() >= 0
 s = m.cell_data["cauchy_stress_mpa"][0].reshape(-1, 9)
-print(" ".join(repr(float(v)) for v in s[:, 2]))
+print(" ".join(repr(float(v)) for v in s[:, 8]))  # zz of the row-major tensor
 "#;
     let out = Command::new(&python)
         .arg("-c")
