@@ -1,4 +1,4 @@
-//! Reduced Lennard-Jones units and their SI values (design.md section 2).
+//! Reduced Lennard-Jones units and their SI values (docs/model.md, "Units").
 //!
 //! The atomistic core works in reduced units (σ_AA, ε_AA, unit mass); the finite elements work
 //! in SI. The paper gives ε0 = 2.4503 kJ/mol and σ0 = 3.385 Å and no mass; the default mass is
@@ -89,7 +89,7 @@ mod tests {
     #[test]
     fn paper_units() {
         let u = Units::default();
-        // design.md: 104.9 MPa, 1.367 ps, density 1.2 ≈ 2052 kg/m³.
+        // docs/model.md: 104.9 MPa, 1.367 ps, density 1.2 ≈ 2052 kg/m³.
         assert!(
             (u.stress_pa() / 1e6 - 104.9).abs() < 0.1,
             "{}",

@@ -43,7 +43,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Build, list and export the RS-cell glass library.
+    /// Build, import, list and export the RS-cell glass library.
     Library {
         #[command(subcommand)]
         action: library::LibraryCommand,

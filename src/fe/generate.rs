@@ -119,7 +119,7 @@ impl NotchedBar {
 
     /// The notch half-width at height `z`: `(Lw / 2π)·arccos(2z/Lh − 1)` for `0 ≤ z ≤ Lh`,
     /// zero above. Material at `(x, z)` is removed where `|x − X0| < half_width(z)`
-    /// (design.md section 6: the printed cos form describes no notch).
+    /// (the paper's printed cos form describes no notch; docs/model.md, "Meshes").
     pub fn half_width(&self, z: f64) -> f64 {
         notch_half_width(z, self.notch_width, self.notch_depth)
     }

@@ -1,4 +1,4 @@
-//! The history-aware stress cache (design.md section 5).
+//! The history-aware stress cache (docs/cache.md).
 //!
 //! [`CachedService`] wraps the exact service. Exact results are stored per *branch* — a
 //! library cell and a basin: every point starts on its cell's virgin branch (the quenched
@@ -104,7 +104,7 @@ pub struct CacheSettings {
     pub lookahead_evaluations: usize,
 }
 
-/// How an entry's stress is extended to a nearby strain (design.md section 5).
+/// How an entry's stress is extended to a nearby strain (docs/cache.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Predictor {
