@@ -10,7 +10,7 @@
 #           per minimiser, the cache's hit and insert, the FE step
 #   aqs     mstz aqs (newton, lbfgs, cg, fire) against LAMMPS CG, 250 steps of shear 1e-3,
 #           and one relaxation after shear 1e-3 (mstz point --relax against LAMMPS minimize)
-#   cache   the coarse notched bar with the cache at its headline settings against exact,
+#   cache   the coarse notched bar with the cache at the settings of its runs against exact,
 #           both over the first CACHE_STEPS steps
 #   bar     the coarse notched bar's first BAR_STEPS steps, newton (the scene's) against lbfgs
 #
@@ -34,7 +34,7 @@ REPEATS=${REPEATS:-3}
 CACHE_STEPS=${CACHE_STEPS:-400}
 BAR_STEPS=${BAR_STEPS:-5}
 AQS_STEPS=${AQS_STEPS:-250}
-if [ "$REPEATS" -lt 3 ]; then
+if ! [[ "$REPEATS" =~ ^[0-9]+$ ]] || [ "$REPEATS" -lt 3 ]; then
     echo "REPEATS must be at least 3 (medians of three or more), found $REPEATS" >&2
     exit 2
 fi
@@ -56,7 +56,7 @@ stamp() {
     local cpu commit
     cpu=$(awk -F': ' '/^model name/ {print $2; exit}' /proc/cpuinfo 2>/dev/null || echo unknown)
     commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
-    if ! git diff --quiet HEAD -- src Cargo.toml Cargo.lock benches 2>/dev/null; then
+    if ! git diff --quiet HEAD -- src Cargo.toml Cargo.lock benches configs scripts 2>/dev/null; then
         commit="$commit with uncommitted changes"
     fi
     echo "Machine: $(hostname), $cpu, $(nproc) cores, $(awk '/MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo) memory; $(date -u +%Y-%m-%d) (UTC); commit $commit; \`$1\`."
@@ -66,8 +66,8 @@ stamp() {
 write_block() {
     local doc=docs/benchmarks.md
     if [ "$write" -eq 0 ]; then return; fi
-    if ! grep -q "<!-- bench:$1:begin -->" "$doc"; then
-        echo "$doc has no block bench:$1; the table is printed only" >&2
+    if ! grep -qx "<!-- bench:$1:begin -->" "$doc" || ! grep -qx "<!-- bench:$1:end -->" "$doc"; then
+        echo "$doc lacks the lines <!-- bench:$1:begin --> and <!-- bench:$1:end -->; the table is printed only" >&2
         return
     fi
     awk -v name="$1" -v file="$2" '
@@ -107,7 +107,7 @@ bench_kernel() {
 bench_aqs() {
     command -v lmp >/dev/null || { echo "aqs needs LAMMPS (lmp): apt-get install lammps" >&2; exit 1; }
     local dgamma=1e-3 ftol=1e-10 max
-    max=$(awk -v n="$AQS_STEPS" -v d="$dgamma" 'BEGIN {print n * d}')
+    max=$(awk -v n="$AQS_STEPS" -v d="$dgamma" 'BEGIN {printf "%.17g", n * d}')
     # The shear increment of the tilt is computed by LAMMPS from its own box length (lz), at
     # full precision: the path is the same as mstz's F13 = k·dgamma.
     { lammps_setup "$PWD/$DATA"; cat <<LMP
@@ -199,7 +199,7 @@ LMP
     write_block aqs "$WORK/aqs.md"
 }
 
-# the headline cache settings of the Gmsh bars (docs/cache.md)
+# the cache settings of the Gmsh-bar runs (docs/cache.md, "The settings of the notched-bar runs")
 CACHED_SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set cache.tolerance=0.04
     --set cache.trust_radius=8e-3 --set cache.max_radius=3.2e-2 --set cache.marker_radius=2e-3
     --set cache.lookahead=0.75 --set cache.lookahead_evaluations=1
@@ -216,7 +216,7 @@ bench_cache() {
             if [ "$side" = cached ]; then sets=("${CACHED_SETS[@]}"); fi
             rm -rf "$WORK/bar-$side"
             "$MSTZ" run "$scene" --out "$WORK/bar-$side" --quiet --set "time.max_steps=$CACHE_STEPS" \
-                "${QUIET_OUTPUT[@]}" "${sets[@]}" >/dev/null
+                "${QUIET_OUTPUT[@]}" ${sets[@]+"${sets[@]}"} >/dev/null
             local s=$WORK/bar-$side/summary.json
             echo "$side $(summary "$s" wall_seconds) $(summary "$s" exact_relaxations) $(summary "$s" force_evaluations) $(summary "$s" final_nominal_strain)" >> "$WORK/cache.txt"
         done
@@ -234,7 +234,7 @@ bench_cache() {
     {
         stamp "scripts/bench.sh cache"
         echo
-        echo "\`$scene\` (3,395 elements, \`newton\`), the first $CACHE_STEPS steps (to a nominal strain of $(awk -v e="$(med exact 5)" 'BEGIN {printf "%.2f %%", 100 * e}')); a window, not the whole run to 10 %: a full exact run takes over an hour here. Cached: the headline settings of docs/cache.md (\`${CACHED_SETS[*]}\`). $REPEATS repeats, each running exact and then cached; medians."
+        echo "\`$scene\` (3,395 elements, \`newton\`), the first $CACHE_STEPS steps (to a nominal strain of $(awk -v e="$(med exact 5)" 'BEGIN {printf "%.2f %%", 100 * e}')); a window, not the whole run to 10 %: a full exact run takes over an hour here. Cached: the settings of docs/cache.md, \"The settings of the notched-bar runs\" (\`${CACHED_SETS[*]}\`). $REPEATS repeats, each running exact and then cached; medians."
         echo
         echo "| run | wall time (s) | exact relaxations | force evaluations |"
         echo "|---|---|---|---|"

@@ -1,4 +1,4 @@
-# Shared by the bench-*-vs-lammps.sh scripts (sourced, not run).
+# Sourced by scripts/bench.sh (not run).
 
 # lammps_setup DATA: LAMMPS commands that read DATA with mstz's default potential
 # (Kob–Andersen, lj/smooth/linear at 2.245) and neighbour settings.
