@@ -39,18 +39,69 @@ pub enum VtuEncoding {
     Ascii,
 }
 
-/// The values of one data array.
+/// The values of one data array, by VTK's name of their type.
 #[derive(Debug, Clone, Copy)]
 pub enum VtuData<'a> {
     Float64(&'a [f64]),
+    Int64(&'a [i64]),
     Int32(&'a [i32]),
+    UInt8(&'a [u8]),
 }
 
 impl VtuData<'_> {
     fn len(&self) -> usize {
         match self {
             Self::Float64(v) => v.len(),
+            Self::Int64(v) => v.len(),
             Self::Int32(v) => v.len(),
+            Self::UInt8(v) => v.len(),
+        }
+    }
+
+    fn type_name(&self) -> &'static str {
+        match self {
+            Self::Float64(_) => "Float64",
+            Self::Int64(_) => "Int64",
+            Self::Int32(_) => "Int32",
+            Self::UInt8(_) => "UInt8",
+        }
+    }
+
+    /// The values' little-endian bytes.
+    fn bytes(&self) -> Vec<u8> {
+        match self {
+            Self::Float64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Self::Int64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Self::Int32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Self::UInt8(v) => v.to_vec(),
+        }
+    }
+
+    /// The values as ASCII text, `per_line` to a line (floats in round-trip `{:e}` form).
+    fn push_text(&self, s: &mut String, per_line: usize) {
+        fn lines<T>(s: &mut String, v: &[T], per_line: usize, word: impl Fn(&mut String, &T)) {
+            for line in v.chunks(per_line.max(1)) {
+                s.push_str("         ");
+                for x in line {
+                    s.push(' ');
+                    word(s, x);
+                }
+                s.push('\n');
+            }
+        }
+        match self {
+            Self::Float64(v) => lines(s, v, per_line, |s, x| {
+                let _ = write!(s, "{x:e}");
+            }),
+            Self::Int64(v) => lines(s, v, per_line, |s, x| {
+                let _ = write!(s, "{x}");
+            }),
+            Self::Int32(v) => lines(s, v, per_line, |s, x| {
+                let _ = write!(s, "{x}");
+            }),
+            Self::UInt8(v) => lines(s, v, per_line, |s, x| {
+                let _ = write!(s, "{x}");
+            }),
         }
     }
 }
@@ -137,59 +188,6 @@ fn invalid(message: String) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidInput, message)
 }
 
-/// An array's values as VTK names its type, and as text or little-endian bytes.
-enum Values {
-    Float64(Vec<f64>),
-    Int64(Vec<i64>),
-    Int32(Vec<i32>),
-    UInt8(Vec<u8>),
-}
-
-impl Values {
-    fn of(data: VtuData) -> Self {
-        match data {
-            VtuData::Float64(v) => Self::Float64(v.to_vec()),
-            VtuData::Int32(v) => Self::Int32(v.to_vec()),
-        }
-    }
-
-    fn type_name(&self) -> &'static str {
-        match self {
-            Self::Float64(_) => "Float64",
-            Self::Int64(_) => "Int64",
-            Self::Int32(_) => "Int32",
-            Self::UInt8(_) => "UInt8",
-        }
-    }
-
-    fn bytes(&self) -> Vec<u8> {
-        match self {
-            Self::Float64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-            Self::Int64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-            Self::Int32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-            Self::UInt8(v) => v.clone(),
-        }
-    }
-
-    /// The values as ASCII text, `per_line` to a line.
-    fn push_text(&self, s: &mut String, per_line: usize) {
-        let words: Vec<String> = match self {
-            Self::Float64(v) => v.iter().map(|x| format!("{x:e}")).collect(),
-            Self::Int64(v) => v.iter().map(i64::to_string).collect(),
-            Self::Int32(v) => v.iter().map(i32::to_string).collect(),
-            Self::UInt8(v) => v.iter().map(u8::to_string).collect(),
-        };
-        for line in words.chunks(per_line.max(1)) {
-            s.push_str("         ");
-            for w in line {
-                s.push(' ');
-                s.push_str(w);
-            }
-            s.push('\n');
-        }
-    }
-}
-
 /// The document being built: XML, and the appended base64 block of binary encodings.
 struct Document {
     xml: String,
@@ -199,7 +197,7 @@ struct Document {
 
 impl Document {
     /// One `DataArray` (`name` none for the points' coordinates).
-    fn array(&mut self, name: Option<&str>, components: usize, values: &Values) -> io::Result<()> {
+    fn array(&mut self, name: Option<&str>, components: usize, values: VtuData) -> io::Result<()> {
         let mut tag = format!("        <DataArray type=\"{}\"", values.type_name());
         if let Some(name) = name {
             let _ = write!(tag, " Name=\"{}\"", xml_escape(name));
@@ -299,23 +297,20 @@ fn vtu_xml(
         }
         let _ = writeln!(doc.xml, "      <{tag}>");
         for f in fields {
-            doc.array(Some(f.name), f.components, &Values::of(f.data))?;
+            doc.array(Some(f.name), f.components, f.data)?;
         }
         let _ = writeln!(doc.xml, "      </{tag}>");
     }
     doc.xml.push_str("      <Points>\n");
     let coords: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-    doc.array(None, 3, &Values::Float64(coords))?;
+    doc.array(None, 3, VtuData::Float64(&coords))?;
     doc.xml.push_str("      </Points>\n      <Cells>\n");
-    let connectivity = tets.iter().flatten().map(|&n| i64::from(n)).collect();
-    doc.array(Some("connectivity"), 1, &Values::Int64(connectivity))?;
-    let offsets = (1..=tets.len() as i64).map(|k| 4 * k).collect();
-    doc.array(Some("offsets"), 1, &Values::Int64(offsets))?;
-    doc.array(
-        Some("types"),
-        1,
-        &Values::UInt8(vec![VTK_TETRA; tets.len()]),
-    )?;
+    let connectivity: Vec<i64> = tets.iter().flatten().map(|&n| i64::from(n)).collect();
+    doc.array(Some("connectivity"), 1, VtuData::Int64(&connectivity))?;
+    let offsets: Vec<i64> = (1..=tets.len() as i64).map(|k| 4 * k).collect();
+    doc.array(Some("offsets"), 1, VtuData::Int64(&offsets))?;
+    let types = vec![VTK_TETRA; tets.len()];
+    doc.array(Some("types"), 1, VtuData::UInt8(&types))?;
     doc.xml
         .push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n");
     if !doc.appended.is_empty() {
