@@ -17,7 +17,7 @@ use super::library::{GlassCell, Library, LibrarySpec};
 use super::quench::{QuenchProtocol, ZeroStressReport, relax_to_zero_stress};
 use crate::atomistic::minimise::{Lbfgs, MinimiseSettings};
 use crate::atomistic::relax::relax_fixed_cell;
-use crate::atomistic::system::{DEFAULT_SKIN, Request, max_atom_force};
+use crate::atomistic::system::{DEFAULT_SKIN, Request};
 use crate::atomistic::{CutoffKind, LennardJones, Mixture, PairPotential, System, Workspace};
 use crate::error::LibraryError;
 use crate::io::lammps_data::read_data_file;
@@ -130,7 +130,9 @@ pub fn import_cell(
             "energy per atom {e0:e} ε (above {MAX_ENERGY_PER_ATOM}): atoms overlap"
         )));
     }
-    let zero_stress = relax(potential, &mut system, &mut ws, options);
+    let relaxed = relax(potential, &mut system, &mut ws, options);
+    let mut cell = GlassCell::from_system(id, &system, potential);
+    let zero_stress = relaxed.report(&cell);
     if !zero_stress.converged {
         let what = if options.relax_to_zero_stress {
             "to zero stress"
@@ -142,7 +144,6 @@ pub fn import_cell(
             zero_stress.max_force, zero_stress.residual_stress
         )));
     }
-    let mut cell = GlassCell::from_system(id, &system, potential);
     cell.zero_stress = zero_stress;
     match cell.moduli {
         Some(m) if m.bulk > 0.0 && m.shear > 0.0 && m.longitudinal_wave_speed.is_finite() => {
@@ -189,29 +190,56 @@ fn check_inside(system: &System) -> Result<(), String> {
     Ok(())
 }
 
-/// Relaxes the atoms (at fixed cell) or atoms and cell (to zero stress).
+/// How a glass was relaxed.
+enum Relaxed {
+    ToZeroStress(ZeroStressReport),
+    AtFixedCell { evaluations: usize, converged: bool },
+}
+
+impl Relaxed {
+    /// The relaxation's report; at fixed cell the residual stress and force are the stored
+    /// glass's own (`GlassCell::from_system` evaluates them).
+    fn report(self, cell: &GlassCell) -> ZeroStressReport {
+        match self {
+            Self::ToZeroStress(report) => report,
+            Self::AtFixedCell {
+                evaluations,
+                converged,
+            } => ZeroStressReport {
+                cell_iterations: 0,
+                force_evaluations: evaluations,
+                residual_stress: cell.residual_stress,
+                max_force: cell.max_force,
+                converged,
+            },
+        }
+    }
+}
+
+/// Relaxes atoms and cell to zero stress, or the atoms only at fixed cell; leaves the atoms
+/// wrapped into the cell.
 fn relax(
     potential: &LennardJones,
     system: &mut System,
     ws: &mut Workspace,
     options: ImportOptions,
-) -> ZeroStressReport {
+) -> Relaxed {
     if options.relax_to_zero_stress {
-        return relax_to_zero_stress(potential, system, options.ftol, options.stress_tol);
+        return Relaxed::ToZeroStress(relax_to_zero_stress(
+            potential,
+            system,
+            options.ftol,
+            options.stress_tol,
+        ));
     }
     let settings = MinimiseSettings {
         ftol: options.ftol,
         ..Default::default()
     };
     let report = relax_fixed_cell(potential, system, ws, &mut Lbfgs::default(), &settings);
-    let mut forces = vec![[0.0; 3]; system.len()];
-    let ev = ws.evaluate_system(potential, system, &mut forces, Request::ALL);
     system.wrap();
-    ZeroStressReport {
-        cell_iterations: 0,
-        force_evaluations: report.evaluations,
-        residual_stress: crate::atomistic::system::voigt(&ev.cauchy_stress(&system.cell)),
-        max_force: max_atom_force(&forces),
+    Relaxed::AtFixedCell {
+        evaluations: report.evaluations,
         converged: report.stop.is_converged(),
     }
 }
