@@ -50,7 +50,10 @@ since() { awk -v a="$1" -v b="$(now)" 'BEGIN {printf "%.4f", b - a}'; }
 # ratio a / b with two decimals
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN {printf "%.2f", a / b}'; }
 # a key of a summary.json (a number)
-summary() { python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))[sys.argv[2]])' "$1" "$2"; }
+# summary FILE KEY...: the values of KEYs of a summary.json, on one line
+summary() { python3 -c 'import json, sys; s = json.load(open(sys.argv[1])); print(*(s[k] for k in sys.argv[2:]))' "$@"; }
+# med FILE KEY COL: the median of column COL over the rows of FILE whose first field is KEY
+med() { awk -v k="$2" -v c="$3" '$1 == k {print $c}' "$1" | median; }
 
 stamp() {
     local cpu commit
@@ -156,12 +159,11 @@ LMP
             echo "$m $(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["relax_seconds"])' "$WORK/one-$m.json")" >> "$WORK/one-times.txt"
         done
     done
-    med() { awk -v k="$1" '$1 == k {print $2}' "$2" | median; }
     grep '^AQS' "$WORK/aqs.log" | awk '{print $3}' > "$WORK/lammps-sxz.txt"
     local lmp_evals lmp_t lmp_one lmp_one_evals
     lmp_evals=$(awk '/Iterations, force evaluations/ {s += $NF} END {print s}' "$WORK/aqs.log")
-    lmp_t=$(med lammps "$WORK/aqs-times.txt")
-    lmp_one=$(med lammps "$WORK/one-times.txt")
+    lmp_t=$(med "$WORK/aqs-times.txt" lammps 2)
+    lmp_one=$(med "$WORK/one-times.txt" lammps 2)
     lmp_one_evals=$(awk '/Iterations, force evaluations/ {print $NF}' "$WORK/one.log")
     {
         stamp "scripts/bench.sh aqs"
@@ -173,7 +175,7 @@ LMP
         printf '| LAMMPS CG | %.3f | %s | 1.00 | – |\n' "$lmp_t" "$lmp_evals"
         for m in "${minimisers[@]}"; do
             local t ev diff
-            t=$(med "$m" "$WORK/aqs-times.txt")
+            t=$(med "$WORK/aqs-times.txt" "$m" 2)
             ev=$(awk -F, 'NR > 2 {s += $10} END {print s}' "$WORK/aqs-$m.csv")
             # mstz row k + 1 (strain k·dgamma) is LAMMPS step k
             diff=$(awk -F, 'NR > 2 {print $8}' "$WORK/aqs-$m.csv" | paste -d' ' - "$WORK/lammps-sxz.txt" |
@@ -190,7 +192,7 @@ LMP
         printf '| LAMMPS CG | %.2f | %s | 1.00 |\n' "$(awk -v t="$lmp_one" 'BEGIN {print 1e3 * t}')" "$lmp_one_evals"
         for m in "${minimisers[@]}"; do
             local t ev
-            t=$(med "$m" "$WORK/one-times.txt")
+            t=$(med "$WORK/one-times.txt" "$m" 2)
             ev=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["force_evals"])' "$WORK/one-$m.json")
             printf '| mstz %s | %.2f | %s | %s× |\n' "$m" "$(awk -v t="$t" 'BEGIN {print 1e3 * t}')" "$ev" "$(ratio "$lmp_one" "$t")"
         done
@@ -206,25 +208,32 @@ CACHED_SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set c
     --set cache.lookahead_spacing=4e-3 --set relaxation.refactor_contraction=0.95)
 QUIET_OUTPUT=(--set output.final_fields=false --set 'output.fields_at=[]' --set 'output.maps_at=[]')
 
+BAR=configs/notched-bar-coarse.toml
+
+# bar_run NAME STEPS [ARGS...]: the coarse bar's first STEPS steps into $WORK/bar-NAME, with
+# the field outputs off
+bar_run() {
+    local name=$1 steps=$2
+    shift 2
+    rm -rf "$WORK/bar-$name"
+    "$MSTZ" run "$BAR" --out "$WORK/bar-$name" --quiet --set "time.max_steps=$steps" \
+        "${QUIET_OUTPUT[@]}" "$@" >/dev/null
+}
+
 bench_cache() {
-    local scene=configs/notched-bar-coarse.toml
-    : > "$WORK/cache.txt"
+    local f=$WORK/cache.txt
+    : > "$f"
     for r in $(seq "$REPEATS"); do
+        echo "[bench.sh] cache: repeat $r of $REPEATS, exact and cached, $CACHE_STEPS steps" >&2
+        bar_run exact "$CACHE_STEPS"
+        bar_run cached "$CACHE_STEPS" "${CACHED_SETS[@]}"
         for side in exact cached; do
-            echo "[bench.sh] cache: repeat $r of $REPEATS, $side, $CACHE_STEPS steps" >&2
-            local sets=()
-            if [ "$side" = cached ]; then sets=("${CACHED_SETS[@]}"); fi
-            rm -rf "$WORK/bar-$side"
-            "$MSTZ" run "$scene" --out "$WORK/bar-$side" --quiet --set "time.max_steps=$CACHE_STEPS" \
-                "${QUIET_OUTPUT[@]}" ${sets[@]+"${sets[@]}"} >/dev/null
-            local s=$WORK/bar-$side/summary.json
-            echo "$side $(summary "$s" wall_seconds) $(summary "$s" exact_relaxations) $(summary "$s" force_evaluations) $(summary "$s" final_nominal_strain)" >> "$WORK/cache.txt"
+            echo "$side $(summary "$WORK/bar-$side/summary.json" wall_seconds exact_relaxations force_evaluations final_nominal_strain)" >> "$f"
         done
     done
-    med() { awk -v k="$1" -v c="$2" '$1 == k {print $c}' "$WORK/cache.txt" | median; }
     local te tc
-    te=$(med exact 2)
-    tc=$(med cached 2)
+    te=$(med "$f" exact 2)
+    tc=$(med "$f" cached 2)
     # largest difference of the nominal stress at equal steps, relative to the exact peak
     local diff
     diff=$(join -t, <(awk -F, 'NR > 1 {print $1 "," $4}' "$WORK/bar-exact/stress_strain.csv" | sort -t, -k1,1) \
@@ -234,13 +243,13 @@ bench_cache() {
     {
         stamp "scripts/bench.sh cache"
         echo
-        echo "\`$scene\` (3,395 elements, \`newton\`), the first $CACHE_STEPS steps (to a nominal strain of $(awk -v e="$(med exact 5)" 'BEGIN {printf "%.2f %%", 100 * e}')); a window, not the whole run to 10 %: a full exact run takes over an hour here. Cached: the settings of docs/cache.md, \"The settings of the notched-bar runs\" (\`${CACHED_SETS[*]}\`). $REPEATS repeats, each running exact and then cached; medians."
+        echo "\`$BAR\` (3,395 elements, \`newton\`), the first $CACHE_STEPS steps (to a nominal strain of $(awk -v e="$(med "$f" exact 5)" 'BEGIN {printf "%.2f %%", 100 * e}')); a window, not the whole run to 10 %: a full exact run takes over an hour here. Cached: the settings of docs/cache.md, \"The settings of the notched-bar runs\" (\`${CACHED_SETS[*]}\`). $REPEATS repeats, each running exact and then cached; medians."
         echo
         echo "| run | wall time (s) | exact relaxations | force evaluations |"
         echo "|---|---|---|---|"
-        printf '| exact | %.1f | %s | %s |\n' "$te" "$(med exact 3)" "$(med exact 4)"
-        printf '| cached | %.1f | %s | %s |\n' "$tc" "$(med cached 3)" "$(med cached 4)"
-        echo "| exact / cached | **$(ratio "$te" "$tc")×** | $(ratio "$(med exact 3)" "$(med cached 3)")× | $(ratio "$(med exact 4)" "$(med cached 4)")× |"
+        printf '| exact | %.1f | %s | %s |\n' "$te" "$(med "$f" exact 3)" "$(med "$f" exact 4)"
+        printf '| cached | %.1f | %s | %s |\n' "$tc" "$(med "$f" cached 3)" "$(med "$f" cached 4)"
+        echo "| exact / cached | **$(ratio "$te" "$tc")×** | $(ratio "$(med "$f" exact 3)" "$(med "$f" cached 3)")× | $(ratio "$(med "$f" exact 4)" "$(med "$f" cached 4)")× |"
         echo
         echo "Nominal stress of the cached run against the exact one over the window: $diff."
     } > "$WORK/cache.md"
@@ -249,15 +258,13 @@ bench_cache() {
 }
 
 bench_bar() {
-    local scene=configs/notched-bar-coarse.toml
-    : > "$WORK/bar.txt"
+    local f=$WORK/bar.txt
+    : > "$f"
     for r in $(seq "$REPEATS"); do
         for m in newton lbfgs; do
             echo "[bench.sh] bar: repeat $r of $REPEATS, $m, $BAR_STEPS steps" >&2
-            rm -rf "$WORK/bar-$m"
-            "$MSTZ" run "$scene" --out "$WORK/bar-$m" --quiet --set "time.max_steps=$BAR_STEPS" \
-                --set "relaxation.minimiser=\"$m\"" "${QUIET_OUTPUT[@]}" >/dev/null
-            python3 - "$WORK/bar-$m/summary.json" "$m" >> "$WORK/bar.txt" <<'PY'
+            bar_run "$m" "$BAR_STEPS" --set "relaxation.minimiser=\"$m\""
+            python3 - "$WORK/bar-$m/summary.json" "$m" >> "$f" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
 ph = s["phases_seconds"]
@@ -267,19 +274,18 @@ print(sys.argv[2], loop / s["steps"], 1e3 * ph["relaxation"] * s["threads"] / s[
 PY
         done
     done
-    med() { awk -v k="$1" -v c="$2" '$1 == k {print $c}' "$WORK/bar.txt" | median; }
     {
         stamp "scripts/bench.sh bar"
         echo
-        echo "\`$scene\` (3,395 elements, 848,750 atoms), the first $BAR_STEPS steps, on $(med newton 6) threads; the scene's \`newton\` against \`lbfgs\`, $REPEATS repeats alternating, medians. Setup (library, mesh, cells) is left out; the first step of \`newton\` factorises every point's Hessian."
+        echo "\`$BAR\` (3,395 elements, 848,750 atoms), the first $BAR_STEPS steps, on $(med "$f" newton 6) threads; the scene's \`newton\` against \`lbfgs\`, $REPEATS repeats alternating, medians. Setup (library, mesh, cells) is left out; the first step of \`newton\` factorises every point's Hessian."
         echo
         echo "| minimiser | seconds per step | ms per relaxation per thread | share of the loop in relaxation | force evaluations per relaxation |"
         echo "|---|---|---|---|---|"
         for m in newton lbfgs; do
-            printf '| %s | %.3f | %.2f | %.2f %% | %.1f |\n' "$m" "$(med "$m" 2)" "$(med "$m" 3)" "$(med "$m" 4)" "$(med "$m" 5)"
+            printf '| %s | %.3f | %.2f | %.2f %% | %.1f |\n' "$m" "$(med "$f" "$m" 2)" "$(med "$f" "$m" 3)" "$(med "$f" "$m" 4)" "$(med "$f" "$m" 5)"
         done
         echo
-        echo "lbfgs / newton time per step: **$(ratio "$(med lbfgs 2)" "$(med newton 2)")×**."
+        echo "lbfgs / newton time per step: **$(ratio "$(med "$f" lbfgs 2)" "$(med "$f" newton 2)")×**."
     } > "$WORK/bar.md"
     cat "$WORK/bar.md"
     write_block bar "$WORK/bar.md"
