@@ -193,17 +193,7 @@ fn imported_glasses_are_checked_relaxed_and_run() {
     assert!(c.max_force <= 1e-10);
 
     // The imported library feeds a run.
-    let scene = dir.join("scene.toml");
-    std::fs::write(
-        &scene,
-        format!(
-            "library = \"{}\"\n[mesh]\nkind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\n\
-             divisions = [1, 1, 1]\n[loading]\naxis = \"z\"\ncomponent = \"z\"\nrate = 2e8\n\
-             program = [{{ strain = 0.01 }}]\n[time]\nmax_steps = 4\n[output]\nprogress = false\n",
-            out.display()
-        ),
-    )
-    .unwrap();
+    let scene = common::small_box_scene(&dir, &out, 0.01, 4);
     let run = dir.join("run");
     let (ok, _, err) = common::mstz(&[
         "run",

@@ -150,18 +150,7 @@ fn meshio_reads_every_encoding_exactly() {
 fn series_run(steps: usize) -> std::path::PathBuf {
     let dir = common::scratch(&format!("vtu-series-{steps}"));
     let lib = common::save_library(&common::reference_library(), &dir);
-    let scene = dir.join("scene.toml");
-    std::fs::write(
-        &scene,
-        format!(
-            "library = \"{}\"\n[mesh]\nkind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\n\
-             divisions = [1, 1, 1]\n[loading]\naxis = \"z\"\ncomponent = \"z\"\nrate = 2e8\n\
-             program = [{{ strain = 0.05 }}]\n[time]\nmax_steps = {steps}\n[output]\n\
-             progress = false\n",
-            lib.display()
-        ),
-    )
-    .expect("scene");
+    let scene = common::small_box_scene(&dir, &lib, 0.05, steps);
     let out = dir.join("run");
     let (ok, _, err) = common::mstz(&[
         "run",

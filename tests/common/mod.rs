@@ -150,6 +150,21 @@ pub fn save_library(lib: &mstz::rs_cell::Library, dir: &Path) -> PathBuf {
     path
 }
 
+/// Writes `dir/scene.toml`: a 100 nm box of 6 tetrahedra on the library file `library`, pulled
+/// along z at 2e8 /s to `strain`, stopped after `max_steps`; returns its path.
+pub fn small_box_scene(dir: &Path, library: &Path, strain: f64, max_steps: usize) -> PathBuf {
+    let path = dir.join("scene.toml");
+    let text = format!(
+        "library = \"{}\"\n[mesh]\nkind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\n\
+         divisions = [1, 1, 1]\n[loading]\naxis = \"z\"\ncomponent = \"z\"\nrate = 2e8\n\
+         program = [{{ strain = {strain} }}]\n[time]\nmax_steps = {max_steps}\n[output]\n\
+         progress = false\n",
+        library.display()
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// Runs the `mstz` binary in the repository root: (success, stdout, stderr).
 pub fn mstz(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_mstz"))
