@@ -24,6 +24,7 @@ fn bench(c: &mut Criterion) {
         built_by: "bench".into(),
         build_seconds: 0.0,
         sources: Vec::new(),
+        fingerprint: Default::default(),
     };
     let settings = ServiceSettings {
         minimise: mstz::atomistic::minimise::MinimiseSettings {
@@ -64,7 +65,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let mut s = fresh.clone();
             let r = cache.evaluate(&mut s, &f).unwrap();
-            assert_eq!(r.provenance, mstz::stress::Provenance::Cached);
+            assert!(r.provenance.is_served());
         })
     });
     g.bench_function("insert", |b| {

@@ -336,7 +336,7 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
         Ok(s) => s,
         Err(e) => return result(case, "", format!("scene: {e}"), None, false),
     };
-    let exact = service(library, settings);
+    let exact = crate::stress::Service::Exact(service(library, settings));
     let options = RunOptions {
         out_dir: dir.to_path_buf(),
         progress: false,
@@ -353,7 +353,12 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
                 Ok(s) => format!("ran {} steps", s.steps),
             },
             None,
-            matches!(&r, Err(RunError::Setup(m)) if m.contains("stable step")),
+            matches!(
+                &r,
+                Err(RunError::Setup(
+                    crate::scene::run::SetupError::Unstable { .. }
+                ))
+            ),
         ),
         "large-increment-run" => match &r {
             Ok(s) => result(
@@ -386,7 +391,7 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
                     Ok(s) => format!("completed {} steps", s.steps),
                 },
                 None,
-                matches!(&r, Err(RunError::Element { .. })) && clean,
+                matches!(&r, Err(RunError::Inverted { .. } | RunError::Stress { .. })) && clean,
             )
         }
     }

@@ -64,7 +64,7 @@ fn disabled_cache_is_bitwise_the_exact_service() {
         let rb = off.evaluate_batch(&mut b, &fs);
         // The pass-through leaves the states exactly as the exact service does.
         for (x, y) in b.iter().zip(a.iter()) {
-            assert_eq!(x.cache_queries, 0);
+            assert_eq!(x.slots.cache.queries, 0);
             assert_eq!(x.scaled, y.scaled);
         }
         assert_eq!(ra, rb, "step {step}");
@@ -80,11 +80,23 @@ fn a_stored_key_returns_the_stored_exact_result() {
     let f = Matrix3::new(1.002, 0.001, 0.0015, 0.0, 0.999, 0.0005, 0.0, 0.0, 1.001);
     let mut first = PointState::new(0, &lib.cells[0], q);
     let exact_result = svc.evaluate(&mut first, &f).unwrap();
-    assert_eq!(exact_result.provenance, Provenance::Relaxed);
+    assert_eq!(
+        exact_result.provenance,
+        Provenance::Relaxed {
+            fallback: Some(mstz::stress::Fallback::NoEntry)
+        }
+    );
     // Another point sampling the same cell in the same orientation, at the same F.
     let mut second = PointState::new(1, &lib.cells[0], q);
     let hit = svc.evaluate(&mut second, &f).unwrap();
-    assert_eq!(hit.provenance, Provenance::Cached);
+    assert_eq!(
+        hit.provenance,
+        Provenance::Served {
+            distance: 0.0,
+            predictor: mstz::stress::Predictor::PathQuadratic
+        },
+        "the same key, served from zero distance"
+    );
     let rel = (hit.p - exact_result.p).norm() / exact_result.p.norm();
     assert!(rel < 1e-12, "stored answer differs by {rel:e}");
     // The same key reached through a rigid rotation after the deformation is a hit too, and
@@ -92,7 +104,7 @@ fn a_stored_key_returns_the_stored_exact_result() {
     let r = nalgebra::Rotation3::from_euler_angles(0.2, 0.4, -0.3).into_inner();
     let mut third = PointState::new(2, &lib.cells[0], q);
     let rotated = svc.evaluate(&mut third, &(r * f)).unwrap();
-    assert_eq!(rotated.provenance, Provenance::Cached);
+    assert!(rotated.provenance.is_served(), "{:?}", rotated.provenance);
     assert!((rotated.p - r * exact_result.p).norm() < 1e-12 * exact_result.p.norm());
     let st = svc.stats();
     assert_eq!((st.hits, st.exact_no_entry), (2, 1));
@@ -110,7 +122,7 @@ fn a_step_across_a_plastic_event_is_not_served() {
     for k in 1..=200 {
         let r = svc.evaluate(&mut a, &shear(step * k as f64)).unwrap();
         if r.plastic_event {
-            assert_eq!(r.provenance, Provenance::Relaxed);
+            assert!(r.provenance.is_relaxed(), "{:?}", r.provenance);
             event = Some(k);
             break;
         }
@@ -134,7 +146,7 @@ fn a_step_across_a_plastic_event_is_not_served() {
             b_event = Some(k);
             break;
         }
-        if r.provenance == Provenance::Cached {
+        if r.provenance.is_served() {
             served += 1;
             let err = (r.sigma - e.sigma).norm();
             assert!(err < 0.02, "served answer at step {k} off by {err}");
@@ -148,8 +160,8 @@ fn a_step_across_a_plastic_event_is_not_served() {
     assert!(served > 0, "nothing was served before the event");
     assert!(svc.stats().exact_near_instability >= 1);
     // After the event B is on a branch of its own, not A's.
-    assert_ne!(b.cache.branch, 0);
-    assert_ne!(b.cache.branch, a.cache.branch);
+    assert_ne!(b.slots.cache.branch, 0);
+    assert_ne!(b.slots.cache.branch, a.slots.cache.branch);
 }
 
 /// A cache that relaxes every query and checks against it what it would have served (every
@@ -194,7 +206,7 @@ fn checked_error(lib: &Library, predictor: Predictor) -> (f64, u64, Vec<Matrix3<
             1.0 - 0.35 * e,
         );
         let r = svc.evaluate(&mut point, &f).unwrap();
-        assert_eq!(r.provenance, Provenance::Relaxed);
+        assert!(r.provenance.is_relaxed(), "{:?}", r.provenance);
         stresses.push(r.sigma);
     }
     let st = svc.stats();
@@ -273,7 +285,7 @@ fn save_load_round_trip_and_bad_files_are_refused() {
     let mut p2 = p1.clone();
     let a = svc.evaluate(&mut p1, &f).unwrap();
     let b = loaded.evaluate(&mut p2, &f).unwrap();
-    assert_eq!(a.provenance, Provenance::Cached);
+    assert!(a.provenance.is_served(), "{:?}", a.provenance);
     assert_eq!(a.p, b.p);
 
     let good = std::fs::read(&path).unwrap();
@@ -316,7 +328,7 @@ fn first_prediction_error(lib: &Library, predictor: Predictor, f: &Matrix3<f64>)
     let q = random_rotation(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
     let mut second = PointState::new(1, &lib.cells[0], q);
     let r = svc.evaluate(&mut second, &(q * f * q.transpose())).unwrap();
-    assert_eq!(r.provenance, Provenance::Relaxed);
+    assert!(r.provenance.is_relaxed(), "{:?}", r.provenance);
     let st = svc.stats();
     assert_eq!(st.exact_recheck, 1);
     st.check_error_mean
@@ -409,7 +421,7 @@ fn the_lookahead_flags_queries_only_as_the_basin_ends() {
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let mut flagged = Vec::new();
     let event = walk_to_event(&svc, &mut point, |k, r, before, after| {
-        assert_eq!(r.provenance, Provenance::Relaxed);
+        assert!(r.provenance.is_relaxed(), "{:?}", r.provenance);
         if after.exact_lookahead > before.exact_lookahead {
             flagged.push(k);
         }
@@ -436,7 +448,7 @@ fn a_lookahead_spacing_leaves_out_recent_estimates_but_not_the_ones_that_decide(
     let mut point = PointState::new(0, &lib.cells[0], Matrix3::identity());
     let (mut flagged, mut estimated) = (Vec::new(), Vec::new());
     let event = walk_to_event(&svc, &mut point, |k, r, before, after| {
-        assert_eq!(r.provenance, Provenance::Relaxed);
+        assert!(r.provenance.is_relaxed(), "{:?}", r.provenance);
         assert_eq!(
             after.lowest_mode_estimates + after.lowest_mode_skipped,
             before.lowest_mode_estimates + before.lowest_mode_skipped + 1,

@@ -203,8 +203,9 @@ fn ctrl_c_checkpoints_and_exits_with_130_and_the_cache_resumes_exactly() {
     assert_eq!(output.status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("--resume"), "{stderr}");
     let s = summary(&out);
+    assert_eq!(s["status"], "interrupted", "{s}");
     assert!(
-        s["status"]
+        s["message"]
             .as_str()
             .unwrap()
             .starts_with("interrupted at step"),

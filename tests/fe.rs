@@ -27,6 +27,9 @@ struct Svk {
     mu: f64,
 }
 
+/// Stateless, with nothing to report.
+impl mstz::stress::RunService for Svk {}
+
 impl StressService for Svk {
     fn evaluate(&self, s: &mut PointState, f: &Matrix3<f64>) -> Result<StressResult, StressError> {
         let e = 0.5 * (f.transpose() * f - Matrix3::identity());
@@ -38,7 +41,7 @@ impl StressService for Svk {
             p,
             sigma: p * f.transpose() / f.determinant(),
             energy_per_atom: 0.0,
-            provenance: Provenance::Relaxed,
+            provenance: Provenance::EXACT,
             relax: MinimiseReport::not_run(),
             plastic_event: false,
             max_nonaffine_displacement: 0.0,

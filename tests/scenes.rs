@@ -36,7 +36,7 @@ fn every_shipped_scene_parses_and_builds_its_mesh() {
         }
         let scene = Scene::load(&path, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
         let mesh =
-            mstz::scene::run::build_mesh(&scene, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            mstz::scene::build::build_mesh(&scene, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(mesh.element_count() > 0);
         count += 1;
     }
@@ -51,7 +51,7 @@ fn shipped_notched_bars_have_the_papers_sizes() {
     ] {
         let path = configs().join(file);
         let scene = Scene::load(&path, &[]).unwrap();
-        let mesh = mstz::scene::run::build_mesh(&scene, &path).unwrap();
+        let mesh = mstz::scene::build::build_mesh(&scene, &path).unwrap();
         let n = mesh.element_count() as f64;
         assert!((n - paper).abs() < 0.05 * paper, "{file}: {n} elements");
     }
@@ -229,11 +229,13 @@ fn an_inverted_element_stops_the_run_naming_it() {
     assert!(!err.contains("panicked"), "{err}");
     // Nothing lost: the summary says how it ended, the CSV holds the steps before.
     let summary = summary(&out);
+    assert_eq!(summary["status"], "failed");
     assert!(
-        summary["status"]
+        summary["message"]
             .as_str()
             .unwrap()
-            .starts_with("failed: step 1")
+            .starts_with("step 1: element"),
+        "{summary}"
     );
     assert!(out.join("stress_strain.csv").exists());
 }
@@ -246,7 +248,14 @@ fn max_steps_stops_cleanly() {
     let (ok, _, err) = run_scene(&scene, &out, &["--set", "time.max_steps=2"]);
     assert!(ok, "{err}");
     let summary = summary(&out);
-    assert_eq!(summary["status"], "stopped at time.max_steps");
+    assert_eq!(summary["status"], "stopped-at-max-steps");
+    assert!(
+        summary["message"]
+            .as_str()
+            .unwrap()
+            .contains("time.max_steps"),
+        "{summary}"
+    );
     assert_eq!(summary["steps"], 2);
 }
 

@@ -190,7 +190,7 @@ fn aqs_curve_matches_lammps_before_the_first_plastic_event() {
             !r.plastic_event,
             "a plastic event at step {k}: shorten the compared path"
         );
-        let s = mstz::atomistic::system::voigt(&r.sigma);
+        let s = mstz::atomistic::voigt::voigt(&r.sigma);
         ours.push([r.energy_per_atom, s[0], s[1], s[2], s[3], s[4], s[5]]);
     }
     let scale = ours.iter().map(|r| r[5].abs()).fold(0.0, f64::max);
@@ -384,7 +384,7 @@ fn elastic_steps_reuse_the_kept_neighbour_list() {
             .filter(|s| s.iter().any(|x| !(0.0..1.0).contains(x)))
             .count();
     }
-    let builds = state.kept_list.0.as_ref().map(|w| w.list.builds());
+    let builds = state.slots.relax.list.0.as_ref().map(|w| w.list.builds());
     assert_eq!(
         builds,
         Some(1),
@@ -475,17 +475,17 @@ fn lowest_mode_matches_the_dense_hessian_and_falls_before_a_plastic_event() {
                 ftol: 1e-8,
                 ..Default::default()
             },
-            lowest_mode: true,
             ..Default::default()
         },
     );
+    let estimate = mstz::stress::LowestMode::Estimate { evaluations: 0 };
     let mut state = PointState::from_system(0, 0, &glass);
     let mut lambdas = Vec::new();
     let mut checked = 0;
     let step = 2e-4;
     for k in 1..=1000 {
         let f = shear(step * k as f64);
-        let r = svc.evaluate(&mut state, &f).unwrap();
+        let r = svc.evaluate_with(&mut state, &f, estimate).unwrap();
         if r.plastic_event {
             break;
         }
@@ -521,11 +521,17 @@ fn the_lowest_mode_estimate_is_counted_and_leaves_the_minimum_alone() {
     let run = |lowest_mode: bool| {
         let mut svc = service(1e-10);
         svc.settings.minimiser = mstz::atomistic::minimise::MinimiserKind::Newton;
-        svc.settings.lowest_mode = lowest_mode;
+        let mode = if lowest_mode {
+            mstz::stress::LowestMode::Estimate { evaluations: 0 }
+        } else {
+            mstz::stress::LowestMode::Off
+        };
         let mut state = PointState::from_system(0, 0, &reference_glass());
         let (mut out, mut reported) = (Vec::new(), 0);
         for k in 1..=5 {
-            let r = svc.evaluate(&mut state, &shear(k as f64 * 1e-3)).unwrap();
+            let r = svc
+                .evaluate_with(&mut state, &shear(k as f64 * 1e-3), mode)
+                .unwrap();
             assert_eq!(r.lowest_eigenvalue.is_some(), lowest_mode, "step {k}");
             out.push(r.sigma);
             reported += r.relax.evaluations as u64;

@@ -184,7 +184,7 @@ impl Workspace {
     }
 
     /// The translation-lifted Hessian at `positions` from this workspace's neighbour list
-    /// (rebuilt only if no longer valid): [`crate::atomistic::elastic::lifted_hessian`]
+    /// (rebuilt only if no longer valid): [`crate::atomistic::hessian::lifted_hessian`]
     /// without building a list of its own.
     pub fn lifted_hessian<P: PairPotential>(
         &mut self,
@@ -194,7 +194,7 @@ impl Workspace {
         positions: &[[f64; 3]],
     ) -> nalgebra::DMatrix<f64> {
         self.prepare(cell, positions);
-        crate::atomistic::elastic::lifted_hessian_with_list(
+        crate::atomistic::hessian::lifted_hessian_with_list(
             potential,
             &self.list,
             &self.shifts,
@@ -204,7 +204,7 @@ impl Workspace {
     }
 
     /// [`Workspace::lifted_hessian`]'s lower triangle in single precision
-    /// ([`crate::atomistic::elastic::lifted_hessian_lower_f32`]), for a Cholesky factor.
+    /// ([`crate::atomistic::hessian::lifted_hessian_lower_f32`]), for a Cholesky factor.
     pub fn lifted_hessian_lower_f32<P: PairPotential>(
         &mut self,
         potential: &P,
@@ -213,7 +213,7 @@ impl Workspace {
         positions: &[[f64; 3]],
     ) -> faer::Mat<f32> {
         self.prepare(cell, positions);
-        crate::atomistic::elastic::lifted_hessian_lower_f32(
+        crate::atomistic::hessian::lifted_hessian_lower_f32(
             potential,
             &self.list,
             &self.shifts,
@@ -404,18 +404,6 @@ pub fn max_atom_force(forces: &[[f64; 3]]) -> f64 {
         .map(|f| f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
         .fold(0.0, f64::max)
         .sqrt()
-}
-
-/// Stress tensor as Voigt `[xx, yy, zz, yz, xz, xy]`.
-pub fn voigt(m: &Matrix3<f64>) -> [f64; 6] {
-    [
-        m[(0, 0)],
-        m[(1, 1)],
-        m[(2, 2)],
-        m[(1, 2)],
-        m[(0, 2)],
-        m[(0, 1)],
-    ]
 }
 
 /// First Piola-Kirchhoff stress `P = J·σ·F^−T` from Cauchy stress and F.

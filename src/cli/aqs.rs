@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Matrix3;
 
 use super::{MinimiserArgs, PotentialArgs, library_path, load_cell};
-use mstz::atomistic::system::voigt;
+use mstz::atomistic::voigt::voigt;
 use mstz::stress::{ExactService, PointState, ServiceSettings, StressService};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

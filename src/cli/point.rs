@@ -8,7 +8,8 @@ use serde_json::json;
 
 use super::{MinimiserArgs, PotentialArgs, library_path, load_cell};
 use mstz::atomistic::relax::relax_fixed_cell;
-use mstz::atomistic::system::{DEFAULT_SKIN, max_atom_force, voigt};
+use mstz::atomistic::system::{DEFAULT_SKIN, max_atom_force};
+use mstz::atomistic::voigt::voigt;
 use mstz::atomistic::{Request, Workspace};
 
 #[derive(Debug, clap::Args)]

@@ -3,13 +3,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use mstz::stress::RunService;
 
+use mstz::output::summary::Summary;
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
 use mstz::scene::Scene;
 use mstz::scene::checkpoint::Checkpoint;
-use mstz::scene::run::{RunError, RunOptions, Summary, run_scene};
+use mstz::scene::run::{RunError, RunOptions, run_scene};
 use mstz::stress::cache::CacheFileError;
-use mstz::stress::{CachedService, ExactService, StressService};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
@@ -149,38 +150,26 @@ pub fn run_loaded(
     resume: Option<Checkpoint>,
 ) -> Result<Summary> {
     let library = scene_library(scene)?;
-    let settings = scene.relaxation.service_settings()?;
-    let exact = ExactService::new(library.potential(), settings);
-    let cached = if scene.cache.enabled {
-        let c = CachedService::new(exact.clone(), &library, scene.cache.clone());
-        if let (Some(file), true) = (&scene.cache.file, scene.cache.load) {
-            let path = Path::new(file);
-            if path.exists() {
-                match c.load(path) {
-                    Ok(n) => eprintln!("loaded {n} cache entries from {}", path.display()),
-                    Err(e @ CacheFileError::Stale { .. }) => {
-                        eprintln!("warning: {e}; starting with an empty cache")
-                    }
-                    Err(e) => {
-                        return Err(anyhow::Error::new(e).context(
-                            "refusing a bad cache file (delete it, or set cache.load = false)",
-                        ));
-                    }
+    let service = mstz::scene::build::service(scene, &library)?;
+    if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.load) {
+        let path = Path::new(file);
+        if path.exists() {
+            match c.load(path) {
+                Ok(n) => eprintln!("loaded {n} cache entries from {}", path.display()),
+                Err(e @ CacheFileError::Stale { .. }) => {
+                    eprintln!("warning: {e}; starting with an empty cache")
+                }
+                Err(e) => {
+                    return Err(anyhow::Error::new(e).context(
+                        "refusing a bad cache file (delete it, or set cache.load = false)",
+                    ));
                 }
             }
         }
-        Some(c)
-    } else {
-        None
-    };
-    let service: &dyn StressService = match &cached {
-        Some(c) => c,
-        None => &exact,
-    };
-    if let Some(state) = resume.as_ref().and_then(|c| c.service.as_deref()) {
+    }
+    if let Some(ck) = &resume {
         service
-            .restore(state)
-            .map_err(anyhow::Error::msg)
+            .restore(&ck.service)
             .context("cannot restore the stress service from the checkpoint")?;
     }
     install_interrupt_handler();
@@ -207,8 +196,8 @@ pub fn run_loaded(
         pool.current_num_threads(),
         out.display()
     );
-    let result = pool.install(|| run_scene(scene, scene_path, &library, service, &options));
-    if let (Some(c), Some(file), true) = (&cached, &scene.cache.file, scene.cache.save) {
+    let result = pool.install(|| run_scene(scene, scene_path, &library, &service, &options));
+    if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.save) {
         match c.save(Path::new(file)) {
             Ok(()) => eprintln!("saved the cache to {file}"),
             Err(e) => eprintln!("warning: cannot save the cache: {e}"),
@@ -237,7 +226,7 @@ pub fn run_loaded(
         "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events",
         summary.peak_nominal_stress_mpa, summary.final_nominal_strain, summary.plastic_events
     );
-    if let Some(c) = &cached {
+    if let Some(c) = service.cache() {
         let st = c.stats();
         println!(
             "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} look-ahead, {} re-checks), {} entries, {} branches",

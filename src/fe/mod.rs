@@ -1,8 +1,10 @@
-//! Finite elements: tetrahedral meshes, their generators, and explicit total-Lagrangian
-//! dynamics (paper section 5.2).
+//! Finite elements: tetrahedral meshes, their generators, grip boundary conditions and
+//! explicit total-Lagrangian dynamics (paper section 5.2).
 
 pub mod dynamics;
+pub mod explicit;
 pub mod generate;
+pub mod grips;
 pub mod mesh;
 
 pub use generate::{NotchedBar, box_mesh, notch_half_width};

@@ -25,8 +25,10 @@ pub enum FrameError {
     },
     #[error("truncated or padded: header says {expected} payload bytes, file has {found}")]
     Length { expected: u64, found: u64 },
-    #[error("checksum mismatch: the file is corrupt")]
-    Checksum,
+    #[error(
+        "checksum mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt"
+    )]
+    Checksum { stored: u32, computed: u32 },
 }
 
 /// Errors reading or writing a framed file; each names it.
@@ -78,14 +80,26 @@ pub fn load<T: DeserializeOwned>(
     version: u32,
     kind: &'static str,
 ) -> Result<T, FileError> {
+    load_versions(path, magic, &[version], kind).map(|(_, value)| value)
+}
+
+/// [`load`] for a format that reads several versions (the newest last); also returns the
+/// file's version.
+pub fn load_versions<T: DeserializeOwned>(
+    path: &Path,
+    magic: &[u8; 8],
+    versions: &[u32],
+    kind: &'static str,
+) -> Result<(u32, T), FileError> {
     let p = || path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| FileError::Io { path: p(), source })?;
-    let payload = unframe(&bytes, magic, version, kind)
+    let (version, payload) = unframe_versions(&bytes, magic, versions, kind)
         .map_err(|source| FileError::Frame { path: p(), source })?;
-    rmp_serde::from_slice(payload).map_err(|e| FileError::Decode {
+    let value = rmp_serde::from_slice(payload).map_err(|e| FileError::Decode {
         path: p(),
         message: format!("cannot decode: {e}"),
-    })
+    })?;
+    Ok((version, value))
 }
 
 /// Frames `payload`.
@@ -106,6 +120,16 @@ pub fn unframe<'a>(
     version: u32,
     kind: &'static str,
 ) -> Result<&'a [u8], FrameError> {
+    unframe_versions(bytes, magic, &[version], kind).map(|(_, payload)| payload)
+}
+
+/// [`unframe`] accepting any of `versions` (the newest last); returns the file's version too.
+pub fn unframe_versions<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    versions: &[u32],
+    kind: &'static str,
+) -> Result<(u32, &'a [u8]), FrameError> {
     if bytes.len() < 8 || &bytes[..8] != magic {
         return Err(FrameError::Magic { kind });
     }
@@ -116,11 +140,11 @@ pub fn unframe<'a>(
         });
     }
     let found = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if found != version {
+    if !versions.contains(&found) {
         return Err(FrameError::Version {
             kind,
             found,
-            expected: version,
+            expected: versions.last().copied().unwrap_or(0),
         });
     }
     let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
@@ -132,10 +156,14 @@ pub fn unframe<'a>(
             found: payload.len() as u64,
         });
     }
-    if crc32fast::hash(payload) != crc {
-        return Err(FrameError::Checksum);
+    let computed = crc32fast::hash(payload);
+    if computed != crc {
+        return Err(FrameError::Checksum {
+            stored: crc,
+            computed,
+        });
     }
-    Ok(payload)
+    Ok((found, payload))
 }
 
 #[cfg(test)]
@@ -164,10 +192,10 @@ mod tests {
         for i in HEADER_LEN..bytes.len() {
             let mut b = bytes.clone();
             b[i] ^= 0x10;
-            assert_eq!(
+            assert!(matches!(
                 unframe(&b, b"MSTZTEST", 3, "test"),
-                Err(FrameError::Checksum)
-            );
+                Err(FrameError::Checksum { .. })
+            ));
         }
     }
 }

@@ -1,3 +1,6 @@
-//! Run outputs: plots.
+//! Run outputs: the growing files of a run folder, the summary, progress, and plots.
 
 pub mod plots;
+pub mod progress;
+pub mod run_files;
+pub mod summary;

@@ -103,6 +103,7 @@ pub fn import_library(
         built_by: env!("CARGO_PKG_VERSION").into(),
         build_seconds: start.elapsed().as_secs_f64(),
         sources: files.iter().map(|p| p.display().to_string()).collect(),
+        fingerprint: Default::default(),
     })
 }
 

@@ -16,15 +16,16 @@ use serde::{Deserialize, Serialize};
 
 use super::quench::{QuenchProtocol, ZeroStressReport, quench_glass};
 use crate::atomistic::elastic::{IsotropicModuli, isotropic_moduli, relaxed_tangent};
-use crate::atomistic::system::{DEFAULT_SKIN, voigt};
+use crate::atomistic::system::DEFAULT_SKIN;
+use crate::atomistic::voigt::voigt;
 use crate::atomistic::{
     Cell, CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
 };
 use crate::error::LibraryError;
+use crate::io::framed::{self, FrameError};
 
 pub const LIBRARY_MAGIC: &[u8; 8] = b"MSTZLIB\0";
 pub const LIBRARY_VERSION: u32 = 1;
-const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 
 /// Default library location, relative to the working directory.
 pub fn default_library_path() -> PathBuf {
@@ -156,6 +157,27 @@ pub struct Library {
     /// The data files an imported library was read from (empty for a quenched one).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sources: Vec<String>,
+    /// [`Library::fingerprint`], once computed.
+    #[serde(skip)]
+    pub fingerprint: Fingerprint,
+}
+
+/// A library's fingerprint, computed on first use. Not part of the library's value: two
+/// libraries are equal whether or not theirs is computed yet, and a clone computes its own
+/// (its fields may be changed after cloning).
+#[derive(Debug, Default)]
+pub struct Fingerprint(std::sync::OnceLock<u32>);
+
+impl Clone for Fingerprint {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl PartialEq for Fingerprint {
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
 }
 
 /// Seed of cell `id` in a library with master seed `seed` (independent of thread count).
@@ -241,59 +263,49 @@ impl Library {
             built_by: env!("CARGO_PKG_VERSION").into(),
             build_seconds: start.elapsed().as_secs_f64(),
             sources: Vec::new(),
+            fingerprint: Fingerprint::default(),
         })
     }
 
-    /// Encode with header and checksum.
+    /// Encode with header and checksum (io/framed.rs).
     pub fn to_bytes(&self) -> Result<Vec<u8>, LibraryError> {
         let payload =
             rmp_serde::to_vec_named(self).map_err(|e| LibraryError::Encode(e.to_string()))?;
-        let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
-        out.extend_from_slice(LIBRARY_MAGIC);
-        out.extend_from_slice(&LIBRARY_VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-        out.extend_from_slice(&payload);
-        Ok(out)
+        Ok(framed::frame(LIBRARY_MAGIC, LIBRARY_VERSION, &payload))
+    }
+
+    /// CRC-32 of the library's file bytes: what cache files and checkpoints record to refuse
+    /// another library. Computed once per library value, on first use.
+    pub fn fingerprint(&self) -> u32 {
+        *self
+            .fingerprint
+            .0
+            .get_or_init(|| self.to_bytes().map(|b| crc32fast::hash(&b)).unwrap_or(0))
     }
 
     /// Decode and check a library file's bytes; `path` is used in messages.
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, LibraryError> {
         let p = || path.display().to_string();
-        if bytes.len() < 8 || &bytes[..8] != LIBRARY_MAGIC {
-            return Err(LibraryError::BadMagic { path: p() });
-        }
-        if bytes.len() < HEADER_LEN {
-            return Err(LibraryError::Truncated {
-                path: p(),
-                len: bytes.len(),
-            });
-        }
-        let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-        if version != LIBRARY_VERSION {
-            return Err(LibraryError::Version {
-                path: p(),
-                found: version,
-                expected: LIBRARY_VERSION,
-            });
-        }
-        let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap()) as usize;
-        let stored = u32::from_le_bytes(bytes[20..24].try_into().unwrap());
-        let payload = &bytes[HEADER_LEN..];
-        if payload.len() != len {
-            return Err(LibraryError::Truncated {
-                path: p(),
-                len: bytes.len(),
-            });
-        }
-        let computed = crc32fast::hash(payload);
-        if computed != stored {
-            return Err(LibraryError::Checksum {
-                path: p(),
-                stored,
-                computed,
-            });
-        }
+        let payload = framed::unframe(bytes, LIBRARY_MAGIC, LIBRARY_VERSION, "mstz library")
+            .map_err(|e| match e {
+                FrameError::Magic { .. } => LibraryError::BadMagic { path: p() },
+                FrameError::Version {
+                    found, expected, ..
+                } => LibraryError::Version {
+                    path: p(),
+                    found,
+                    expected,
+                },
+                FrameError::Length { .. } => LibraryError::Truncated {
+                    path: p(),
+                    len: bytes.len(),
+                },
+                FrameError::Checksum { stored, computed } => LibraryError::Checksum {
+                    path: p(),
+                    stored,
+                    computed,
+                },
+            })?;
         let lib: Library = rmp_serde::from_slice(payload).map_err(|e| LibraryError::Decode {
             path: p(),
             message: e.to_string(),

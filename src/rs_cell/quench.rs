@@ -18,7 +18,8 @@ use crate::atomistic::md::{Barostat, Md};
 use crate::atomistic::minimise::{Fire, Lbfgs, MinimiseSettings, StopReason, max_block_norm};
 use crate::atomistic::potential::PairPotential;
 use crate::atomistic::relax::relax_fixed_cell;
-use crate::atomistic::system::{DEFAULT_SKIN, Request, System, Workspace, voigt};
+use crate::atomistic::system::{DEFAULT_SKIN, Request, System, Workspace};
+use crate::atomistic::voigt::voigt;
 use crate::atomistic::{Cell, LennardJones};
 use crate::error::AtomisticError;
 

@@ -12,51 +12,22 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::Scene;
 use super::loading::Program;
-use super::run::{Phases, RelaxationTimes};
+use super::state::LoopState;
 use crate::diagnostics::snapshots::Recorder;
 use crate::io::framed::{self, FileError};
-use crate::stress::PointState;
+use crate::output::run_files::FilesState;
+use crate::stress::{PointState, ServiceState};
 
 const MAGIC: &[u8; 8] = b"MSTZCKPT";
-const VERSION: u32 = 2;
+/// Version 3: the points' service slots and the service state typed.
+const VERSION: u32 = 3;
 
 /// The checkpoint's file name in a run folder.
 pub const FILE_NAME: &str = "checkpoint.mstzckpt";
-
-/// The run loop's own variables.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct LoopState {
-    pub step: usize,
-    pub time: f64,
-    pub strain: f64,
-    pub stress_mpa: f64,
-    pub peak: f64,
-    pub trough: f64,
-    pub exact: u64,
-    pub force_evals: u64,
-    pub relaxation_times: RelaxationTimes,
-    pub v_drive: f64,
-    pub leg: usize,
-    pub u: Vec<Vector3<f64>>,
-    pub v: Vec<Vector3<f64>>,
-    pub f: Vec<Matrix3<f64>>,
-    pub sigma: Vec<Matrix3<f64>>,
-    pub f_int: Vec<Vector3<f64>>,
-    pub curve: Vec<(f64, f64)>,
-    pub outputs: Vec<String>,
-    /// ParaView collection entries so far (None: no collection yet).
-    pub pvd: Option<Vec<(f64, String)>>,
-    /// Bytes of `stress_strain.csv` written up to this step.
-    pub csv_bytes: u64,
-    pub phases: Phases,
-    /// Wall time of the run before this checkpoint (s), over all its sessions.
-    pub wall_seconds: f64,
-}
 
 /// A whole run's state.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -68,10 +39,12 @@ pub struct Checkpoint {
     /// CRC-32 of the library file's bytes: a resume with another library is refused.
     pub library_crc: u32,
     pub state: LoopState,
+    /// What the run folder's growing files hold at this step.
+    pub files: FilesState,
     pub points: Vec<PointState>,
     pub program: Program,
-    /// The stress service's state ([`crate::stress::StressService::checkpoint`]).
-    pub service: Option<Vec<u8>>,
+    /// The stress service's own state ([`crate::stress::Service::checkpoint`]).
+    pub service: ServiceState,
     pub recorder: Option<Recorder>,
     /// The `newton` factors were left out (over `checkpoint.max_factor_mb`).
     pub factors_dropped: bool,
@@ -95,13 +68,7 @@ impl Checkpoint {
     pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
         let path = Self::path_in(dir);
         let c: Checkpoint = framed::load(&path, MAGIC, VERSION, "mstz checkpoint")?;
-        let s = &c.state;
-        let n_el = c.points.len();
-        if s.f.len() != n_el
-            || s.sigma.len() != n_el
-            || s.u.len() != s.v.len()
-            || s.u.len() != s.f_int.len()
-        {
+        if !c.state.fits(c.points.len()) {
             return Err(CheckpointError::Decode {
                 path: path.display().to_string(),
                 message: "inconsistent array lengths".into(),

@@ -140,6 +140,7 @@ pub fn reference_library() -> mstz::rs_cell::Library {
         built_by: "tests".into(),
         build_seconds: 0.0,
         sources: Vec::new(),
+        fingerprint: Default::default(),
     }
 }
 

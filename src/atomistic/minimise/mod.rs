@@ -160,6 +160,7 @@ pub enum MinimiserKind {
     Fire,
     /// Limited-memory BFGS.
     #[default]
+    #[serde(alias = "l-bfgs")]
     Lbfgs,
     /// L-BFGS steps preconditioned by a factorised Hessian that is reused while it keeps
     /// contracting (refactorised when not); plain L-BFGS where the Hessian is indefinite.

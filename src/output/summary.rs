@@ -1,0 +1,225 @@
+//! A run's `summary.json`: how the run ended, what it did and where the time went. Written
+//! at the end of every run (also a failed or interrupted one) and read back by `mstz ablate`,
+//! `mstz analyse` and the scripts.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::stress::StressResult;
+use crate::stress::cache::CacheReport;
+
+/// Time spent per phase (s).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Phases {
+    pub setup: f64,
+    pub relaxation: f64,
+    pub finite_elements: f64,
+    pub output: f64,
+    /// Recording and analysing the `[diagnostics]` cells (0 without the table).
+    pub diagnostics: f64,
+}
+
+/// Where the relaxation phase's time went, from each exact relaxation's own wall time on its
+/// thread: how much of it is work, how much plastic events, and how short the phase could be
+/// on this many threads with the same relaxations scheduled perfectly (each relaxation on
+/// one thread, a step's relaxations all finished before the next step's start). The ratio
+/// of a reference run's wall time to a variant's `schedule_bound_seconds` is the most that
+/// variant could gain by scheduling alone (`mstz ablate` reports it as the ceiling).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RelaxationTimes {
+    /// All relaxations' wall times added up (core-seconds).
+    pub core_seconds: f64,
+    /// The part of `core_seconds` spent in relaxations that found a plastic event.
+    pub plastic_event_seconds: f64,
+    /// The longest relaxation of each step, added up over the steps.
+    pub longest_per_step_seconds: f64,
+    /// Over the steps, the larger of the step's longest relaxation and its relaxations'
+    /// total divided by the thread count: no schedule finishes the relaxations sooner.
+    pub schedule_bound_seconds: f64,
+}
+
+impl RelaxationTimes {
+    /// Adds one step's results, relaxed on `threads` threads.
+    pub fn add_step<E>(&mut self, results: &[Result<StressResult, E>], threads: usize) {
+        let (mut total, mut longest) = (0.0f64, 0.0f64);
+        for r in results.iter().flatten() {
+            total += r.seconds;
+            longest = longest.max(r.seconds);
+            if r.plastic_event {
+                self.plastic_event_seconds += r.seconds;
+            }
+        }
+        self.core_seconds += total;
+        self.longest_per_step_seconds += longest;
+        self.schedule_bound_seconds += longest.max(total / threads.max(1) as f64);
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Status {
+    /// The loading program ran to its end.
+    Completed,
+    /// `time.max_steps` stopped it before the program ended.
+    StoppedAtMaxSteps,
+    /// Ctrl-C or SIGTERM: a checkpoint was written, `mstz run --resume` continues it.
+    Interrupted,
+    /// An error stopped it; `message` says which.
+    Failed,
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub title: String,
+    pub status: Status,
+    /// What stopped a run that did not complete (the error, the step limit, the
+    /// interruption and how to resume).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+    pub elements: usize,
+    pub nodes: usize,
+    pub quadrature_points: usize,
+    pub atoms_total: usize,
+    pub steps: usize,
+    pub dt_seconds: f64,
+    /// Stable step 2/ω_max of the mesh with the cells' moduli (s).
+    pub dt_stable_seconds: f64,
+    pub simulated_seconds: f64,
+    pub wall_seconds: f64,
+    pub exact_relaxations: u64,
+    /// Extra relaxations from splitting large F increments (`relaxation.max_increment`).
+    pub substeps: u64,
+    /// Stress answers served by the cache instead of a relaxation.
+    pub cached_answers: u64,
+    pub force_evaluations: u64,
+    /// Hessian factorisations of the `newton` minimiser (tried; failed: indefinite).
+    #[serde(default)]
+    pub factorisations: u64,
+    #[serde(default)]
+    pub failed_factorisations: u64,
+    pub plastic_events: u64,
+    pub final_nominal_strain: f64,
+    pub peak_nominal_stress_mpa: f64,
+    pub min_nominal_stress_mpa: f64,
+    pub nominal_strain_rate_per_second: f64,
+    pub grip_speed_m_per_s: f64,
+    pub gauge_length_m: f64,
+    pub loaded_area_m2: f64,
+    pub library_cells_used: usize,
+    pub threads: usize,
+    pub phases_seconds: Phases,
+    /// The relaxation phase's time, relaxation by relaxation ([`RelaxationTimes`]).
+    pub relaxation_times: RelaxationTimes,
+    pub outputs: Vec<String>,
+    /// The cache's counters (hits and fallbacks by reason), when the run has a cache.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cache: Option<CacheReport>,
+    /// The step of the checkpoint this session resumed from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_from_step: Option<usize>,
+    /// The step of the last checkpoint written (None: none written).
+    pub last_checkpoint_step: Option<usize>,
+}
+
+/// The file name of a run's summary.
+pub const SUMMARY_FILE: &str = "summary.json";
+
+/// Errors reading or writing a summary; each names the file.
+#[derive(Debug, Error)]
+pub enum SummaryError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not an mstz run summary: {source}")]
+    Parse {
+        path: String,
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+impl Summary {
+    /// Reads the summary of run folder `dir`.
+    pub fn read(dir: &Path) -> Result<Self, SummaryError> {
+        let path = dir.join(SUMMARY_FILE);
+        let p = || path.display().to_string();
+        let bytes =
+            std::fs::read(&path).map_err(|source| SummaryError::Io { path: p(), source })?;
+        serde_json::from_slice(&bytes).map_err(|source| SummaryError::Parse { path: p(), source })
+    }
+
+    /// Writes the summary into run folder `dir` atomically.
+    pub fn write(&self, dir: &Path) -> Result<(), SummaryError> {
+        let path = dir.join(SUMMARY_FILE);
+        let json = serde_json::to_vec_pretty(self).expect("a summary serialises");
+        crate::io::write_atomically(&path, &json).map_err(|source| SummaryError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
+    /// Whether the run ended as its program asked.
+    pub fn completed(&self) -> bool {
+        self.status == Status::Completed
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::atomistic::minimise::MinimiseReport;
+    use crate::stress::{Provenance, StressError};
+    use nalgebra::Matrix3;
+
+    fn relaxed(seconds: f64, plastic_event: bool) -> Result<StressResult, StressError> {
+        Ok(StressResult {
+            p: Matrix3::zeros(),
+            sigma: Matrix3::zeros(),
+            energy_per_atom: 0.0,
+            provenance: Provenance::EXACT,
+            relax: MinimiseReport::not_run(),
+            plastic_event,
+            max_nonaffine_displacement: 0.0,
+            relaxation_energy_per_atom: 0.0,
+            lowest_eigenvalue: None,
+            seconds,
+        })
+    }
+
+    #[test]
+    fn the_schedule_bound_is_the_longest_relaxation_or_the_share_of_a_thread() {
+        let mut t = RelaxationTimes::default();
+        // one long plastic event among short relaxations: the step waits for the event
+        t.add_step(
+            &[relaxed(4.0, true), relaxed(1.0, false), relaxed(1.0, false)],
+            2,
+        );
+        assert_eq!(t.schedule_bound_seconds, 4.0);
+        // even work: the step takes its total over the threads
+        let failed: Result<StressResult, StressError> = Err(StressError::NonFinite { point: 3 });
+        t.add_step(
+            &[
+                relaxed(1.0, false),
+                relaxed(1.0, false),
+                relaxed(1.0, false),
+                failed,
+            ],
+            2,
+        );
+        assert_eq!(t.schedule_bound_seconds, 4.0 + 1.5);
+        assert_eq!(t.core_seconds, 9.0);
+        assert_eq!(t.plastic_event_seconds, 4.0);
+        assert_eq!(t.longest_per_step_seconds, 5.0);
+        // on one thread the bound is the work itself
+        let mut one = RelaxationTimes::default();
+        one.add_step(&[relaxed(4.0, true), relaxed(1.0, false)], 1);
+        assert_eq!(one.schedule_bound_seconds, one.core_seconds);
+    }
+}

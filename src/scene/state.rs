@@ -1,0 +1,74 @@
+//! The run loop's state: everything that changes from step to step, in one value, so that a
+//! checkpoint saves it and a resume puts it back whole.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::fe::dynamics::Kinematics;
+use crate::output::summary::{Phases, RelaxationTimes};
+
+/// The run loop's variables.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopState {
+    pub step: usize,
+    /// Simulated time (s).
+    pub time: f64,
+    pub strain: f64,
+    pub stress_mpa: f64,
+    /// Highest and lowest nominal stress so far (MPa).
+    pub peak: f64,
+    pub trough: f64,
+    /// Exact relaxations and force evaluations so far.
+    pub exact: u64,
+    pub force_evals: u64,
+    pub relaxation_times: RelaxationTimes,
+    /// The grips' current speed (m/s) and the loading program's leg.
+    pub v_drive: f64,
+    pub leg: usize,
+    /// Nodal displacements and velocities.
+    pub kin: Kinematics,
+    /// Element deformation gradients and Cauchy stresses (Pa).
+    pub f: Vec<Matrix3<f64>>,
+    pub sigma: Vec<Matrix3<f64>>,
+    /// Nodal internal forces (N).
+    pub f_int: Vec<Vector3<f64>>,
+    /// (nominal strain, nominal stress in MPa) after every step.
+    pub curve: Vec<(f64, f64)>,
+    pub phases: Phases,
+    /// Wall time of the run over all its sessions before this one (s).
+    pub wall_seconds: f64,
+}
+
+impl LoopState {
+    /// A mesh of `nodes` nodes and `elements` elements at rest, before the first step.
+    pub fn at_rest(nodes: usize, elements: usize) -> Self {
+        Self {
+            step: 0,
+            time: 0.0,
+            strain: 0.0,
+            stress_mpa: 0.0,
+            peak: 0.0,
+            trough: 0.0,
+            exact: 0,
+            force_evals: 0,
+            relaxation_times: RelaxationTimes::default(),
+            v_drive: 0.0,
+            leg: 0,
+            kin: Kinematics::at_rest(nodes),
+            f: vec![Matrix3::identity(); elements],
+            sigma: vec![Matrix3::zeros(); elements],
+            f_int: vec![Vector3::zeros(); nodes],
+            curve: vec![(0.0, 0.0)],
+            phases: Phases::default(),
+            wall_seconds: 0.0,
+        }
+    }
+
+    /// Whether the arrays fit `elements` elements (and agree on the node count).
+    pub fn fits(&self, elements: usize) -> bool {
+        self.f.len() == elements
+            && self.sigma.len() == elements
+            && self.kin.u.len() == self.kin.v.len()
+            && self.kin.u.len() == self.f_int.len()
+    }
+}

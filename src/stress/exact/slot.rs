@@ -1,0 +1,52 @@
+//! What the exact service keeps for a point between its relaxations.
+
+use serde::{Deserialize, Serialize};
+
+use crate::atomistic::Workspace;
+use crate::atomistic::minimise::HessianFactor;
+
+/// The exact service's slot of a point.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct RelaxSlot {
+    /// Hessian factor kept between relaxations by the `newton` minimiser (saved in
+    /// checkpoints so a resumed run relaxes exactly as the uninterrupted one).
+    #[serde(default)]
+    pub factor: Option<HessianFactor>,
+    /// The lowest vibrational mode of the last relaxed configuration, when it was estimated
+    /// (warm start of the next estimate).
+    #[serde(default)]
+    pub mode: Option<Vec<f64>>,
+    /// The neighbour list of the last relaxation, reused while it stays valid (not saved: a
+    /// list only decides which pairs are looked at, never the forces, so a rebuilt one gives
+    /// bitwise the same relaxation).
+    #[serde(skip)]
+    pub list: KeptList,
+}
+
+impl RelaxSlot {
+    /// Bytes of the kept Hessian factor (0 without one).
+    pub fn factor_bytes(&self) -> usize {
+        self.factor.as_ref().map_or(0, HessianFactor::bytes)
+    }
+}
+
+/// A neighbour list kept between a point's relaxations. It is a cache: two slots are equal
+/// whatever their kept lists are.
+#[derive(Clone, Default)]
+pub struct KeptList(pub Option<Box<Workspace>>);
+
+impl PartialEq for KeptList {
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for KeptList {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "KeptList(kept)"
+        } else {
+            "KeptList(none)"
+        })
+    }
+}

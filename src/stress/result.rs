@@ -1,0 +1,123 @@
+//! What an evaluation returns, and how the answer was made.
+
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+
+use crate::atomistic::minimise::MinimiseReport;
+
+/// How a stored cache entry extends its stress to a nearby strain (docs/cache.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Predictor {
+    /// `S' = S'_i + C_i·(E' − E'_i)`.
+    Linear,
+    /// `S' = S'_i + C_i·ΔE' + b_i·(t_i·ΔE')²`: `t_i` is the direction of the path into the
+    /// entry and `b_i` half the second derivative of `S'` along it, from the last three exact
+    /// states of a straight stretch of one point's path; `C_i·t_i` is the tangent at the
+    /// entry, not the secant of the last stretch. A glass softens along a loading path long
+    /// before it yields (the relaxed modulus falls by ≈ 15 % per 1 % strain in the default
+    /// library), so a linear prediction is biased stiff by about half the step's curvature.
+    #[default]
+    PathQuadratic,
+}
+
+/// Why a caching service relaxed a point instead of serving it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fallback {
+    /// The cache is switched off (`cache.enabled = false`).
+    Disabled,
+    /// The point's branch holds no entry yet.
+    NoEntry,
+    /// The nearest entry lies beyond the point's trust radius.
+    OutsideRadius,
+    /// The second-nearest entry or the point's own error record says the prediction would
+    /// miss the tolerance.
+    ErrorEstimate,
+    /// An instability marker of the branch is near.
+    NearInstability,
+    /// The extrapolated lowest eigenvalue says the basin ends near.
+    Lookahead,
+    /// Drawn for a random re-check of what would have been served.
+    Recheck,
+}
+
+/// How a stress was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Provenance {
+    /// Relaxed exactly (the result's `relax` is the report); `fallback` says why a cache in
+    /// front did not serve (none: no cache asked).
+    Relaxed { fallback: Option<Fallback> },
+    /// Served by a cache: the prediction of the entry `distance` away (strain distance
+    /// ‖ΔE'‖), made by `predictor`.
+    Served { distance: f64, predictor: Predictor },
+}
+
+impl Provenance {
+    /// An exact relaxation, with no cache in front.
+    pub const EXACT: Self = Self::Relaxed { fallback: None };
+
+    /// Whether the answer took an exact relaxation.
+    pub fn is_relaxed(&self) -> bool {
+        matches!(self, Self::Relaxed { .. })
+    }
+
+    /// Whether the answer was served from a cache.
+    pub fn is_served(&self) -> bool {
+        matches!(self, Self::Served { .. })
+    }
+}
+
+/// What one evaluation returns. Two results are equal when their answers are: the time a
+/// relaxation took is left out of the comparison.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct StressResult {
+    /// First Piola–Kirchhoff stress (reduced units).
+    pub p: Matrix3<f64>,
+    /// Cauchy stress, tension positive (reduced units).
+    pub sigma: Matrix3<f64>,
+    pub energy_per_atom: f64,
+    pub provenance: Provenance,
+    /// The relaxation's report; its `evaluations` also count those of the lowest-mode
+    /// estimate ([`crate::stress::LowestMode`]), so that run summaries hold all the work.
+    pub relax: MinimiseReport,
+    /// The relaxation left the basin predicted by linear response (see
+    /// [`crate::stress::ServiceSettings::plastic_displacement`]).
+    pub plastic_event: bool,
+    /// Largest displacement of any atom during the relaxation (reduced length).
+    pub max_nonaffine_displacement: f64,
+    /// Energy released by the relaxation, per atom.
+    pub relaxation_energy_per_atom: f64,
+    /// Lowest vibrational eigenvalue of the relaxed cell (reduced units), when asked for.
+    pub lowest_eigenvalue: Option<f64>,
+    /// Wall time of the relaxation on its thread (s); 0 for an answer that needed none.
+    #[serde(default)]
+    pub seconds: f64,
+}
+
+impl PartialEq for StressResult {
+    fn eq(&self, other: &Self) -> bool {
+        let Self {
+            p,
+            sigma,
+            energy_per_atom,
+            provenance,
+            relax,
+            plastic_event,
+            max_nonaffine_displacement,
+            relaxation_energy_per_atom,
+            lowest_eigenvalue,
+            seconds: _,
+        } = self;
+        *p == other.p
+            && *sigma == other.sigma
+            && *energy_per_atom == other.energy_per_atom
+            && *provenance == other.provenance
+            && *relax == other.relax
+            && *plastic_event == other.plastic_event
+            && *max_nonaffine_displacement == other.max_nonaffine_displacement
+            && *relaxation_energy_per_atom == other.relaxation_energy_per_atom
+            && *lowest_eigenvalue == other.lowest_eigenvalue
+    }
+}
