@@ -1,11 +1,18 @@
 //! # mstz — FE² multiscale simulation of plastic flow in glasses
 //!
 //! mstz implements the coarse-grained Parrinello–Rahman (CG-PR) multiscale method of
-//! Urata & Li (2018). Data flows one way: the [`atomistic`] core evaluates Lennard-Jones
-//! binary glass cells and relaxes them; the [`rs_cell`] library quenches and stores the
-//! 250-atom glasses each quadrature point samples; the [`stress`] service maps a point's
-//! cell by F, relaxes it and returns P; [`io`] reads and writes LAMMPS data files.
-//! All atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass).
+//! Urata & Li (2018). Data flows one way: a [`scene`] (TOML) is built into a mesh
+//! ([`fe`]), one quadrature-point state per element sampling a glass of the [`rs_cell`]
+//! library, and a stress service ([`stress`]: exact relaxation, with the history-aware
+//! cache in front); each explicit FE step ([`fe::explicit`]) hands every element's F to the
+//! service, which maps the point's cell by F, relaxes it with the [`atomistic`] core and
+//! returns P; the internal forces move the nodes, and the run's [`output`] (CSV, VTU/PVD,
+//! maps, summary) and [`diagnostics`] (STZ clusters) are written as the run goes. [`io`]
+//! reads and writes the file formats (LAMMPS data and dumps, Gmsh, VTU, framed binary
+//! files); [`error`] gathers every module's error. docs/architecture.md maps the modules
+//! and says where to add a minimiser, a predictor, a serve policy or a service. All
+//! atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass); the finite
+//! elements work in SI.
 
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

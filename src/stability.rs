@@ -90,184 +90,194 @@ fn max_abs(m: &Matrix3<f64>) -> f64 {
 }
 
 fn run_case(case: &str, library: &Library, scratch: &Path) -> CaseResult {
-    let defaults = ServiceSettings::default();
     match case {
-        "large-increment" => {
-            // 7 % hydrostatic compression in one request (elastic: no path dependence, so
-            // there is an exact answer): substeps of ≤ 0.02, compared with a fine
-            // quasi-static path (steps of 0.0025) and with one unsplit jump.
-            let squeeze = |x: f64| Matrix3::from_diagonal_element(1.0 - x);
-            let target = squeeze(0.07);
-            let exact = service(library, defaults);
-            let mut p = point(library);
-            let r = exact.evaluate(&mut p, &target);
-            let mut fine = point(library);
-            let fine_service = service(
-                library,
-                ServiceSettings {
-                    max_increment: 0.0,
-                    ..defaults
-                },
-            );
-            let mut fine_r = None;
-            for k in 1..=28 {
-                fine_r = Some(fine_service.evaluate(&mut fine, &squeeze(0.0025 * k as f64)));
-            }
-            let mut jump = point(library);
-            let jump_r = fine_service.evaluate(&mut jump, &target);
-            match (r, fine_r.expect("28 steps")) {
-                (Ok(r), Ok(f)) => {
-                    let scale = max_abs(&f.sigma);
-                    let err = max_abs(&(r.sigma - f.sigma)) / scale;
-                    let jump_err = jump_r.map(|j| max_abs(&(j.sigma - f.sigma)) / scale);
-                    result(
-                        case,
-                        "substepping along the path",
-                        format!(
-                            "substepped into {} relaxations; error vs a 0.0025-step path {:.2e} (one unsplit jump: {})",
-                            p.counters.substeps + 1,
-                            err,
-                            jump_err.map_or_else(|e| format!("error: {e}"), |e| format!("{e:.2e}"))
-                        ),
-                        Some(err),
-                        p.counters.substeps == 3 && err < 1e-5,
-                    )
-                }
-                (r, f) => result(
-                    case,
-                    "substepping along the path",
-                    format!("unexpected error: {:?} / {:?}", r.err(), f.err()),
-                    None,
-                    false,
-                ),
-            }
-        }
-        "thin-cell" => {
-            // A cell compressed to 0.7 of its width in z is thinner than twice the cutoff:
-            // atoms see several images of a neighbour. Reference: the 1×1×2 replica.
-            let f = Matrix3::new(1.25, 0.0, 0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.7);
-            let system = library.cells[0].system();
-            let potential = library.potential();
-            let mut thin = system.clone();
-            if thin.deform(&f).is_err() {
-                return result(
-                    case,
-                    "periodic images counted",
-                    "deform failed".into(),
-                    None,
-                    false,
-                );
-            }
-            let width = thin.cell.perpendicular_widths()[2];
-            let replica = replicate_z(&thin);
-            let eval = |s: &System| {
-                let mut ws = Workspace::new(potential.cutoff(), 0.3);
-                let mut forces = vec![[0.0; 3]; s.len()];
-                let ev = ws.evaluate_system(&potential, s, &mut forces, Request::ALL);
-                (ev.energy / s.len() as f64, ev.cauchy_stress(&s.cell))
-            };
-            let (e1, s1) = eval(&thin);
-            let (e2, s2) = eval(&replica);
-            let err = ((e1 - e2).abs() / e2.abs()).max(max_abs(&(s1 - s2)) / max_abs(&s2));
-            result(
-                case,
-                "periodic images counted (energy and stress of the 1×1×2 replica)",
-                format!(
-                    "width {width:.3} σ < 2 r_c = {:.3} σ: energy/atom {e1:.10} vs replica {e2:.10}",
-                    2.0 * potential.cutoff()
-                ),
-                Some(err),
-                width < 2.0 * potential.cutoff() && err < 1e-10,
-            )
-        }
+        "large-increment" => large_increment_case(case, library),
+        "thin-cell" => thin_cell_case(case, library),
         "near-singular-f" | "inverted-f" | "nan-f" | "inf-f" | "nan-state" => {
-            let exact = service(library, defaults);
-            let mut p = point(library);
-            let f = match case {
-                "near-singular-f" => {
-                    Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, 1e-3))
-                }
-                "inverted-f" => Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, -1.0)),
-                "nan-f" => shear(f64::NAN),
-                "inf-f" => shear(f64::INFINITY),
-                _ => {
-                    p.scaled[17][1] = f64::NAN;
-                    shear(0.001)
-                }
-            };
-            let before = p.scaled.clone();
-            let r = exact.evaluate(&mut p, &f);
-            let expected_ok = matches!(
-                (&r, case),
-                (Err(StressError::Degenerate { .. }), "near-singular-f")
-                    | (Err(StressError::Inverted { .. }), "inverted-f")
-                    | (Err(StressError::NonFiniteInput { .. }), "nan-f" | "inf-f")
-                    | (Err(StressError::CorruptState { .. }), "nan-state")
-            );
-            // The point's history is untouched by a refused request.
-            let untouched = p.scaled.iter().zip(&before).all(|(a, b)| {
-                a.iter()
-                    .zip(b)
-                    .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
-            });
-            result(
-                case,
-                "clear error naming the point; history untouched",
-                match &r {
-                    Err(e) => format!("error: {e}"),
-                    Ok(r) => format!(
-                        "accepted (σ finite: {})",
-                        r.sigma.iter().all(|x| x.is_finite())
-                    ),
-                },
-                None,
-                expected_ok && untouched,
-            )
+            refused_request_case(case, library)
         }
-        "non-convergence-fail" | "non-convergence-accept" => {
-            let accept = case.ends_with("accept");
-            let mut settings = defaults;
-            settings.minimise.max_iterations = 2;
-            settings.minimise.max_evaluations = 6;
-            settings.on_nonconvergence = if accept {
-                NonConvergencePolicy::Accept
-            } else {
-                NonConvergencePolicy::RetryThenFail
-            };
-            let exact = service(library, settings);
-            let mut p = point(library);
-            let r = exact.evaluate(&mut p, &shear(0.01));
-            let (expected, passed) = if accept {
-                (
-                    "accepted and counted as unconverged, finite stress",
-                    matches!(&r, Ok(x) if x.sigma.iter().all(|v| v.is_finite()))
-                        && p.counters.unconverged == 1,
-                )
-            } else {
-                (
-                    "retry with FIRE (4× budget), then a clear error",
-                    matches!(r, Err(StressError::NotConverged { .. })) && p.counters.retries == 1,
-                )
-            };
-            result(
-                case,
-                expected,
-                match &r {
-                    Err(e) => format!("retried {} time(s), then error: {e}", p.counters.retries),
-                    Ok(_) => format!(
-                        "accepted; unconverged relaxations counted: {}",
-                        p.counters.unconverged
-                    ),
-                },
-                None,
-                passed,
-            )
-        }
+        "non-convergence-fail" | "non-convergence-accept" => non_convergence_case(case, library),
         "unstable-time-step" | "large-increment-run" | "inverted-element-run" => {
             run_level_case(case, library, &scratch.join(case))
         }
         other => result(other, "", "unknown case".into(), None, false),
     }
+}
+
+fn large_increment_case(case: &str, library: &Library) -> CaseResult {
+    let defaults = ServiceSettings::default();
+    // 7 % hydrostatic compression in one request (elastic: no path dependence, so
+    // there is an exact answer): substeps of ≤ 0.02, compared with a fine
+    // quasi-static path (steps of 0.0025) and with one unsplit jump.
+    let squeeze = |x: f64| Matrix3::from_diagonal_element(1.0 - x);
+    let target = squeeze(0.07);
+    let exact = service(library, defaults);
+    let mut p = point(library);
+    let r = exact.evaluate(&mut p, &target);
+    let mut fine = point(library);
+    let fine_service = service(
+        library,
+        ServiceSettings {
+            max_increment: 0.0,
+            ..defaults
+        },
+    );
+    let mut fine_r = None;
+    for k in 1..=28 {
+        fine_r = Some(fine_service.evaluate(&mut fine, &squeeze(0.0025 * k as f64)));
+    }
+    let mut jump = point(library);
+    let jump_r = fine_service.evaluate(&mut jump, &target);
+    match (r, fine_r.expect("28 steps")) {
+        (Ok(r), Ok(f)) => {
+            let scale = max_abs(&f.sigma);
+            let err = max_abs(&(r.sigma - f.sigma)) / scale;
+            let jump_err = jump_r.map(|j| max_abs(&(j.sigma - f.sigma)) / scale);
+            result(
+                case,
+                "substepping along the path",
+                format!(
+                    "substepped into {} relaxations; error vs a 0.0025-step path {:.2e} (one unsplit jump: {})",
+                    p.counters.substeps + 1,
+                    err,
+                    jump_err.map_or_else(|e| format!("error: {e}"), |e| format!("{e:.2e}"))
+                ),
+                Some(err),
+                p.counters.substeps == 3 && err < 1e-5,
+            )
+        }
+        (r, f) => result(
+            case,
+            "substepping along the path",
+            format!("unexpected error: {:?} / {:?}", r.err(), f.err()),
+            None,
+            false,
+        ),
+    }
+}
+
+fn thin_cell_case(case: &str, library: &Library) -> CaseResult {
+    // A cell compressed to 0.7 of its width in z is thinner than twice the cutoff:
+    // atoms see several images of a neighbour. Reference: the 1×1×2 replica.
+    let f = Matrix3::new(1.25, 0.0, 0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.7);
+    let system = library.cells[0].system();
+    let potential = library.potential();
+    let mut thin = system.clone();
+    if thin.deform(&f).is_err() {
+        return result(
+            case,
+            "periodic images counted",
+            "deform failed".into(),
+            None,
+            false,
+        );
+    }
+    let width = thin.cell.perpendicular_widths()[2];
+    let replica = replicate_z(&thin);
+    let eval = |s: &System| {
+        let mut ws = Workspace::new(potential.cutoff(), 0.3);
+        let mut forces = vec![[0.0; 3]; s.len()];
+        let ev = ws.evaluate_system(&potential, s, &mut forces, Request::ALL);
+        (ev.energy / s.len() as f64, ev.cauchy_stress(&s.cell))
+    };
+    let (e1, s1) = eval(&thin);
+    let (e2, s2) = eval(&replica);
+    let err = ((e1 - e2).abs() / e2.abs()).max(max_abs(&(s1 - s2)) / max_abs(&s2));
+    result(
+        case,
+        "periodic images counted (energy and stress of the 1×1×2 replica)",
+        format!(
+            "width {width:.3} σ < 2 r_c = {:.3} σ: energy/atom {e1:.10} vs replica {e2:.10}",
+            2.0 * potential.cutoff()
+        ),
+        Some(err),
+        width < 2.0 * potential.cutoff() && err < 1e-10,
+    )
+}
+
+fn refused_request_case(case: &str, library: &Library) -> CaseResult {
+    let defaults = ServiceSettings::default();
+    let exact = service(library, defaults);
+    let mut p = point(library);
+    let f = match case {
+        "near-singular-f" => Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, 1e-3)),
+        "inverted-f" => Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, -1.0)),
+        "nan-f" => shear(f64::NAN),
+        "inf-f" => shear(f64::INFINITY),
+        _ => {
+            p.scaled[17][1] = f64::NAN;
+            shear(0.001)
+        }
+    };
+    let before = p.scaled.clone();
+    let r = exact.evaluate(&mut p, &f);
+    let expected_ok = matches!(
+        (&r, case),
+        (Err(StressError::Degenerate { .. }), "near-singular-f")
+            | (Err(StressError::Inverted { .. }), "inverted-f")
+            | (Err(StressError::NonFiniteInput { .. }), "nan-f" | "inf-f")
+            | (Err(StressError::CorruptState { .. }), "nan-state")
+    );
+    // The point's history is untouched by a refused request.
+    let untouched = p.scaled.iter().zip(&before).all(|(a, b)| {
+        a.iter()
+            .zip(b)
+            .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()))
+    });
+    result(
+        case,
+        "clear error naming the point; history untouched",
+        match &r {
+            Err(e) => format!("error: {e}"),
+            Ok(r) => format!(
+                "accepted (σ finite: {})",
+                r.sigma.iter().all(|x| x.is_finite())
+            ),
+        },
+        None,
+        expected_ok && untouched,
+    )
+}
+
+fn non_convergence_case(case: &str, library: &Library) -> CaseResult {
+    let defaults = ServiceSettings::default();
+    let accept = case.ends_with("accept");
+    let mut settings = defaults;
+    settings.minimise.max_iterations = 2;
+    settings.minimise.max_evaluations = 6;
+    settings.on_nonconvergence = if accept {
+        NonConvergencePolicy::Accept
+    } else {
+        NonConvergencePolicy::RetryThenFail
+    };
+    let exact = service(library, settings);
+    let mut p = point(library);
+    let r = exact.evaluate(&mut p, &shear(0.01));
+    let (expected, passed) = if accept {
+        (
+            "accepted and counted as unconverged, finite stress",
+            matches!(&r, Ok(x) if x.sigma.iter().all(|v| v.is_finite()))
+                && p.counters.unconverged == 1,
+        )
+    } else {
+        (
+            "retry with FIRE (4× budget), then a clear error",
+            matches!(r, Err(StressError::NotConverged { .. })) && p.counters.retries == 1,
+        )
+    };
+    result(
+        case,
+        expected,
+        match &r {
+            Err(e) => format!("retried {} time(s), then error: {e}", p.counters.retries),
+            Ok(_) => format!(
+                "accepted; unconverged relaxations counted: {}",
+                p.counters.unconverged
+            ),
+        },
+        None,
+        passed,
+    )
 }
 
 /// The cell stacked twice along its third lattice vector.

@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::base::ConfigError;
+
 /// Avogadro's number (1/mol).
 pub const AVOGADRO: f64 = 6.022_140_76e23;
 
@@ -68,14 +70,17 @@ impl Units {
     }
 
     /// Checks that every value is finite and positive, naming the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         for (name, v) in [
             ("epsilon_kj_per_mol", self.epsilon_kj_per_mol),
             ("sigma_angstrom", self.sigma_angstrom),
             ("mass_g_per_mol", self.mass_g_per_mol),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("units.{name} must be finite and > 0, found {v}"));
+                return Err(ConfigError::value(
+                    format!("units.{name}"),
+                    format!("must be finite and > 0, found {v}"),
+                ));
             }
         }
         Ok(())

@@ -9,7 +9,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::AtomisticError;
+use crate::error::base::AtomisticError;
 
 /// A periodic parallelepiped cell.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -18,7 +18,7 @@ pub use super::hessian::{lifted_hessian, lifted_hessian_lower_f32, lifted_hessia
 use super::neighbour::NeighbourList;
 use super::potential::PairPotential;
 use super::system::System;
-use crate::error::AtomisticError;
+use crate::error::base::AtomisticError;
 
 /// Born and relaxed tangents `dP_iJ/dF_kL` (9×9, row-major `iJ = 3i + J`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::error::ConfigError;
+use crate::error::base::ConfigError;
 
 /// Global cutoff printed in the paper (section 5.1), in sigma_AA.
 pub const PAPER_CUTOFF: f64 = 2.245;
@@ -164,15 +164,15 @@ impl Mixture {
         if m.name.is_empty() {
             m.name = path.display().to_string();
         }
-        m.validate().map_err(|message| ConfigError::Invalid {
+        m.validate().map_err(|e| ConfigError::Invalid {
             path: path.display().to_string(),
-            message,
+            message: e.to_string(),
         })?;
         Ok(m)
     }
 
-    /// Check every parameter is finite and positive.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Check every parameter is finite and positive, naming it.
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let fields = [
             ("eps_aa", self.eps_aa),
             ("eps_ab", self.eps_ab),
@@ -184,13 +184,16 @@ impl Mixture {
         ];
         for (name, v) in fields {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be finite and > 0, found {v}"));
+                return Err(ConfigError::value(
+                    name,
+                    format!("must be finite and > 0, found {v}"),
+                ));
             }
         }
         if !(0.0..=1.0).contains(&self.fraction_b) {
-            return Err(format!(
-                "fraction_b must be in [0, 1], found {}",
-                self.fraction_b
+            return Err(ConfigError::value(
+                "fraction_b",
+                format!("must be in [0, 1], found {}", self.fraction_b),
             ));
         }
         Ok(())

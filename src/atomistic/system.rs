@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::cell::Cell;
 use super::neighbour::NeighbourList;
 use super::potential::PairPotential;
-use crate::error::AtomisticError;
+use crate::error::base::AtomisticError;
 
 /// Default Verlet skin (reduced length).
 pub const DEFAULT_SKIN: f64 = 0.3;

@@ -6,11 +6,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use mstz::output::plots::{Labelled, Series, line_plot, scatter_plot};
+use mstz::output::summary::{RelaxationTimes, Summary};
 use mstz::scene::Scene;
-use mstz::scene::ablation::{
-    AblationSpec, Role, curve_error, curve_error_until, field_error, peak_time, read_curve,
-    read_final_stress,
-};
+use mstz::scene::ablation::{AblationSpec, Role};
+use mstz::scene::compare::{Until, compare, read_curve};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct AblateArgs {
@@ -48,39 +47,21 @@ struct Row {
     /// Force evaluations and Hessian factorisations of all relaxations (the cost of a run).
     force_evaluations: u64,
     factorisations: u64,
-    /// The run's `relaxation_times` (NaN where its summary has none).
-    times: Times,
+    /// The run's `relaxation_times`.
+    times: RelaxationTimes,
     /// Wall time of the run's relaxation phase.
     relaxation_phase: f64,
 }
 
-/// A run's `relaxation_times` from its summary (seconds).
-struct Times {
-    core: f64,
-    plastic: f64,
-    longest: f64,
-    bound: f64,
-}
-
-impl Times {
-    fn of(summary: &serde_json::Value) -> Self {
-        let t = &summary["relaxation_times"];
-        let get = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
-        Self {
-            core: get("core_seconds"),
-            plastic: get("plastic_event_seconds"),
-            longest: get("longest_per_step_seconds"),
-            bound: get("schedule_bound_seconds"),
-        }
-    }
-
-    /// The four times as CSV fields, in the header's order.
-    fn csv_fields(&self) -> String {
-        format!(
-            "{:.3},{:.3},{:.3},{:.3}",
-            self.core, self.plastic, self.longest, self.bound
-        )
-    }
+/// The four relaxation times as CSV fields, in the header's order.
+fn times_csv(t: &RelaxationTimes) -> String {
+    format!(
+        "{:.3},{:.3},{:.3},{:.3}",
+        t.core_seconds,
+        t.plastic_event_seconds,
+        t.longest_per_step_seconds,
+        t.schedule_bound_seconds
+    )
 }
 
 pub fn run(args: AblateArgs) -> Result<()> {
@@ -94,8 +75,36 @@ pub fn run(args: AblateArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&stem));
+    run_variants(&args, &spec, &out)?;
+    let reference = spec
+        .variants
+        .iter()
+        .find(|v| v.role == Role::Reference)
+        .expect("validated");
+    let rows = compare_variants(&spec, &out, &out.join(&reference.name))?;
+    let title = if spec.title.is_empty() {
+        stem.clone()
+    } else {
+        spec.title.clone()
+    };
+    let table = Table::new(&rows);
+    std::fs::create_dir_all(&out)?;
+    mstz::io::write_atomically(&out.join("ablation.csv"), table.csv().as_bytes())?;
+    write_plots(&spec, &out, &title, &table)?;
+    let md = table.markdown(&spec, &title, &reference.name)?;
+    mstz::io::write_atomically(&out.join("ablation.md"), md.as_bytes())?;
+    println!("{md}");
+    println!(
+        "outputs: {0}/ablation.csv, {0}/ablation.md, {0}/pareto.png, {0}/curves.png",
+        out.display()
+    );
+    Ok(())
+}
+
+/// Checks every variant's scene, then runs those asked for (all, or `--only`; none with
+/// `--no-run`).
+fn run_variants(args: &AblateArgs, spec: &AblationSpec, out: &Path) -> Result<()> {
     let scene_path = Scene::resolve(&args.file, &spec.scene);
-    // Check every variant's scene before running any.
     let mut scenes = Vec::new();
     for v in &spec.variants {
         let mut sets = spec.set.clone();
@@ -138,99 +147,182 @@ pub fn run(args: AblateArgs) -> Result<()> {
             );
         }
     }
-    // Compare.
-    let reference = spec
-        .variants
-        .iter()
-        .find(|v| v.role == Role::Reference)
-        .expect("validated");
-    let ref_dir = out.join(&reference.name);
-    let ref_curve = read_curve(&ref_dir).map_err(anyhow::Error::msg)?;
-    let ref_field = read_final_stress(&ref_dir).map_err(anyhow::Error::msg)?;
-    let t_peak = peak_time(&ref_curve);
+    Ok(())
+}
+
+/// Every variant's row, compared with the reference run in `reference` (variants with no
+/// readable summary are skipped, saying so).
+fn compare_variants(spec: &AblationSpec, out: &Path, reference: &Path) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
-    let mut curves = Vec::new();
     for v in &spec.variants {
         let dir = out.join(&v.name);
-        let summary: serde_json::Value = match std::fs::read(dir.join("summary.json")) {
-            Ok(b) => serde_json::from_slice(&b).unwrap_or_default(),
-            Err(_) => {
-                eprintln!(
-                    "variant '{}': no summary.json in {}, skipped",
-                    v.name,
-                    dir.display()
-                );
+        let summary = match Summary::read(&dir) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("variant '{}': {e}; skipped", v.name);
                 continue;
             }
         };
-        let curve = read_curve(&dir).unwrap_or_default();
-        let field = read_final_stress(&dir).unwrap_or_default();
+        // (a run that left no curve, or a reference that did not, has no errors: NaN)
+        let error = |until| match compare(reference, &dir, until) {
+            Ok(c) => (c.curve_error, c.field_error.unwrap_or(f64::NAN)),
+            Err(e) => {
+                eprintln!("variant '{}': {e}", v.name);
+                (f64::NAN, f64::NAN)
+            }
+        };
+        let (curve, field) = error(Until::End);
+        let (curve_to_peak, _) = error(Until::Peak);
         rows.push(Row {
             name: v.name.clone(),
             role: v.role,
-            wall: summary["wall_seconds"].as_f64().unwrap_or(f64::NAN),
-            exact: summary["exact_relaxations"].as_u64().unwrap_or(0),
-            hit_rate: summary["cache"]["hit_rate"].as_f64().unwrap_or(0.0),
-            curve: curve_error(&ref_curve, &curve),
-            curve_to_peak: curve_error_until(&ref_curve, &curve, t_peak),
-            field: field_error(&ref_field, &field),
-            status: summary["status"].as_str().unwrap_or("?").to_string(),
-            force_evaluations: summary["force_evaluations"].as_u64().unwrap_or(0),
-            factorisations: summary["factorisations"].as_u64().unwrap_or(0),
-            times: Times::of(&summary),
-            relaxation_phase: summary["phases_seconds"]["relaxation"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-        });
-        curves.push(Series {
-            label: v.name.clone(),
-            points: curve.iter().map(|&(t, s)| (t * 1e9, s)).collect(),
+            wall: summary.wall_seconds,
+            exact: summary.exact_relaxations,
+            hit_rate: summary.cache.as_ref().map_or(0.0, |c| c.hit_rate),
+            curve,
+            curve_to_peak,
+            field,
+            status: match &summary.message {
+                Some(m) => format!("{}: {m}", summary.status),
+                None => summary.status.to_string(),
+            },
+            force_evaluations: summary.force_evaluations,
+            factorisations: summary.factorisations,
+            times: summary.relaxation_times,
+            relaxation_phase: summary.phases_seconds.relaxation,
         });
     }
-    // The noise floor: the largest error of the noise-floor runs, measure by measure.
-    let floors: Vec<&Row> = rows.iter().filter(|r| r.role == Role::NoiseFloor).collect();
-    let largest = |f: fn(&Row) -> f64| {
-        floors
-            .iter()
-            .map(|r| f(r))
-            .reduce(f64::max)
-            .unwrap_or(f64::NAN)
-    };
-    let noise_curve = largest(|r| r.curve);
-    let noise_to_peak = largest(|r| r.curve_to_peak);
-    let ref_row = rows.iter().find(|r| r.role == Role::Reference);
-    let (ref_wall, ref_exact) = ref_row.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
+    Ok(rows)
+}
 
-    let mut csv = String::from(
-        "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations,relaxation_core_seconds,plastic_event_seconds,longest_per_step_seconds,schedule_bound_seconds,speedup_ceiling\n",
-    );
-    for r in &rows {
-        writeln!(
-            csv,
-            "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{},{},{:.3}",
-            r.name,
-            role_name(r.role),
-            r.wall,
-            r.exact,
-            r.hit_rate,
-            r.curve,
-            r.field,
-            noise_curve,
-            ref_wall / r.wall,
-            ref_exact as f64 / r.exact.max(1) as f64,
-            r.status.replace(',', ";"),
-            r.curve_to_peak,
-            noise_to_peak,
-            r.force_evaluations,
-            r.factorisations,
-            r.times.csv_fields(),
-            ref_wall / r.times.bound
-        )?;
+/// The rows with the reference's and the noise floor's figures.
+struct Table<'a> {
+    rows: &'a [Row],
+    floors: Vec<&'a Row>,
+    noise_curve: f64,
+    noise_to_peak: f64,
+    ref_wall: f64,
+    ref_exact: u64,
+    reference: Option<&'a Row>,
+}
+
+impl<'a> Table<'a> {
+    fn new(rows: &'a [Row]) -> Self {
+        // The noise floor: the largest error of the noise-floor runs, measure by measure.
+        let floors: Vec<&Row> = rows.iter().filter(|r| r.role == Role::NoiseFloor).collect();
+        let largest = |f: fn(&Row) -> f64| {
+            floors
+                .iter()
+                .map(|r| f(r))
+                .reduce(f64::max)
+                .unwrap_or(f64::NAN)
+        };
+        let reference = rows.iter().find(|r| r.role == Role::Reference);
+        let (ref_wall, ref_exact) = reference.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
+        Self {
+            noise_curve: largest(|r| r.curve),
+            noise_to_peak: largest(|r| r.curve_to_peak),
+            floors,
+            rows,
+            ref_wall,
+            ref_exact,
+            reference,
+        }
     }
-    std::fs::create_dir_all(&out)?;
-    mstz::io::write_atomically(&out.join("ablation.csv"), csv.as_bytes())?;
 
-    let points: Vec<Labelled> = rows
+    fn csv(&self) -> String {
+        let mut csv = String::from(
+            "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations,relaxation_core_seconds,plastic_event_seconds,longest_per_step_seconds,schedule_bound_seconds,speedup_ceiling\n",
+        );
+        for r in self.rows {
+            let _ = writeln!(
+                csv,
+                "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{},{},{:.3}",
+                r.name,
+                role_name(r.role),
+                r.wall,
+                r.exact,
+                r.hit_rate,
+                r.curve,
+                r.field,
+                self.noise_curve,
+                self.ref_wall / r.wall,
+                self.ref_exact as f64 / r.exact.max(1) as f64,
+                r.status.replace(',', ";"),
+                r.curve_to_peak,
+                self.noise_to_peak,
+                r.force_evaluations,
+                r.factorisations,
+                times_csv(&r.times),
+                self.ref_wall / r.times.schedule_bound_seconds
+            );
+        }
+        csv
+    }
+
+    fn markdown(&self, spec: &AblationSpec, title: &str, reference: &str) -> Result<String> {
+        let mut md = format!(
+            "# Ablation: {title}\n\nScene `{}`, common overrides `{}`. Reference: `{reference}`. Noise floor: {}.\n\n",
+            spec.scene.display(),
+            spec.set.join(" "),
+            noise_floor_text(spec, &self.floors)
+        );
+        md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor (curve / to the peak) | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        for r in self.rows {
+            let yes = |e: f64, floor: f64| match (floor.is_finite(), e <= floor) {
+                (false, _) => "–",
+                (true, true) => "yes",
+                (true, false) => "no",
+            };
+            let within = format!(
+                "{} / {}",
+                yes(r.curve, self.noise_curve),
+                yes(r.curve_to_peak, self.noise_to_peak)
+            );
+            writeln!(
+                md,
+                "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} | {} | {} |",
+                r.name,
+                r.wall,
+                self.ref_wall / r.wall,
+                r.exact,
+                self.ref_exact as f64 / r.exact.max(1) as f64,
+                100.0 * r.hit_rate,
+                100.0 * r.curve,
+                100.0 * r.curve_to_peak,
+                100.0 * r.field,
+                within,
+                r.force_evaluations,
+                r.factorisations
+            )?;
+        }
+        md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. Both as `mstz analyse compare` measures them. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves. Force evaluations and factorisations (of the `newton` minimiser's Hessian, ≈ 20 force evaluations' worth each): the work of all relaxations.\n");
+        md.push_str("\n### Where the relaxation time went\n\n| variant | wall (s) | relaxation phase (s) | relaxations (core-s) | in plastic events (core-s) | longest per step (s) | schedule bound (s) | speed-up ceiling |\n|---|---|---|---|---|---|---|---|\n");
+        for r in self.rows {
+            let t = &r.times;
+            writeln!(
+                md,
+                "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2}× |",
+                r.name,
+                r.wall,
+                r.relaxation_phase,
+                t.core_seconds,
+                t.plastic_event_seconds,
+                t.longest_per_step_seconds,
+                t.schedule_bound_seconds,
+                self.ref_wall / t.schedule_bound_seconds
+            )?;
+        }
+        md.push_str("\nWhere the time went: each exact relaxation's wall time on its thread, added up (core-s), the part in relaxations that found a plastic event, the longest relaxation of each step added up over the steps, and the schedule bound — over the steps, the larger of the longest relaxation and the step's total over the threads: no order of the same relaxations finishes sooner. Speed-up ceiling: the reference's wall time over the variant's schedule bound, the most that variant could reach by scheduling alone.\n");
+        Ok(md)
+    }
+}
+
+/// `pareto.png` (wall time against curve error, the noise floor drawn) and `curves.png`
+/// (every variant's nominal stress over time).
+fn write_plots(spec: &AblationSpec, out: &Path, title: &str, table: &Table) -> Result<()> {
+    let points: Vec<Labelled> = table
+        .rows
         .iter()
         .filter(|r| r.role != Role::Reference)
         .map(|r| Labelled {
@@ -238,25 +330,32 @@ pub fn run(args: AblateArgs) -> Result<()> {
             x: r.wall,
             y: 100.0 * r.curve,
         })
-        .chain(ref_row.map(|r| Labelled {
+        .chain(table.reference.map(|r| Labelled {
             label: format!("{} (reference)", r.name),
             x: r.wall,
             y: 0.0,
         }))
         .collect();
-    let title = if spec.title.is_empty() {
-        stem.clone()
-    } else {
-        spec.title.clone()
-    };
     scatter_plot(
         &out.join("pareto.png"),
         &format!("{title}: time against error"),
         "wall time (s)",
         "curve error max|Δσ|/max|σ_ref| (%)",
         &points,
-        Some(("noise floor", 100.0 * noise_curve)),
+        Some(("noise floor", 100.0 * table.noise_curve)),
     )?;
+    let curves: Vec<Series> = table
+        .rows
+        .iter()
+        .filter_map(|r| {
+            let v = spec.variants.iter().find(|v| v.name == r.name)?;
+            let curve = read_curve(&out.join(&v.name)).ok()?;
+            Some(Series {
+                label: r.name.clone(),
+                points: curve.iter().map(|&(t, s)| (t * 1e9, s)).collect(),
+            })
+        })
+        .collect();
     line_plot(
         &out.join("curves.png"),
         &format!("{title}: nominal stress of every variant"),
@@ -264,66 +363,6 @@ pub fn run(args: AblateArgs) -> Result<()> {
         "nominal stress (MPa)",
         &curves,
     )?;
-
-    let mut md = format!(
-        "# Ablation: {title}\n\nScene `{}`, common overrides `{}`. Reference: `{}`. Noise floor: {}.\n\n",
-        spec.scene.display(),
-        spec.set.join(" "),
-        reference.name,
-        noise_floor_text(&spec, &floors)
-    );
-    md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor (curve / to the peak) | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for r in &rows {
-        let yes = |e: f64, floor: f64| match (floor.is_finite(), e <= floor) {
-            (false, _) => "–",
-            (true, true) => "yes",
-            (true, false) => "no",
-        };
-        let within = format!(
-            "{} / {}",
-            yes(r.curve, noise_curve),
-            yes(r.curve_to_peak, noise_to_peak)
-        );
-        writeln!(
-            md,
-            "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} | {} | {} |",
-            r.name,
-            r.wall,
-            ref_wall / r.wall,
-            r.exact,
-            ref_exact as f64 / r.exact.max(1) as f64,
-            100.0 * r.hit_rate,
-            100.0 * r.curve,
-            100.0 * r.curve_to_peak,
-            100.0 * r.field,
-            within,
-            r.force_evaluations,
-            r.factorisations
-        )?;
-    }
-    md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves. Force evaluations and factorisations (of the `newton` minimiser's Hessian, ≈ 20 force evaluations' worth each): the work of all relaxations.\n");
-    md.push_str("\n### Where the relaxation time went\n\n| variant | wall (s) | relaxation phase (s) | relaxations (core-s) | in plastic events (core-s) | longest per step (s) | schedule bound (s) | speed-up ceiling |\n|---|---|---|---|---|---|---|---|\n");
-    for r in &rows {
-        writeln!(
-            md,
-            "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2}× |",
-            r.name,
-            r.wall,
-            r.relaxation_phase,
-            r.times.core,
-            r.times.plastic,
-            r.times.longest,
-            r.times.bound,
-            ref_wall / r.times.bound
-        )?;
-    }
-    md.push_str("\nWhere the time went: each exact relaxation's wall time on its thread, added up (core-s), the part in relaxations that found a plastic event, the longest relaxation of each step added up over the steps, and the schedule bound — over the steps, the larger of the longest relaxation and the step's total over the threads: no order of the same relaxations finishes sooner. Speed-up ceiling: the reference's wall time over the variant's schedule bound, the most that variant could reach by scheduling alone.\n");
-    mstz::io::write_atomically(&out.join("ablation.md"), md.as_bytes())?;
-    println!("{md}");
-    println!(
-        "outputs: {0}/ablation.csv, {0}/ablation.md, {0}/pareto.png, {0}/curves.png",
-        out.display()
-    );
     Ok(())
 }
 

@@ -1,11 +1,13 @@
-//! `mstz analyse curve|bands RUN_DIR`: the quantities the paper's examples are judged by.
+//! `mstz analyse curve|bands|compare|curves`: the quantities the paper's examples are judged
+//! by, and the comparison of two runs.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
 use mstz::output::plots::{Series, line_plot};
 use mstz::scene::analysis::{band_geometry, leg_summaries, read_map, read_rows};
+use mstz::scene::compare::{Until, compare};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum AnalyseCommand {
@@ -27,6 +29,21 @@ pub enum AnalyseCommand {
         /// x (m) splitting left and right band (default: the middle of the map).
         #[arg(long)]
         split_x: Option<f64>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare RUN with the reference run REFERENCE: the curve error (max |Δσ| / max |σ_ref|
+    /// of the nominal stress over the time both cover, the reference interpolated), the
+    /// field error of the final element stresses, and wall time and exact relaxations.
+    Compare {
+        reference: PathBuf,
+        run: PathBuf,
+        /// Compare up to the time the reference first reaches this nominal strain.
+        #[arg(long, conflicts_with = "until_peak")]
+        until_strain: Option<f64>,
+        /// Compare up to the time of the reference's peak stress.
+        #[arg(long)]
+        until_peak: bool,
         #[arg(long)]
         json: bool,
     },
@@ -56,128 +73,203 @@ pub fn run(command: AnalyseCommand) -> Result<()> {
             title,
             labels,
             shear,
-        } => {
-            anyhow::ensure!(
-                labels.is_empty() || labels.len() == run_dirs.len(),
-                "--labels: {} labels for {} runs",
-                labels.len(),
-                run_dirs.len()
-            );
-            let mut series = Vec::new();
-            for (i, dir) in run_dirs.iter().enumerate() {
-                let rows = read_rows(dir).map_err(anyhow::Error::msg)?;
-                let label = labels.get(i).cloned().unwrap_or_else(|| {
-                    dir.file_name()
-                        .map(|n| n.to_string_lossy().into_owned())
-                        .unwrap_or_default()
-                });
-                series.push(Series {
-                    label,
-                    points: rows.iter().map(|r| (r.strain, r.stress_mpa)).collect(),
-                });
-            }
-            let (x, y) = if shear {
-                ("nominal shear strain", "nominal shear stress (MPa)")
-            } else {
-                ("nominal strain", "nominal stress (MPa)")
-            };
-            line_plot(&out, &title, x, y, &series)?;
-            println!("{}", out.display());
-            Ok(())
-        }
-        AnalyseCommand::Curve { run_dir, json } => {
-            let legs = leg_summaries(&read_rows(&run_dir).map_err(anyhow::Error::msg)?);
-            if json {
-                println!("{}", serde_json::to_string_pretty(&legs)?);
-                return Ok(());
-            }
-            println!(
-                "| leg | kind | strain from → to | modulus (GPa) | 0.2 % yield (MPa) | peak (MPa) | residual strain |"
-            );
-            println!("|---|---|---|---|---|---|---|");
-            let opt = |v: Option<f64>, scale: f64, digits: usize| {
-                v.map_or("—".to_string(), |x| format!("{:.*}", digits, x * scale))
-            };
-            for l in legs {
-                println!(
-                    "| {} | {} | {:.4} → {:.4} | {} | {} | {:.1} | {} |",
-                    l.leg,
-                    l.kind,
-                    l.start_strain,
-                    l.end_strain,
-                    opt(l.modulus_mpa, 1e-3, 2),
-                    opt(l.offset_yield_mpa, 1.0, 1),
-                    l.peak_stress_mpa,
-                    opt(l.residual_strain, 1.0, 4)
-                );
-            }
-            Ok(())
-        }
+        } => curves(&run_dirs, &out, &title, &labels, shear),
+        AnalyseCommand::Curve { run_dir, json } => curve(&run_dir, json),
         AnalyseCommand::Bands {
             run_dir,
             quantile,
             split_x,
             json,
+        } => bands(&run_dir, quantile, split_x, json),
+        AnalyseCommand::Compare {
+            reference,
+            run,
+            until_strain,
+            until_peak,
+            json,
         } => {
-            anyhow::ensure!(
-                quantile > 0.0 && quantile < 1.0,
-                "--quantile must lie in (0, 1), found {quantile}"
-            );
-            let dir = run_dir.join("maps");
-            let mut maps: Vec<PathBuf> = std::fs::read_dir(&dir)
-                .with_context(|| {
-                    format!(
-                        "{}: no maps (set output.maps_at in the scene)",
-                        dir.display()
-                    )
-                })?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "csv"))
-                .collect();
-            maps.sort();
-            anyhow::ensure!(!maps.is_empty(), "{}: no map CSV files", dir.display());
-            let mut rows = Vec::new();
-            for m in &maps {
-                let (points, size) = read_map(m).map_err(anyhow::Error::msg)?;
-                let (lo, hi) = points
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                        (a.min(p.0), b.max(p.0))
-                    });
-                let split = split_x.unwrap_or(0.5 * (lo + hi));
-                let name = m.file_name().unwrap().to_string_lossy().into_owned();
-                rows.push((name, band_geometry(&points, split, quantile, size)));
-            }
-            if json {
-                let v: Vec<serde_json::Value> = rows
-                    .iter()
-                    .map(|(n, b)| serde_json::json!({"map": n, "bands": b}))
-                    .collect();
-                println!("{}", serde_json::to_string_pretty(&v)?);
-                return Ok(());
-            }
-            println!(
-                "| map | band angles to x (°) | angle between (°) | widths (elements) | widths (µm) | elements |"
-            );
-            println!("|---|---|---|---|---|---|");
-            for (n, b) in rows {
-                match b {
-                    Some(b) => println!(
-                        "| {n} | {:.1}, {:.1} | {:.1} | {:.1}, {:.1} | {:.1}, {:.1} | {}, {} |",
-                        b.angles_deg[0],
-                        b.angles_deg[1],
-                        b.angle_between_deg,
-                        b.widths_elements[0],
-                        b.widths_elements[1],
-                        1e6 * b.widths[0],
-                        1e6 * b.widths[1],
-                        b.elements[0],
-                        b.elements[1]
-                    ),
-                    None => println!("| {n} | no two bands found | | | | |"),
-                }
-            }
-            Ok(())
+            let until = match (until_strain, until_peak) {
+                (Some(x), _) => Until::Strain(x),
+                (None, true) => Until::Peak,
+                (None, false) => Until::End,
+            };
+            compare_runs(&reference, &run, until, json)
         }
     }
+}
+
+fn compare_runs(reference: &Path, run: &Path, until: Until, json: bool) -> Result<()> {
+    if let Until::Strain(x) = until {
+        anyhow::ensure!(x.is_finite(), "--until-strain must be finite, found {x}");
+    }
+    let c = compare(reference, run, until)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&c)?);
+        return Ok(());
+    }
+    let (a, b) = (&c.reference, &c.run);
+    println!("| | reference | run | reference / run |");
+    println!("|---|---|---|---|");
+    println!("| folder | {} | {} | |", a.run, b.run);
+    println!("| status | {} | {} | |", a.status, b.status);
+    println!("| steps | {} | {} | |", a.steps, b.steps);
+    println!(
+        "| wall time (s) | {:.1} | {:.1} | {:.2}× |",
+        a.wall_seconds, b.wall_seconds, c.speedup
+    );
+    println!(
+        "| exact relaxations | {} | {} | {:.1}× |",
+        a.exact_relaxations, b.exact_relaxations, c.exact_reduction
+    );
+    println!(
+        "| force evaluations | {} | {} | |",
+        a.force_evaluations, b.force_evaluations
+    );
+    println!(
+        "| peak nominal stress (MPa) | {:.2} | {:.2} | |",
+        a.peak_nominal_stress_mpa, b.peak_nominal_stress_mpa
+    );
+    let reach = match c.until {
+        Until::End => "over the time both runs cover".to_string(),
+        Until::Peak => "up to the reference's peak stress".to_string(),
+        Until::Strain(x) => format!("up to the reference's nominal strain {x}"),
+    };
+    println!();
+    println!(
+        "curve error {:.4} % {reach} (to t = {:.4e} s); field error of the final stresses {}",
+        100.0 * c.curve_error,
+        c.until_time_s,
+        c.field_error.map_or(
+            "– (no comparable final_stress.csv)".to_string(),
+            |e| format!("{:.4} %", 100.0 * e)
+        )
+    );
+    Ok(())
+}
+
+fn curves(
+    run_dirs: &[PathBuf],
+    out: &Path,
+    title: &str,
+    labels: &[String],
+    shear: bool,
+) -> Result<()> {
+    anyhow::ensure!(
+        labels.is_empty() || labels.len() == run_dirs.len(),
+        "--labels: {} labels for {} runs",
+        labels.len(),
+        run_dirs.len()
+    );
+    let mut series = Vec::new();
+    for (i, dir) in run_dirs.iter().enumerate() {
+        let rows = read_rows(dir)?;
+        let label = labels.get(i).cloned().unwrap_or_else(|| {
+            dir.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        series.push(Series {
+            label,
+            points: rows.iter().map(|r| (r.strain, r.stress_mpa)).collect(),
+        });
+    }
+    let (x, y) = if shear {
+        ("nominal shear strain", "nominal shear stress (MPa)")
+    } else {
+        ("nominal strain", "nominal stress (MPa)")
+    };
+    line_plot(out, title, x, y, &series)?;
+    println!("{}", out.display());
+    Ok(())
+}
+
+fn curve(run_dir: &Path, json: bool) -> Result<()> {
+    let legs = leg_summaries(&read_rows(run_dir)?);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&legs)?);
+        return Ok(());
+    }
+    println!(
+        "| leg | kind | strain from → to | modulus (GPa) | 0.2 % yield (MPa) | peak (MPa) | residual strain |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let opt = |v: Option<f64>, scale: f64, digits: usize| {
+        v.map_or("—".to_string(), |x| format!("{:.*}", digits, x * scale))
+    };
+    for l in legs {
+        println!(
+            "| {} | {} | {:.4} → {:.4} | {} | {} | {:.1} | {} |",
+            l.leg,
+            l.kind,
+            l.start_strain,
+            l.end_strain,
+            opt(l.modulus_mpa, 1e-3, 2),
+            opt(l.offset_yield_mpa, 1.0, 1),
+            l.peak_stress_mpa,
+            opt(l.residual_strain, 1.0, 4)
+        );
+    }
+    Ok(())
+}
+
+fn bands(run_dir: &Path, quantile: f64, split_x: Option<f64>, json: bool) -> Result<()> {
+    anyhow::ensure!(
+        quantile > 0.0 && quantile < 1.0,
+        "--quantile must lie in (0, 1), found {quantile}"
+    );
+    let dir = run_dir.join("maps");
+    let mut maps: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .with_context(|| {
+            format!(
+                "{}: no maps (set output.maps_at in the scene)",
+                dir.display()
+            )
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
+    maps.sort();
+    anyhow::ensure!(!maps.is_empty(), "{}: no map CSV files", dir.display());
+    let mut rows = Vec::new();
+    for m in &maps {
+        let (points, size) = read_map(m)?;
+        let (lo, hi) = points
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.0), b.max(p.0))
+            });
+        let split = split_x.unwrap_or(0.5 * (lo + hi));
+        let name = m.file_name().unwrap().to_string_lossy().into_owned();
+        rows.push((name, band_geometry(&points, split, quantile, size)));
+    }
+    if json {
+        let v: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(n, b)| serde_json::json!({"map": n, "bands": b}))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "| map | band angles to x (°) | angle between (°) | widths (elements) | widths (µm) | elements |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (n, b) in rows {
+        match b {
+            Some(b) => println!(
+                "| {n} | {:.1}, {:.1} | {:.1} | {:.1}, {:.1} | {:.1}, {:.1} | {}, {} |",
+                b.angles_deg[0],
+                b.angles_deg[1],
+                b.angle_between_deg,
+                b.widths_elements[0],
+                b.widths_elements[1],
+                1e6 * b.widths[0],
+                1e6 * b.widths[1],
+                b.elements[0],
+                b.elements[1]
+            ),
+            None => println!("| {n} | no two bands found | | | | |"),
+        }
+    }
+    Ok(())
 }

@@ -129,8 +129,8 @@ impl PotentialArgs {
 pub struct MinimiserArgs {
     /// Minimiser: newton (a kept Cholesky factor of the Hessian under L-BFGS steps; the
     /// fastest, ≈1.1 MB of memory at 250 atoms), lbfgs, cg (the paper's) or fire.
-    #[arg(long, alias = "minimizer", default_value = "newton", value_parser = minimiser_name)]
-    pub minimiser: String,
+    #[arg(long, alias = "minimizer", default_value = "newton", value_parser = MinimiserKind::parse)]
+    pub minimiser: MinimiserKind,
     /// Convergence tolerance on the largest atomic force (reduced units).
     #[arg(long, default_value = "1e-10")]
     pub ftol: f64,
@@ -141,7 +141,7 @@ pub struct MinimiserArgs {
 
 impl MinimiserArgs {
     pub fn kind(&self) -> Result<MinimiserKind> {
-        Ok(MinimiserKind::parse(&self.minimiser)?)
+        Ok(self.minimiser)
     }
 
     pub fn settings(&self) -> Result<mstz::atomistic::minimise::MinimiseSettings> {
@@ -155,13 +155,6 @@ impl MinimiserArgs {
             ..Default::default()
         })
     }
-}
-
-/// clap's check of a minimiser's name, so that a wrong one is refused with the list.
-fn minimiser_name(name: &str) -> Result<String, String> {
-    MinimiserKind::parse(name)
-        .map(|kind| kind.name().to_string())
-        .map_err(|e| e.to_string())
 }
 
 /// `FILE` (a LAMMPS data file) or `library:K` (cell K of the library at `library`).

@@ -42,12 +42,8 @@ pub fn run(command: ReportCommand) -> Result<()> {
     if let Some(seed) = args.seed {
         snapshots.spec.seed = seed;
     }
-    snapshots
-        .spec
-        .validate(None)
-        .map_err(anyhow::Error::msg)
-        .context("--k / --seed")?;
-    let summary = write_report(&snapshots, &args.run_dir).map_err(anyhow::Error::msg)?;
+    snapshots.spec.validate(None).context("--k / --seed")?;
+    let summary = write_report(&snapshots, &args.run_dir)?;
     println!(
         "report of {} cells ({} recorded states): {}",
         summary.cells,

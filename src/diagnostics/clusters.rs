@@ -15,6 +15,7 @@ use ndarray::Array2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::DiagnosticsError;
 use super::local::{LocalFit, Neighbour, Pair};
 
 /// Seeded, periodic k-means labels (0..k) of atoms at scaled positions `s` in cell `h`.
@@ -24,12 +25,9 @@ pub fn periodic_kmeans(
     s: &[[f64; 3]],
     k: usize,
     seed: u64,
-) -> Result<Vec<usize>, String> {
+) -> Result<Vec<usize>, DiagnosticsError> {
     if k == 0 || k > s.len() {
-        return Err(format!(
-            "k = {k} must lie in 1..={} (the number of atoms)",
-            s.len()
-        ));
+        return Err(DiagnosticsError::ClusterCount { k, atoms: s.len() });
     }
     let lengths: [f64; 3] = std::array::from_fn(|d| h.column(d).norm());
     let tau = std::f64::consts::TAU;
@@ -47,7 +45,7 @@ pub fn periodic_kmeans(
         .max_n_iterations(300)
         .tolerance(1e-8)
         .fit(&dataset)
-        .map_err(|e| format!("k-means failed: {e}"))?;
+        .map_err(|e| DiagnosticsError::KMeans(e.to_string()))?;
     let labels = model.predict(&dataset);
     Ok(canonical_order(labels.iter().copied().collect(), k))
 }

@@ -14,10 +14,61 @@ pub mod snapshots;
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::error::base::ConfigError;
+use crate::io::framed::FileError;
+use crate::output::plots::PlotError;
+use crate::stress::StressError;
 
 use clusters::{ClusterMeasures, cluster_measures, periodic_kmeans};
 use local::{LocalFit, Pair, d2min, reference_neighbours, window_cutoff, windowed_f};
 use snapshots::CellHistory;
+
+/// Why the diagnostics could not be made; each names the element or file.
+#[derive(Debug, Error)]
+pub enum DiagnosticsError {
+    #[error("element {element}: no recorded states")]
+    NoStates { element: usize },
+    #[error("element {element} was not recorded")]
+    NotRecorded { element: usize },
+    #[error("k = {k} must lie in 1..={atoms} (the number of atoms)")]
+    ClusterCount { k: usize, atoms: usize },
+    #[error("k-means failed: {0}")]
+    KMeans(String),
+    #[error("element {element}: {source}")]
+    Cell {
+        element: usize,
+        #[source]
+        source: Box<DiagnosticsError>,
+    },
+    #[error("element {element}: re-relaxing the state at step {step} for diagnostics: {source}")]
+    Relax {
+        element: usize,
+        step: usize,
+        #[source]
+        source: StressError,
+    },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error(transparent)]
+    File(#[from] FileError),
+}
+
+impl DiagnosticsError {
+    pub(crate) fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
+        move |source| Self::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+}
 
 /// The `[diagnostics]` table of a scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -63,39 +114,46 @@ impl Default for DiagnosticsSpec {
 
 impl DiagnosticsSpec {
     /// Checks the table against the mesh size; messages name the field.
-    pub fn validate(&self, elements: Option<usize>) -> Result<(), String> {
+    pub fn validate(&self, elements: Option<usize>) -> Result<(), ConfigError> {
+        let bad = |field: &str, message: String| {
+            ConfigError::value(format!("diagnostics.{field}"), message)
+        };
         if self.elements.is_empty() && self.most_plastic == 0 {
-            return Err(
-                "diagnostics: choose cells with `elements = [...]` or `most_plastic = N`".into(),
-            );
+            return Err(bad(
+                "elements",
+                "choose cells with `elements = [...]` or `most_plastic = N`".into(),
+            ));
         }
         if self.at.is_empty() {
-            return Err("diagnostics.at: give at least one nominal strain".into());
+            return Err(bad("at", "give at least one nominal strain".into()));
         }
         if let Some(v) = self.at.iter().find(|v| !v.is_finite()) {
-            return Err(format!("diagnostics.at: must be finite, found {v}"));
+            return Err(bad("at", format!("must be finite, found {v}")));
         }
         if self.k == 0 {
-            return Err("diagnostics.k: must be >= 1".into());
+            return Err(bad("k", "must be >= 1".into()));
         }
         for (field, v) in [
-            ("diagnostics.window_angstrom", self.window_angstrom),
-            ("diagnostics.d2min_cutoff", self.d2min_cutoff),
-            ("diagnostics.bond_cutoff", self.bond_cutoff),
+            ("window_angstrom", self.window_angstrom),
+            ("d2min_cutoff", self.d2min_cutoff),
+            ("bond_cutoff", self.bond_cutoff),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(format!("{field}: must be finite and > 0, found {v}"));
+                return Err(bad(field, format!("must be finite and > 0, found {v}")));
             }
         }
         if self.histogram_bins == 0 {
-            return Err("diagnostics.histogram_bins: must be >= 1".into());
+            return Err(bad("histogram_bins", "must be >= 1".into()));
         }
         if let Some(n) = elements
             && let Some(e) = self.elements.iter().find(|&&e| e >= n)
         {
-            return Err(format!(
-                "diagnostics.elements: element {e} does not exist (the mesh has {n} elements, ids 0..{})",
-                n.saturating_sub(1)
+            return Err(bad(
+                "elements",
+                format!(
+                    "element {e} does not exist (the mesh has {n} elements, ids 0..{})",
+                    n.saturating_sub(1)
+                ),
             ));
         }
         Ok(())
@@ -143,14 +201,19 @@ pub fn analyse_cell(
     history: &CellHistory,
     spec: &DiagnosticsSpec,
     sigma_angstrom: f64,
-) -> Result<CellResult, String> {
+) -> Result<CellResult, DiagnosticsError> {
+    let element = history.element;
     let reference = history
         .frames
         .first()
-        .ok_or_else(|| format!("element {}: no recorded states", history.element))?;
+        .ok_or(DiagnosticsError::NoStates { element })?;
     let h0 = history.h0;
-    let labels = periodic_kmeans(&h0, &reference.scaled, spec.k, spec.seed)
-        .map_err(|e| format!("element {}: {e}", history.element))?;
+    let labels = periodic_kmeans(&h0, &reference.scaled, spec.k, spec.seed).map_err(|e| {
+        DiagnosticsError::Cell {
+            element,
+            source: Box::new(e),
+        }
+    })?;
     let h_window = spec.window_angstrom / sigma_angstrom;
     let window_list = reference_neighbours(&h0, &reference.scaled, window_cutoff(h_window));
     let d2_list = reference_neighbours(&h0, &reference.scaled, spec.d2min_cutoff);

@@ -10,7 +10,7 @@ use base64::Engine as _;
 use rayon::prelude::*;
 
 use super::snapshots::Snapshots;
-use super::{CellResult, analyse_cell};
+use super::{CellResult, DiagnosticsError, analyse_cell};
 use crate::io::lammps_dump::{DumpFrame, write_dump};
 use crate::output::plots::{CLUSTER_NAMES, Series, cluster_projection, line_plot};
 
@@ -24,11 +24,14 @@ pub struct ReportSummary {
 }
 
 /// Writes the report of `snapshots` into `run_dir/clusters/` and `run_dir/clusters.csv`.
-pub fn write_report(snapshots: &Snapshots, run_dir: &Path) -> Result<ReportSummary, String> {
+pub fn write_report(
+    snapshots: &Snapshots,
+    run_dir: &Path,
+) -> Result<ReportSummary, DiagnosticsError> {
     let dir = run_dir.join("clusters");
     for sub in ["img", "dumps"] {
-        std::fs::create_dir_all(dir.join(sub))
-            .map_err(|e| format!("{}: {e}", dir.join(sub).display()))?;
+        let sub = dir.join(sub);
+        std::fs::create_dir_all(&sub).map_err(DiagnosticsError::io(&sub))?;
     }
     let results: Vec<CellResult> = snapshots
         .cells
@@ -38,7 +41,7 @@ pub fn write_report(snapshots: &Snapshots, run_dir: &Path) -> Result<ReportSumma
     let mut files = Vec::new();
     let csv = run_dir.join("clusters.csv");
     crate::io::write_atomically(&csv, cluster_csv(&results).as_bytes())
-        .map_err(|e| format!("{}: {e}", csv.display()))?;
+        .map_err(DiagnosticsError::io(&csv))?;
     files.push("clusters.csv".to_string());
     let mut sections = String::new();
     for cell in &results {
@@ -57,8 +60,7 @@ pub fn write_report(snapshots: &Snapshots, run_dir: &Path) -> Result<ReportSumma
     files.push(relative(&all_f13, run_dir));
     let html = page(snapshots, &results, &sections, &embed(&all_f13)?);
     let index = dir.join("index.html");
-    crate::io::write_atomically(&index, html.as_bytes())
-        .map_err(|e| format!("{}: {e}", index.display()))?;
+    crate::io::write_atomically(&index, html.as_bytes()).map_err(DiagnosticsError::io(&index))?;
     files.push(relative(&index, run_dir));
     Ok(ReportSummary {
         cells: results.len(),
@@ -118,7 +120,7 @@ fn cell_images(
     cell: &CellResult,
     snapshots: &Snapshots,
     dir: &Path,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, DiagnosticsError> {
     let img = dir.join("img");
     let e = cell.element;
     let mut paths = Vec::new();
@@ -139,8 +141,7 @@ fn cell_images(
             ("x (σ)", "z (σ)"),
             &atoms,
             &cell_outline_xz(&frame.h),
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         paths.push(path);
     }
     let strain_label = if snapshots.shear {
@@ -191,8 +192,7 @@ fn cell_images(
             strain_label,
             label,
             &s,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         paths.push(path);
     }
     let path = img.join(format!("element_{e}_f13.png"));
@@ -228,7 +228,7 @@ fn f13_histogram(
     title: &str,
     cells: &[&CellResult],
     bins: usize,
-) -> Result<(), String> {
+) -> Result<(), DiagnosticsError> {
     let frames = cells.iter().map(|c| c.frames.len()).max().unwrap_or(0);
     let values: Vec<Vec<f64>> = (0..frames)
         .map(|i| {
@@ -277,12 +277,12 @@ fn f13_histogram(
         })
         .collect();
     line_plot(path, title, "per-atom F13", "probability density", &series)
-        .map_err(|e| e.to_string())
+        .map_err(DiagnosticsError::from)
 }
 
 /// One dump per recorded state: id, type, unwrapped position, cluster, D²_min, shear strain
 /// of the D²_min fit, the windowed F (9 columns, run frame) and validity flags.
-fn cell_dumps(cell: &CellResult, dir: &Path) -> Result<Vec<PathBuf>, String> {
+fn cell_dumps(cell: &CellResult, dir: &Path) -> Result<Vec<PathBuf>, DiagnosticsError> {
     let mut paths = Vec::new();
     for frame in &cell.frames {
         let path = dir.join("dumps").join(format!(
@@ -325,14 +325,14 @@ fn cell_dumps(cell: &CellResult, dir: &Path) -> Result<Vec<PathBuf>, String> {
                 columns: &columns,
             },
         )
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(DiagnosticsError::io(&path))?;
         paths.push(path);
     }
     Ok(paths)
 }
 
-fn embed(path: &Path) -> Result<String, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+fn embed(path: &Path) -> Result<String, DiagnosticsError> {
+    let bytes = std::fs::read(path).map_err(DiagnosticsError::io(path))?;
     Ok(format!(
         "data:image/png;base64,{}",
         base64::engine::general_purpose::STANDARD.encode(bytes)
@@ -344,7 +344,7 @@ fn cell_section(
     images: &[PathBuf],
     dumps: &[PathBuf],
     dir: &Path,
-) -> Result<String, String> {
+) -> Result<String, DiagnosticsError> {
     let e = cell.element;
     let mut s = String::new();
     let _ = writeln!(

@@ -11,7 +11,7 @@ use std::path::Path;
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
-use super::DiagnosticsSpec;
+use super::{DiagnosticsError, DiagnosticsSpec};
 use crate::io::framed::{self, FileError};
 use crate::stress::{PointState, StressService};
 
@@ -164,7 +164,7 @@ impl Recorder {
         title: &str,
         sigma_angstrom: f64,
         shear: bool,
-    ) -> Result<Snapshots, String> {
+    ) -> Result<Snapshots, DiagnosticsError> {
         let mut chosen: Vec<usize> = self.spec.elements.clone();
         if self.spec.most_plastic > 0 {
             let mut by_events: Vec<usize> = self.candidates.clone();
@@ -183,7 +183,7 @@ impl Recorder {
             let k = self
                 .candidates
                 .binary_search(&e)
-                .map_err(|_| format!("element {e} was not recorded"))?;
+                .map_err(|_| DiagnosticsError::NotRecorded { element: e })?;
             let s = &states[e];
             let mut frames = Vec::new();
             for p in &self.pending[k] {
@@ -193,12 +193,13 @@ impl Recorder {
                     let mut point = s.detached();
                     point.scaled = p.scaled.clone();
                     point.last_f = p.relaxed_f;
-                    exact.evaluate(&mut point, &p.f).map_err(|err| {
-                        format!(
-                            "element {e}: re-relaxing the state at step {} for diagnostics: {err}",
-                            p.step
-                        )
-                    })?;
+                    exact
+                        .evaluate(&mut point, &p.f)
+                        .map_err(|source| DiagnosticsError::Relax {
+                            element: e,
+                            step: p.step,
+                            source,
+                        })?;
                     point.scaled
                 };
                 frames.push(Frame {

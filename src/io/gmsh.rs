@@ -74,14 +74,14 @@ pub fn parse_msh(bytes: &[u8], name: &str, scale: f64) -> Result<Mesh, GmshError
         )));
     }
     let binary = check_header(bytes, name)?;
-    let names = physical_names(bytes).map_err(invalid)?;
+    let names = physical_names(bytes).map_err(|m| invalid(m.0))?;
     let msh = run_mshio(bytes, name, binary)?;
     let ascii_tags = if binary {
         None
     } else {
-        Some(ascii_node_tags(bytes).map_err(invalid)?)
+        Some(ascii_node_tags(bytes).map_err(|m| invalid(m.0))?)
     };
-    let coords = node_table(&msh, ascii_tags.as_deref(), scale).map_err(invalid)?;
+    let coords = node_table(&msh, ascii_tags.as_deref(), scale).map_err(|m| invalid(m.0))?;
     let elements = collect_elements(&msh, &coords, name)?;
     build_mesh(name, &coords, elements, &names)
 }
@@ -143,8 +143,23 @@ fn check_header(bytes: &[u8], name: &str) -> Result<bool, GmshError> {
     Ok(binary)
 }
 
+/// What is wrong where in a mesh file (the caller names the file).
+struct Malformed(String);
+
+impl From<String> for Malformed {
+    fn from(message: String) -> Self {
+        Self(message)
+    }
+}
+
+impl From<&str> for Malformed {
+    fn from(message: &str) -> Self {
+        Self(message.into())
+    }
+}
+
 /// The `$PhysicalNames` section, `(dim, tag) → name`; empty if there is none.
-fn physical_names(bytes: &[u8]) -> Result<HashMap<(i32, i32), String>, String> {
+fn physical_names(bytes: &[u8]) -> Result<HashMap<(i32, i32), String>, Malformed> {
     let mut names = HashMap::new();
     let Some((start, text)) = section_text(bytes, "PhysicalNames")? else {
         return Ok(names);
@@ -155,7 +170,7 @@ fn physical_names(bytes: &[u8]) -> Result<HashMap<(i32, i32), String>, String> {
         .map(|(i, l)| (start + i, l.trim()))
         .filter(|(_, l)| !l.is_empty());
     let Some((line, count)) = lines.next() else {
-        return Err(format!("line {start}: $PhysicalNames is empty"));
+        return Err(Malformed(format!("line {start}: $PhysicalNames is empty")));
     };
     let count: usize = count.parse().map_err(|_| {
         format!(
@@ -165,9 +180,9 @@ fn physical_names(bytes: &[u8]) -> Result<HashMap<(i32, i32), String>, String> {
     })?;
     for _ in 0..count {
         let Some((line, entry)) = lines.next() else {
-            return Err(format!(
+            return Err(Malformed(format!(
                 "line {line}: $PhysicalNames ends before its {count} names"
-            ));
+            )));
         };
         let bad = || {
             format!(
@@ -186,17 +201,17 @@ fn physical_names(bytes: &[u8]) -> Result<HashMap<(i32, i32), String>, String> {
         names.insert((dim, tag), name.to_string());
     }
     if let Some((line, extra)) = lines.next() {
-        return Err(format!(
+        return Err(Malformed(format!(
             "line {line}: $PhysicalNames has more than {count} names ('{}')",
             truncate(extra, 40)
-        ));
+        )));
     }
     Ok(names)
 }
 
 /// The text between `$<section>` and `$End<section>` and the line number of its first line,
 /// or `None` if the file has no such section.
-fn section_text(bytes: &[u8], section: &str) -> Result<Option<(usize, String)>, String> {
+fn section_text(bytes: &[u8], section: &str) -> Result<Option<(usize, String)>, Malformed> {
     let (begin, end) = (format!("${section}"), format!("$End{section}"));
     let mut found: Option<(usize, Vec<&[u8]>)> = None;
     for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
@@ -216,10 +231,10 @@ fn section_text(bytes: &[u8], section: &str) -> Result<Option<(usize, String)>, 
         }
     }
     match found {
-        Some((start, _)) => Err(format!(
+        Some((start, _)) => Err(Malformed(format!(
             "line {}: ${section} has no matching {end}",
             start - 1
-        )),
+        ))),
         None => Ok(None),
     }
 }
@@ -269,19 +284,19 @@ fn mshio_message(bytes: &[u8], error: &MshParserError<&[u8]>, binary: bool) -> S
 
 /// The node tags of each `$Nodes` block of an ASCII file, read from the text: `mshio` keeps
 /// tags only when they are sparse, and dense tags need not be in order.
-fn ascii_node_tags(bytes: &[u8]) -> Result<Vec<Vec<u64>>, String> {
+fn ascii_node_tags(bytes: &[u8]) -> Result<Vec<Vec<u64>>, Malformed> {
     let Some((start, text)) = section_text(bytes, "Nodes")? else {
         return Ok(Vec::new());
     };
     let mut tokens = text.split_ascii_whitespace();
-    let mut next = |what: &str, integer: bool| -> Result<u64, String> {
+    let mut next = |what: &str, integer: bool| -> Result<u64, Malformed> {
         let token = tokens.next();
         let value = if integer {
             token.and_then(|t| t.parse::<u64>().ok())
         } else {
             token.map(|_| 0)
         };
-        value.ok_or_else(|| format!("$Nodes (from line {start}): expected {what}"))
+        value.ok_or_else(|| Malformed(format!("$Nodes (from line {start}): expected {what}")))
     };
     let blocks = next("the number of blocks", true)?;
     for what in [
@@ -318,7 +333,7 @@ fn node_table(
     msh: &MshFile<u64, i32, f64>,
     ascii_tags: Option<&[Vec<u64>]>,
     scale: f64,
-) -> Result<HashMap<u64, Vector3<f64>>, String> {
+) -> Result<HashMap<u64, Vector3<f64>>, Malformed> {
     let Some(nodes) = &msh.data.nodes else {
         return Err("the file has no $Nodes section".into());
     };
@@ -363,7 +378,7 @@ fn node_table(
         for (tag, x) in tags.into_iter().zip(&block.nodes) {
             let position = Vector3::new(x.x, x.y, x.z) * scale;
             if table.insert(tag, position).is_some() {
-                return Err(format!("$Nodes: node tag {tag} appears twice"));
+                return Err(Malformed(format!("$Nodes: node tag {tag} appears twice")));
             }
         }
     }

@@ -13,7 +13,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::atomistic::{Cell, System};
-use crate::error::AtomisticError;
+use crate::error::base::AtomisticError;
 
 fn err(path: &Path, line: usize, message: impl Into<String>) -> AtomisticError {
     AtomisticError::DataFile {
@@ -50,18 +50,79 @@ fn parse_int(s: Option<&str>, path: &Path, line: usize, what: &str) -> Result<i6
         .map_err(|_| err(path, line, format!("{what}: '{s}' is not an integer")))
 }
 
+/// What a data file's header says.
+struct Header {
+    natoms: usize,
+    ntypes: usize,
+    /// The cell matrix (columns the box vectors) and the box's lower corner.
+    h: Matrix3<f64>,
+    cell: Cell,
+    origin: Vector3<f64>,
+}
+
+/// A data file's comment-free, trimmed line.
+fn strip(l: &str) -> String {
+    l.split('#').next().unwrap_or("").trim().to_string()
+}
+
 /// Parse data-file text; `path` is only used in messages.
 pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, AtomisticError> {
     let lines: Vec<&str> = text.lines().collect();
     if lines.is_empty() {
         return Err(err(path, 1, "empty file"));
     }
+    let (header, mut k) = parse_header(&lines, path, max_types)?;
+    let natoms = header.natoms;
+    // Each atom takes a line of its own: slots beyond the lines left in the file are never
+    // allocated (a corrupt header may claim 10^18 atoms); such a file fails below, with the
+    // count of atoms it does have.
+    let slots = natoms.min(lines.len() - k.min(lines.len()));
+    let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; slots];
+    let mut seen_atoms = false;
+    while k < lines.len() {
+        let l = strip(lines[k]);
+        let lineno = k + 1;
+        k += 1;
+        if l.is_empty() {
+            continue;
+        }
+        match l.split_whitespace().next().unwrap_or("") {
+            "Atoms" => {
+                seen_atoms = true;
+                k = read_atoms(&lines, k, path, &header, &mut atoms)?;
+            }
+            // Skip the section body: masses are taken as 1 (reduced units).
+            "Masses" | "Velocities" => k = skip_section(&lines, k),
+            other => {
+                return Err(err(path, lineno, format!("unsupported section '{other}'")));
+            }
+        }
+    }
+    if !seen_atoms {
+        return Err(err(path, lines.len(), "no Atoms section"));
+    }
+    let mut types = Vec::with_capacity(natoms);
+    let mut positions = Vec::with_capacity(natoms);
+    for (i, a) in atoms.into_iter().enumerate() {
+        let (t, r) =
+            a.ok_or_else(|| err(path, lines.len(), format!("atom id {} missing", i + 1)))?;
+        types.push(t);
+        positions.push(r);
+    }
+    System::new(header.cell, types, positions).map_err(|e| err(path, 0, e.to_string()))
+}
+
+/// The header, from line 2 to the first section keyword; also returns the index of the
+/// keyword's line.
+fn parse_header(
+    lines: &[&str],
+    path: &Path,
+    max_types: usize,
+) -> Result<(Header, usize), AtomisticError> {
     let mut natoms: Option<usize> = None;
     let mut ntypes: Option<usize> = None;
     let mut bounds: [Option<(f64, f64)>; 3] = [None, None, None];
     let mut tilt = (0.0, 0.0, 0.0);
-    let strip = |l: &str| l.split('#').next().unwrap_or("").trim().to_string();
-    // Header: from line 2 until the first section keyword.
     let mut k = 1;
     while k < lines.len() {
         let l = strip(lines[k]);
@@ -98,24 +159,8 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
                 ntypes = Some(v as usize);
             }
             [lo, hi, dir_lo, dir_hi] if dir_lo.ends_with("lo") && dir_hi.ends_with("hi") => {
-                let axis = match *dir_lo {
-                    "xlo" => 0,
-                    "ylo" => 1,
-                    "zlo" => 2,
-                    other => return Err(err(path, lineno, format!("unknown bound '{other}'"))),
-                };
-                let lo = parse_f64(Some(lo), path, lineno, dir_lo)?;
-                let hi = parse_f64(Some(hi), path, lineno, dir_hi)?;
-                if hi <= lo {
-                    return Err(err(
-                        path,
-                        lineno,
-                        format!(
-                            "{dir_hi} ({hi}) must exceed {dir_lo} ({lo}): zero or negative box length"
-                        ),
-                    ));
-                }
-                bounds[axis] = Some((lo, hi));
+                let (axis, bound) = parse_bounds(lo, hi, dir_lo, dir_hi, path, lineno)?;
+                bounds[axis] = Some(bound);
             }
             [xy, xz, yz, "xy", "xz", "yz"] => {
                 tilt = (
@@ -159,132 +204,162 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     let h = Matrix3::new(lx, tilt.0, tilt.1, 0.0, ly, tilt.2, 0.0, 0.0, lz);
     let cell = Cell::new(h).map_err(|e| err(path, k, e.to_string()))?;
     let origin = Vector3::new(lohi[0].0, lohi[1].0, lohi[2].0);
+    let header = Header {
+        natoms,
+        ntypes,
+        h,
+        cell,
+        origin,
+    };
+    Ok((header, k))
+}
 
-    // Each atom takes a line of its own: slots beyond the lines left in the file are never
-    // allocated (a corrupt header may claim 10^18 atoms); such a file fails below, with the
-    // count of atoms it does have.
-    let slots = natoms.min(lines.len() - k.min(lines.len()));
-    let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; slots];
-    let mut seen_atoms = false;
-    while k < lines.len() {
+/// A `lo hi xlo xhi` line: the axis and its bounds.
+fn parse_bounds(
+    lo: &str,
+    hi: &str,
+    dir_lo: &str,
+    dir_hi: &str,
+    path: &Path,
+    lineno: usize,
+) -> Result<(usize, (f64, f64)), AtomisticError> {
+    let axis = match dir_lo {
+        "xlo" => 0,
+        "ylo" => 1,
+        "zlo" => 2,
+        other => return Err(err(path, lineno, format!("unknown bound '{other}'"))),
+    };
+    let lo = parse_f64(Some(lo), path, lineno, dir_lo)?;
+    let hi = parse_f64(Some(hi), path, lineno, dir_hi)?;
+    if hi <= lo {
+        return Err(err(
+            path,
+            lineno,
+            format!("{dir_hi} ({hi}) must exceed {dir_lo} ({lo}): zero or negative box length"),
+        ));
+    }
+    Ok((axis, (lo, hi)))
+}
+
+/// Reads the body of an `Atoms` section starting at line index `k` into `atoms` (by id);
+/// returns the index after it.
+fn read_atoms(
+    lines: &[&str],
+    mut k: usize,
+    path: &Path,
+    header: &Header,
+    atoms: &mut [Option<(u8, [f64; 3])>],
+) -> Result<usize, AtomisticError> {
+    let natoms = header.natoms;
+    let mut count = 0;
+    while k < lines.len() && count < natoms {
         let l = strip(lines[k]);
         let lineno = k + 1;
         k += 1;
         if l.is_empty() {
+            if count == 0 {
+                continue;
+            }
+            break;
+        }
+        let (id, atom) = parse_atom(&l, path, lineno, header)?;
+        let Some(slot) = atoms.get_mut(id - 1) else {
+            return Err(err(
+                path,
+                lineno,
+                format!(
+                    "atom id {id}: the file has lines for at most {} atoms",
+                    atoms.len()
+                ),
+            ));
+        };
+        if slot.is_some() {
+            return Err(err(path, lineno, format!("atom id {id} appears twice")));
+        }
+        *slot = Some(atom);
+        count += 1;
+    }
+    if count < natoms {
+        return Err(err(
+            path,
+            k,
+            format!("Atoms section has {count} atoms, header says {natoms}"),
+        ));
+    }
+    Ok(k)
+}
+
+/// One `id type x y z [ix iy iz]` line: the id, the type (from 0) and the position in the
+/// cell's frame (image flags applied).
+fn parse_atom(
+    l: &str,
+    path: &Path,
+    lineno: usize,
+    header: &Header,
+) -> Result<(usize, (u8, [f64; 3])), AtomisticError> {
+    let (natoms, ntypes) = (header.natoms, header.ntypes);
+    let w: Vec<&str> = l.split_whitespace().collect();
+    if w.len() != 5 && w.len() != 8 {
+        return Err(err(
+            path,
+            lineno,
+            format!(
+                "atomic style needs 'id type x y z [ix iy iz]', found {} fields",
+                w.len()
+            ),
+        ));
+    }
+    let id = parse_int(Some(w[0]), path, lineno, "atom id")?;
+    if id < 1 || id as usize > natoms {
+        return Err(err(
+            path,
+            lineno,
+            format!("atom id {id} outside 1..={natoms}"),
+        ));
+    }
+    let t = parse_int(Some(w[1]), path, lineno, "atom type")?;
+    if t < 1 || t as usize > ntypes {
+        return Err(err(
+            path,
+            lineno,
+            format!("unknown atom type {t} (file declares {ntypes})"),
+        ));
+    }
+    let mut r = Vector3::new(
+        parse_f64(Some(w[2]), path, lineno, "x")?,
+        parse_f64(Some(w[3]), path, lineno, "y")?,
+        parse_f64(Some(w[4]), path, lineno, "z")?,
+    ) - header.origin;
+    if w.len() == 8 {
+        let n = Vector3::new(
+            parse_int(Some(w[5]), path, lineno, "ix")? as f64,
+            parse_int(Some(w[6]), path, lineno, "iy")? as f64,
+            parse_int(Some(w[7]), path, lineno, "iz")? as f64,
+        );
+        r += header.h * n;
+    }
+    Ok((id as usize, ((t - 1) as u8, [r.x, r.y, r.z])))
+}
+
+/// Skips a section's body from line index `k`; returns the index of the next keyword.
+fn skip_section(lines: &[&str], mut k: usize) -> usize {
+    let mut started = false;
+    while k < lines.len() {
+        let l = strip(lines[k]);
+        if l.is_empty() {
+            k += 1;
+            if started {
+                break;
+            }
             continue;
         }
-        let section = l.split_whitespace().next().unwrap_or("");
-        match section {
-            "Atoms" => {
-                seen_atoms = true;
-                let mut count = 0;
-                while k < lines.len() && count < natoms {
-                    let l = strip(lines[k]);
-                    let lineno = k + 1;
-                    k += 1;
-                    if l.is_empty() {
-                        if count == 0 {
-                            continue;
-                        }
-                        break;
-                    }
-                    let w: Vec<&str> = l.split_whitespace().collect();
-                    if w.len() != 5 && w.len() != 8 {
-                        return Err(err(
-                            path,
-                            lineno,
-                            format!(
-                                "atomic style needs 'id type x y z [ix iy iz]', found {} fields",
-                                w.len()
-                            ),
-                        ));
-                    }
-                    let id = parse_int(Some(w[0]), path, lineno, "atom id")?;
-                    if id < 1 || id as usize > natoms {
-                        return Err(err(
-                            path,
-                            lineno,
-                            format!("atom id {id} outside 1..={natoms}"),
-                        ));
-                    }
-                    let t = parse_int(Some(w[1]), path, lineno, "atom type")?;
-                    if t < 1 || t as usize > ntypes {
-                        return Err(err(
-                            path,
-                            lineno,
-                            format!("unknown atom type {t} (file declares {ntypes})"),
-                        ));
-                    }
-                    let mut r = Vector3::new(
-                        parse_f64(Some(w[2]), path, lineno, "x")?,
-                        parse_f64(Some(w[3]), path, lineno, "y")?,
-                        parse_f64(Some(w[4]), path, lineno, "z")?,
-                    ) - origin;
-                    if w.len() == 8 {
-                        let n = Vector3::new(
-                            parse_int(Some(w[5]), path, lineno, "ix")? as f64,
-                            parse_int(Some(w[6]), path, lineno, "iy")? as f64,
-                            parse_int(Some(w[7]), path, lineno, "iz")? as f64,
-                        );
-                        r += h * n;
-                    }
-                    let Some(slot) = atoms.get_mut(id as usize - 1) else {
-                        return Err(err(
-                            path,
-                            lineno,
-                            format!("atom id {id}: the file has lines for at most {slots} atoms"),
-                        ));
-                    };
-                    if slot.is_some() {
-                        return Err(err(path, lineno, format!("atom id {id} appears twice")));
-                    }
-                    *slot = Some(((t - 1) as u8, [r.x, r.y, r.z]));
-                    count += 1;
-                }
-                if count < natoms {
-                    return Err(err(
-                        path,
-                        k,
-                        format!("Atoms section has {count} atoms, header says {natoms}"),
-                    ));
-                }
-            }
-            "Masses" | "Velocities" => {
-                // Skip the section body: masses are taken as 1 (reduced units).
-                let mut started = false;
-                while k < lines.len() {
-                    let l = strip(lines[k]);
-                    if l.is_empty() {
-                        k += 1;
-                        if started {
-                            break;
-                        }
-                        continue;
-                    }
-                    if l.chars().next().is_some_and(|c| c.is_alphabetic()) {
-                        break;
-                    }
-                    started = true;
-                    k += 1;
-                }
-            }
-            other => {
-                return Err(err(path, lineno, format!("unsupported section '{other}'")));
-            }
+        if l.chars().next().is_some_and(|c| c.is_alphabetic()) {
+            break;
         }
+        started = true;
+        k += 1;
     }
-    if !seen_atoms {
-        return Err(err(path, lines.len(), "no Atoms section"));
-    }
-    let mut types = Vec::with_capacity(natoms);
-    let mut positions = Vec::with_capacity(natoms);
-    for (i, a) in atoms.into_iter().enumerate() {
-        let (t, r) =
-            a.ok_or_else(|| err(path, lines.len(), format!("atom id {} missing", i + 1)))?;
-        types.push(t);
-        positions.push(r);
-    }
-    System::new(cell, types, positions).map_err(|e| err(path, 0, e.to_string()))
+    k
 }
 
 /// `h = Q·R` with Q a proper rotation and R upper triangular with positive diagonal.

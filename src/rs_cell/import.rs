@@ -19,7 +19,7 @@ use crate::atomistic::minimise::{Lbfgs, MinimiseSettings};
 use crate::atomistic::relax::relax_fixed_cell;
 use crate::atomistic::system::{DEFAULT_SKIN, Request};
 use crate::atomistic::{CutoffKind, LennardJones, Mixture, PairPotential, System, Workspace};
-use crate::error::LibraryError;
+use crate::error::base::LibraryError;
 use crate::io::lammps_data::read_data_file;
 
 /// The farthest an atom may lie outside the cell, in cell lengths, before wrapping: beyond
@@ -119,8 +119,8 @@ pub fn import_cell(
         message,
     };
     let mut system = read_data_file(path, 2).map_err(LibraryError::Read)?;
-    check_composition(&system).map_err(bad)?;
-    check_inside(&system).map_err(bad)?;
+    check_composition(&system).map_err(|e| bad(e.into()))?;
+    check_inside(&system).map_err(|e| bad(e.into()))?;
     system.wrap();
     let mut ws = Workspace::new(potential.cutoff(), DEFAULT_SKIN);
     let mut forces = vec![[0.0; 3]; system.len()];
@@ -160,32 +160,43 @@ pub fn import_cell(
     }
 }
 
+/// What is wrong with an imported glass (the caller names the file).
+struct NotAGlass(String);
+
+impl From<NotAGlass> for String {
+    fn from(e: NotAGlass) -> Self {
+        e.0
+    }
+}
+
 /// Both atom types present (a binary glass).
-fn check_composition(system: &System) -> Result<(), String> {
+fn check_composition(system: &System) -> Result<(), NotAGlass> {
     let n = system.len();
     if n < 2 {
-        return Err(format!("{n} atoms: a glass cell needs at least 2"));
+        return Err(NotAGlass(format!(
+            "{n} atoms: a glass cell needs at least 2"
+        )));
     }
     let of_b = system.types.iter().filter(|&&t| t == 1).count();
     if of_b == 0 || of_b == n {
         let only = if of_b == 0 { 1 } else { 2 };
-        return Err(format!(
+        return Err(NotAGlass(format!(
             "all {n} atoms are of type {only}: a binary glass needs atoms of types 1 and 2"
-        ));
+        )));
     }
     Ok(())
 }
 
 /// No atom farther than [`MAX_CELLS_OUTSIDE`] cell lengths outside the cell.
-fn check_inside(system: &System) -> Result<(), String> {
+fn check_inside(system: &System) -> Result<(), NotAGlass> {
     for (k, s) in system.scaled_positions().iter().enumerate() {
         let worst = s.iter().map(|x| (x - 0.5).abs()).fold(0.0, f64::max);
         if !(worst <= MAX_CELLS_OUTSIDE) {
-            return Err(format!(
+            return Err(NotAGlass(format!(
                 "atom {} (in file order) lies {worst:.3e} cell lengths from the cell: \
                  coordinates or image flags are wrong",
                 k + 1
-            ));
+            )));
         }
     }
     Ok(())

@@ -21,7 +21,7 @@ use crate::atomistic::voigt::voigt;
 use crate::atomistic::{
     Cell, CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
 };
-use crate::error::LibraryError;
+use crate::error::base::{ConfigError, LibraryError};
 use crate::io::framed::{self, FrameError};
 
 pub const LIBRARY_MAGIC: &[u8; 8] = b"MSTZLIB\0";
@@ -133,16 +133,13 @@ impl Default for LibrarySpec {
 }
 
 impl LibrarySpec {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the values, naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
         if self.cells == 0 {
-            return Err("cells must be >= 1, found 0".into());
+            return Err(ConfigError::value("cells", "must be >= 1, found 0"));
         }
-        self.mixture
-            .validate()
-            .map_err(|e| format!("mixture.{e}"))?;
-        self.protocol
-            .validate()
-            .map_err(|e| format!("protocol.{e}"))
+        self.mixture.validate().map_err(|e| e.within("mixture"))?;
+        self.protocol.validate().map_err(|e| e.within("protocol"))
     }
 }
 
@@ -203,12 +200,8 @@ impl Library {
     }
 
     /// Quench `spec.cells` glasses in parallel, with a progress bar when `show_progress`.
-    pub fn build(spec: &LibrarySpec, show_progress: bool) -> Result<Self, crate::Error> {
-        spec.validate()
-            .map_err(|message| crate::error::ConfigError::Value {
-                field: "library".into(),
-                message,
-            })?;
+    pub fn build(spec: &LibrarySpec, show_progress: bool) -> Result<Self, LibraryError> {
+        spec.validate().map_err(|e| e.within("library"))?;
         let start = std::time::Instant::now();
         let potential = LennardJones::new(spec.mixture.clone(), spec.cutoff);
         let steps = spec.protocol.md_steps();
@@ -226,7 +219,7 @@ impl Library {
         } else {
             ProgressBar::hidden()
         };
-        let cells: Result<Vec<GlassCell>, crate::Error> = (0..spec.cells)
+        let cells: Result<Vec<GlassCell>, LibraryError> = (0..spec.cells)
             .into_par_iter()
             .map(|id| {
                 let seed = cell_seed(spec.seed, id);
@@ -236,7 +229,8 @@ impl Library {
                     let now = (frac * 1000.0) as u64;
                     bar.inc(now.saturating_sub(last));
                     last = now;
-                })?;
+                })
+                .map_err(LibraryError::Quench)?;
                 let h = glass.system.cell.matrix();
                 let moduli = relaxed_tangent(&potential, &glass.system, &Matrix3::identity())
                     .ok()
@@ -310,32 +304,35 @@ impl Library {
             path: p(),
             message: e.to_string(),
         })?;
-        lib.check_consistency()
-            .map_err(|message| LibraryError::Inconsistent { path: p(), message })?;
+        lib.check_consistency(path)?;
         Ok(lib)
     }
 
-    fn check_consistency(&self) -> Result<(), String> {
+    fn check_consistency(&self, path: &Path) -> Result<(), LibraryError> {
+        let bad = |message: String| LibraryError::Inconsistent {
+            path: path.display().to_string(),
+            message,
+        };
         for (k, c) in self.cells.iter().enumerate() {
             if c.id != k {
-                return Err(format!("cell {k} carries id {}", c.id));
+                return Err(bad(format!("cell {k} carries id {}", c.id)));
             }
             if c.types.len() != c.positions.len() {
-                return Err(format!(
+                return Err(bad(format!(
                     "cell {k}: {} types for {} positions",
                     c.types.len(),
                     c.positions.len()
-                ));
+                )));
             }
             if c.types.iter().any(|&t| t > 1) {
-                return Err(format!("cell {k}: atom type outside 0..=1"));
+                return Err(bad(format!("cell {k}: atom type outside 0..=1")));
             }
             let h = Matrix3::from_row_slice(&c.h);
             if Cell::new(h).is_err() {
-                return Err(format!("cell {k}: invalid cell matrix"));
+                return Err(bad(format!("cell {k}: invalid cell matrix")));
             }
             if c.positions.iter().flatten().any(|x| !x.is_finite()) {
-                return Err(format!("cell {k}: non-finite position"));
+                return Err(bad(format!("cell {k}: non-finite position")));
             }
         }
         Ok(())

@@ -21,7 +21,8 @@ use crate::atomistic::relax::relax_fixed_cell;
 use crate::atomistic::system::{DEFAULT_SKIN, Request, System, Workspace};
 use crate::atomistic::voigt::voigt;
 use crate::atomistic::{Cell, LennardJones};
-use crate::error::AtomisticError;
+use crate::error::base::AtomisticError;
+use crate::error::base::ConfigError;
 
 /// Parameters of the melt-and-quench protocol (reduced LJ units).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -83,7 +84,8 @@ impl QuenchProtocol {
         ((self.equilibrate_time + quench + self.hold_time) / self.dt).round() as u64
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the values, naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let positive = [
             ("density", self.density),
             ("dt", self.dt),
@@ -96,7 +98,10 @@ impl QuenchProtocol {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be finite and > 0, found {v}"));
+                return Err(ConfigError::value(
+                    name,
+                    format!("must be finite and > 0, found {v}"),
+                ));
             }
         }
         for (name, v) in [
@@ -104,16 +109,22 @@ impl QuenchProtocol {
             ("hold_time", self.hold_time),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be finite and >= 0, found {v}"));
+                return Err(ConfigError::value(
+                    name,
+                    format!("must be finite and >= 0, found {v}"),
+                ));
             }
         }
         if self.atoms < 2 {
-            return Err(format!("atoms must be >= 2, found {}", self.atoms));
+            return Err(ConfigError::value(
+                "atoms",
+                format!("must be >= 2, found {}", self.atoms),
+            ));
         }
         if self.dt > 0.01 {
-            return Err(format!(
-                "dt must be <= 0.01 for LJ stability, found {}",
-                self.dt
+            return Err(ConfigError::value(
+                "dt",
+                format!("must be <= 0.01 for LJ stability, found {}", self.dt),
             ));
         }
         Ok(())

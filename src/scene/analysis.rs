@@ -7,6 +7,37 @@
 use std::path::Path;
 
 use serde::Serialize;
+use thiserror::Error;
+
+/// Why a run folder's table could not be read; each names the file and line.
+#[derive(Debug, Error)]
+pub enum ReadError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}: bad column {column}")]
+    Column {
+        path: String,
+        line: usize,
+        column: usize,
+    },
+    #[error("{path}:{line}: expected {expected}")]
+    Shape {
+        path: String,
+        line: usize,
+        expected: &'static str,
+    },
+}
+
+fn read_text(path: &Path) -> Result<String, ReadError> {
+    std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
 
 /// One row of `stress_strain.csv` that the analyses use.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,18 +49,22 @@ pub struct Row {
 }
 
 /// Reads the (time, strain, stress, leg) columns of a run's `stress_strain.csv`.
-pub fn read_rows(run: &Path) -> Result<Vec<Row>, String> {
+pub fn read_rows(run: &Path) -> Result<Vec<Row>, ReadError> {
     let path = run.join("stress_strain.csv");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = read_text(&path)?;
     text.lines()
         .enumerate()
         .skip(1)
         .map(|(i, line)| {
             let c: Vec<&str> = line.split(',').collect();
-            let f = |k: usize| -> Result<f64, String> {
+            let f = |k: usize| -> Result<f64, ReadError> {
                 c.get(k)
                     .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| format!("{}:{}: bad column {}", path.display(), i + 1, k + 1))
+                    .ok_or_else(|| ReadError::Column {
+                        path: path.display().to_string(),
+                        line: i + 1,
+                        column: k + 1,
+                    })
             };
             Ok(Row {
                 time_s: f(1)?,
@@ -269,8 +304,8 @@ pub type MapData = (Vec<(f64, f64, f64)>, f64);
 /// The rows of a CSV file after its header, as (1-based line number, the numbers of every
 /// column after the first — an id column); fields that are not numbers are left out, so the
 /// caller's length check names the line.
-pub fn numeric_rows(path: &Path) -> Result<Vec<(usize, Vec<f64>)>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn numeric_rows(path: &Path) -> Result<Vec<(usize, Vec<f64>)>, ReadError> {
+    let text = read_text(path)?;
     Ok(text
         .lines()
         .enumerate()
@@ -288,17 +323,18 @@ pub fn numeric_rows(path: &Path) -> Result<Vec<(usize, Vec<f64>)>, String> {
 
 /// Reads a map CSV (`element,x_m,z_m,value,volume_m3`) written next to each map PNG:
 /// the points and the mean element size (cube root of the mean volume).
-pub fn read_map(path: &Path) -> Result<MapData, String> {
+pub fn read_map(path: &Path) -> Result<MapData, ReadError> {
     numeric_rows(path)?
         .into_iter()
         .map(|(line, v)| match v[..] {
             [x, z, value, volume] => Ok(((x, z, value), volume)),
-            _ => Err(format!(
-                "{}:{line}: expected element,x,z,value,volume",
-                path.display()
-            )),
+            _ => Err(ReadError::Shape {
+                path: path.display().to_string(),
+                line,
+                expected: "element,x,z,value,volume",
+            }),
         })
-        .collect::<Result<Vec<_>, String>>()
+        .collect::<Result<Vec<_>, ReadError>>()
         .map(|rows| {
             let n = rows.len().max(1) as f64;
             let size = (rows.iter().map(|r| r.1).sum::<f64>() / n).cbrt();

@@ -1,15 +1,20 @@
 //! Building a run from its scene: the mesh, the point states (cells and orientations), the
 //! grips' prescribed degrees of freedom, and the stress service.
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use nalgebra::Matrix3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::run::{RunError, SetupError};
+use super::checkpoint::Checkpoint;
+use super::error::{RunError, SetupError};
 use super::{Assignment, Ends, Grips, MeshSpec, Orientation, Scene};
-use crate::error::ConfigError;
+use crate::atomistic::minimise::MinimiserKind;
+use crate::diagnostics::snapshots::Recorder;
+use crate::error::base::ConfigError;
+use crate::fe::dynamics::Model;
 use crate::fe::grips::{self, GripError, GripSpec};
 use crate::fe::{Mesh, box_mesh};
 use crate::rs_cell::Library;
@@ -93,4 +98,93 @@ pub fn grips(scene: &Scene, mesh: &Mesh) -> Result<grips::Grips, GripError> {
             clamped: l.grips == Grips::Clamped,
         },
     )
+}
+
+/// The mesh's model, its time step and stable step, from the cells' densities and moduli.
+pub fn model_and_time_step(
+    scene: &Scene,
+    library: &Library,
+    mesh: Mesh,
+    states: &[PointState],
+) -> Result<(Model, f64, f64), SetupError> {
+    let units = scene.units;
+    let potential = library.potential();
+    let mut moduli: HashMap<usize, (f64, f64)> = HashMap::new();
+    for s in states {
+        if let std::collections::hash_map::Entry::Vacant(e) = moduli.entry(s.cell_id) {
+            let cell = &library.cells[s.cell_id];
+            let m = cell
+                .moduli
+                .or_else(|| cell.compute_moduli(&potential))
+                .ok_or(SetupError::Moduli(s.cell_id))?;
+            let lambda = (m.bulk - 2.0 * m.shear / 3.0) * units.stress_pa();
+            e.insert((lambda, m.shear * units.stress_pa()));
+        }
+    }
+    let density: Vec<f64> = states
+        .iter()
+        .map(|s| units.mass_density(s.types.len() as f64 / s.reference_volume()))
+        .collect();
+    let lame: Vec<(f64, f64)> = states.iter().map(|s| moduli[&s.cell_id]).collect();
+    let model = Model::new(mesh, density);
+    let stable = 2.0 / model.max_frequency(&lame);
+    let dt = scene.time.dt.unwrap_or(scene.time.safety * stable);
+    if dt > stable {
+        return Err(SetupError::Unstable { dt, stable });
+    }
+    Ok((model, dt, stable))
+}
+
+/// Warns when the `newton` Hessian factors of all points would take more than 4 GiB.
+pub fn warn_factor_memory(scene: &Scene, states: &[PointState]) {
+    if scene.relaxation.minimiser != MinimiserKind::Newton {
+        return;
+    }
+    // packed f32 lower triangle of the 3N×3N Hessian
+    let bytes: f64 = states
+        .iter()
+        .map(|s| {
+            let n = 3 * s.types.len() as u64;
+            (2 * n * (n + 1)) as f64
+        })
+        .sum();
+    let gib = bytes / (1u64 << 30) as f64;
+    if gib > 4.0 {
+        eprintln!(
+            "warning: relaxation.minimiser = \"newton\" keeps a Hessian factor of {:.1} MB per point: {} points need about {gib:.1} GiB (lbfgs needs almost none)",
+            bytes / states.len() as f64 / 1e6,
+            states.len()
+        );
+    }
+}
+
+/// The diagnostics recorder (from the checkpoint when resuming) and the exact service that
+/// re-relaxes the recorded states.
+pub fn diagnostics(
+    scene: &Scene,
+    library: &Library,
+    states: &[PointState],
+    resume: Option<&Checkpoint>,
+) -> Result<Option<(Recorder, ExactService)>, RunError> {
+    let Some(spec) = &scene.diagnostics else {
+        return Ok(None);
+    };
+    spec.validate(Some(states.len()))?;
+    let recorder = match resume.and_then(|c| c.recorder.clone()) {
+        Some(r) => r,
+        None => Recorder::new(spec, states),
+    };
+    let per_record = recorder.bytes_per_record(states) as f64;
+    let records = 1.0 + 2.0 * spec.at.len() as f64;
+    if per_record * records > 2e9 {
+        eprintln!(
+            "warning: diagnostics keep about {:.1} GB per recorded strain until the run ends (most_plastic follows every element); list elements instead to keep less",
+            per_record / 1e9
+        );
+    }
+    let settings = scene.relaxation.service_settings()?;
+    Ok(Some((
+        recorder,
+        ExactService::new(library.potential(), settings),
+    )))
 }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::loading::{Leg, Program};
 use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StaleNewton};
 use crate::diagnostics::DiagnosticsSpec;
-use crate::error::ConfigError;
+use crate::error::base::ConfigError;
 use crate::fe::NotchedBar;
 use crate::io::vtu::VtuEncoding;
 use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
@@ -360,7 +360,7 @@ impl LoadingSpec {
                 )),
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Program::new(legs, self.repeat).map_err(|m| value_error("loading", &m))
+        Program::new(legs, self.repeat)
     }
 
     pub fn minus_name(&self) -> String {

@@ -5,6 +5,7 @@
 //! The driver asks [`Program::velocity_factor`] for the sign of the drive (+1, −1 or 0) before
 //! each step and reports the measured strain and stress after it with [`Program::advance`].
 
+use crate::error::base::ConfigError;
 use serde::{Deserialize, Serialize};
 
 /// One leg of a loading program.
@@ -44,12 +45,15 @@ pub struct Program {
 
 impl Program {
     /// A program; `repeat` ≥ 1. Validates every leg.
-    pub fn new(legs: Vec<Leg>, repeat: usize) -> Result<Self, String> {
+    pub fn new(legs: Vec<Leg>, repeat: usize) -> Result<Self, ConfigError> {
         if legs.is_empty() {
-            return Err("loading.program is empty: give at least one leg".into());
+            return Err(ConfigError::value(
+                "loading.program",
+                "no legs; give at least one",
+            ));
         }
         if repeat == 0 {
-            return Err("loading.repeat must be >= 1".into());
+            return Err(ConfigError::value("loading.repeat", "must be >= 1"));
         }
         for (i, leg) in legs.iter().enumerate() {
             let (name, v) = match leg {
@@ -58,13 +62,14 @@ impl Program {
                 Leg::Hold { hold_seconds } => ("hold_seconds", *hold_seconds),
             };
             if !v.is_finite() || (matches!(leg, Leg::Hold { .. }) && !(v > 0.0)) {
-                return Err(format!(
-                    "loading.program[{i}].{name} must be finite{}, found {v}",
-                    if name == "hold_seconds" {
-                        " and > 0"
-                    } else {
-                        ""
-                    }
+                let positive = if name == "hold_seconds" {
+                    " and > 0"
+                } else {
+                    ""
+                };
+                return Err(ConfigError::value(
+                    format!("loading.program[{i}].{name}"),
+                    format!("must be finite{positive}, found {v}"),
                 ));
             }
         }

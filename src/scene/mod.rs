@@ -4,7 +4,9 @@
 //! - [`validate`]: the checks of a parsed scene;
 //! - [`build`]: the scene made into a mesh, point states, grips and a stress service;
 //! - [`run`]: the explicit loop, and [`state`] the loop's state a [`checkpoint`] saves;
-//! - [`loading`]: the loading program; [`ablation`] and [`analysis`]: comparisons of runs.
+//! - [`loading`]: the loading program;
+//! - [`analysis`]: a run's curve and bands, [`compare`]: two runs against each other,
+//!   [`ablation`]: one scene in several variants.
 //!
 //! `--set key.path=value` overrides are applied to the parsed TOML before it is checked, so
 //! they are checked the same way as the file.
@@ -13,7 +15,9 @@ pub mod ablation;
 pub mod analysis;
 pub mod build;
 pub mod checkpoint;
+pub mod compare;
 pub mod config;
+pub mod error;
 pub mod loading;
 pub mod run;
 pub mod state;
@@ -21,7 +25,7 @@ mod validate;
 
 use std::path::{Path, PathBuf};
 
-use crate::error::ConfigError;
+use crate::error::base::ConfigError;
 
 pub use config::*;
 
@@ -61,7 +65,7 @@ impl Scene {
                 });
             }
         }
-        scene.validate(&name).map_err(|e| match e {
+        scene.validate().map_err(|e| match e {
             ConfigError::Invalid { .. } | ConfigError::Parse { .. } => e,
             other => ConfigError::Invalid {
                 path: name.clone(),

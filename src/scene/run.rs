@@ -9,107 +9,30 @@
 //! `summary.json` (output/summary.rs) says how it ended. What changes from step to step is
 //! one [`LoopState`] (scene/state.rs), which a checkpoint saves whole.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use thiserror::Error;
-
-use super::build::{assign_cells, build_mesh, grips};
+use super::build::{
+    assign_cells, build_mesh, diagnostics, grips, model_and_time_step, warn_factor_memory,
+};
 use super::checkpoint::Checkpoint;
+pub use super::error::{RunError, SetupError};
 use super::loading::{Leg, Program};
 use super::state::LoopState;
 use super::{DampingReference, Scene};
-use crate::atomistic::minimise::MinimiserKind;
 use crate::diagnostics::report::write_report;
 use crate::diagnostics::snapshots::Recorder;
-use crate::error::ConfigError;
 use crate::fe::dynamics::Model;
 use crate::fe::explicit::{Explicit, Inverted};
-use crate::fe::grips::{Drive, GripError, Grips};
-use crate::fe::{Mesh, MeshError};
-use crate::io::framed::FileError;
-use crate::io::gmsh::GmshError;
+use crate::fe::grips::{Drive, Grips};
 use crate::output::progress::Progress;
 use crate::output::run_files::{OutputError, Row, RunFiles, Snapshot};
-use crate::output::summary::{Status, Summary, SummaryError};
+use crate::output::summary::{Status, Summary};
 use crate::rs_cell::Library;
 use crate::stress::cache::CacheReport;
-use crate::stress::{ExactService, PointState, RunService, StressError};
-
-/// Why a run could not start.
-#[derive(Debug, Error)]
-pub enum SetupError {
-    #[error("the library has no cells")]
-    EmptyLibrary,
-    #[error("cells.cell = {cell} but the library has {cells} cells (0..{last})", last = cells - 1)]
-    NoSuchCell { cell: usize, cells: usize },
-    #[error("library cell {0}: cannot compute its elastic moduli")]
-    Moduli(usize),
-    #[error(
-        "time step {dt:e} s exceeds the stable step 2/ω_max = {stable:e} s of this mesh and its cells (the explicit scheme would blow up); set time.dt <= {stable:e} or time.safety <= 1"
-    )]
-    Unstable { dt: f64, stable: f64 },
-    #[error("diagnostics: {0}")]
-    Diagnostics(String),
-    #[error(
-        "the checkpoint was written with a different RS-cell library; resume with the library the run started with"
-    )]
-    ForeignLibrary,
-    #[error(
-        "the checkpoint holds {points} elements and {nodes} nodes, the scene's mesh {elements} and {mesh_nodes}"
-    )]
-    CheckpointMismatch {
-        points: usize,
-        nodes: usize,
-        elements: usize,
-        mesh_nodes: usize,
-    },
-}
-
-/// Why a run stopped early.
-#[derive(Debug, Error)]
-pub enum RunError {
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    #[error(transparent)]
-    Mesh(#[from] MeshError),
-    #[error(transparent)]
-    Gmsh(#[from] GmshError),
-    #[error(transparent)]
-    Grips(#[from] GripError),
-    #[error(transparent)]
-    Setup(#[from] SetupError),
-    #[error(
-        "step {step}: element {element}: element inverted or degenerate (det F = {det:e}); reduce time.dt or time.safety, or the loading rate"
-    )]
-    Inverted {
-        step: usize,
-        element: usize,
-        det: f64,
-    },
-    #[error("step {step}: element {element}: {source}")]
-    Stress {
-        step: usize,
-        element: usize,
-        #[source]
-        source: StressError,
-    },
-    #[error("step {step}: diagnostics: {message}")]
-    Diagnostics { step: usize, message: String },
-    #[error(transparent)]
-    Output(#[from] OutputError),
-    #[error(transparent)]
-    Summary(#[from] SummaryError),
-    #[error("cannot write the checkpoint (any earlier one is intact): {0}")]
-    Checkpoint(FileError),
-    #[error(
-        "interrupted at step {step}; checkpoint written; continue with `mstz run --resume {dir}`"
-    )]
-    Interrupted { step: usize, dir: String },
-}
+use crate::stress::{ExactService, PointState, RunService};
 
 /// Set by a Ctrl-C handler: the run writes a checkpoint at the end of its step and stops.
 static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
@@ -175,96 +98,6 @@ pub fn run_scene(
         (Err(e), _) => Err(e),
         (Ok(()), Err(e)) => Err(e),
     }
-}
-
-/// The mesh's model, its time step and stable step, from the cells' densities and moduli.
-fn model_and_time_step(
-    scene: &Scene,
-    library: &Library,
-    mesh: Mesh,
-    states: &[PointState],
-) -> Result<(Model, f64, f64), SetupError> {
-    let units = scene.units;
-    let potential = library.potential();
-    let mut moduli: HashMap<usize, (f64, f64)> = HashMap::new();
-    for s in states {
-        if let std::collections::hash_map::Entry::Vacant(e) = moduli.entry(s.cell_id) {
-            let cell = &library.cells[s.cell_id];
-            let m = cell
-                .moduli
-                .or_else(|| cell.compute_moduli(&potential))
-                .ok_or(SetupError::Moduli(s.cell_id))?;
-            let lambda = (m.bulk - 2.0 * m.shear / 3.0) * units.stress_pa();
-            e.insert((lambda, m.shear * units.stress_pa()));
-        }
-    }
-    let density: Vec<f64> = states
-        .iter()
-        .map(|s| units.mass_density(s.types.len() as f64 / s.reference_volume()))
-        .collect();
-    let lame: Vec<(f64, f64)> = states.iter().map(|s| moduli[&s.cell_id]).collect();
-    let model = Model::new(mesh, density);
-    let stable = 2.0 / model.max_frequency(&lame);
-    let dt = scene.time.dt.unwrap_or(scene.time.safety * stable);
-    if dt > stable {
-        return Err(SetupError::Unstable { dt, stable });
-    }
-    Ok((model, dt, stable))
-}
-
-/// Warns when the `newton` Hessian factors of all points would take more than 4 GiB.
-fn warn_factor_memory(scene: &Scene, states: &[PointState]) {
-    if scene.relaxation.minimiser != MinimiserKind::Newton {
-        return;
-    }
-    // packed f32 lower triangle of the 3N×3N Hessian
-    let bytes: f64 = states
-        .iter()
-        .map(|s| {
-            let n = 3 * s.types.len() as u64;
-            (2 * n * (n + 1)) as f64
-        })
-        .sum();
-    let gib = bytes / (1u64 << 30) as f64;
-    if gib > 4.0 {
-        eprintln!(
-            "warning: relaxation.minimiser = \"newton\" keeps a Hessian factor of {:.1} MB per point: {} points need about {gib:.1} GiB (lbfgs needs almost none)",
-            bytes / states.len() as f64 / 1e6,
-            states.len()
-        );
-    }
-}
-
-/// The diagnostics recorder (from the checkpoint when resuming) and the exact service that
-/// re-relaxes the recorded states.
-fn diagnostics(
-    scene: &Scene,
-    library: &Library,
-    states: &[PointState],
-    resume: Option<&Checkpoint>,
-) -> Result<Option<(Recorder, ExactService)>, RunError> {
-    let Some(spec) = &scene.diagnostics else {
-        return Ok(None);
-    };
-    spec.validate(Some(states.len()))
-        .map_err(SetupError::Diagnostics)?;
-    let recorder = match resume.and_then(|c| c.recorder.clone()) {
-        Some(r) => r,
-        None => Recorder::new(spec, states),
-    };
-    let per_record = recorder.bytes_per_record(states) as f64;
-    let records = 1.0 + 2.0 * spec.at.len() as f64;
-    if per_record * records > 2e9 {
-        eprintln!(
-            "warning: diagnostics keep about {:.1} GB per recorded strain until the run ends (most_plastic follows every element); list elements instead to keep less",
-            per_record / 1e9
-        );
-    }
-    let settings = scene.relaxation.service_settings()?;
-    Ok(Some((
-        recorder,
-        ExactService::new(library.potential(), settings),
-    )))
 }
 
 /// The fields of the state at the end of a step, for a snapshot or a map.
@@ -682,12 +515,12 @@ impl<'a> Runner<'a> {
                 scene.units.sigma_angstrom,
                 scene.loading.axis != scene.loading.component,
             )
-            .map_err(|message| RunError::Diagnostics { step, message })?;
+            .map_err(|source| RunError::Diagnostics { step, source })?;
         let dir = self.files.dir().to_path_buf();
         let path = dir.join("clusters").join("snapshots.mstzsnap");
         snapshots.save(&path).map_err(|e| RunError::Diagnostics {
             step,
-            message: e.to_string(),
+            source: e.into(),
         })?;
         self.files.listed("clusters/snapshots.mstzsnap".into());
         self.progress.say(format!(
@@ -700,7 +533,7 @@ impl<'a> Runner<'a> {
                 .sum::<usize>()
         ));
         let report = write_report(&snapshots, &dir)
-            .map_err(|message| RunError::Diagnostics { step, message })?;
+            .map_err(|source| RunError::Diagnostics { step, source })?;
         self.files.listed("clusters.csv".into());
         self.files.listed("clusters/index.html".into());
         self.files.listed(format!(

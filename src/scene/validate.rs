@@ -3,16 +3,12 @@
 
 use super::Scene;
 use super::config::{MAX_ELEMENTS, MeshSpec, positive, value_error};
-use crate::error::ConfigError;
+use crate::error::base::ConfigError;
 
 impl Scene {
     /// Checks values that types cannot.
-    pub fn validate(&self, name: &str) -> Result<(), ConfigError> {
-        let invalid = |message: String| ConfigError::Invalid {
-            path: name.to_string(),
-            message,
-        };
-        self.units.validate().map_err(invalid)?;
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.units.validate()?;
         match &self.mesh {
             MeshSpec::Box { size, divisions } => {
                 for (i, s) in size.iter().enumerate() {
@@ -68,7 +64,7 @@ impl Scene {
             }
         }
         if let Some(d) = &self.diagnostics {
-            d.validate(None).map_err(invalid)?;
+            d.validate(None)?;
         }
         if self.output.every == 0 {
             return Err(value_error("output.every", "must be >= 1"));

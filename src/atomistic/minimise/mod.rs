@@ -24,7 +24,7 @@ pub use newton::{HessianFactor, LowerFactor, StaleNewton};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::ConfigError;
+use crate::error::base::ConfigError;
 
 /// A differentiable function of `dim()` variables, 3 per atom.
 pub trait Objective {

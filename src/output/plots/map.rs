@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{FAMILY, PlotError, padded_range_exact, render, text};
+use super::{DrawError, FAMILY, PlotError, padded_range_exact, render, text};
 
 /// Target raster width of a field map (px) when the body is wider than tall; otherwise the
 /// height.
@@ -267,7 +267,7 @@ fn colour_bar(
     area: &DrawingArea<BitMapBackend, Shift>,
     label: &str,
     range: Range<f64>,
-) -> Result<(), String> {
+) -> Result<(), DrawError> {
     let mut bar = ChartBuilder::on(area)
         .margin_top(MARGIN)
         .margin_bottom(MARGIN + MAP_BOTTOM)

@@ -97,12 +97,12 @@ pub(super) fn padded_range_exact(values: impl Iterator<Item = f64>) -> Range<f64
 pub(super) fn render(
     path: &Path,
     size: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<(), String>,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<(), DrawError>,
 ) -> Result<(), PlotError> {
     let name = path.display().to_string();
-    let draw_error = |message: String| PlotError::Draw {
+    let draw_error = |e: DrawError| PlotError::Draw {
         path: name.clone(),
-        message,
+        message: e.0,
     };
     register_embedded_font().map_err(&draw_error)?;
     let tmp = temporary_path(path);
@@ -144,13 +144,15 @@ fn temporary_path(path: &Path) -> PathBuf {
 }
 
 /// Registers the embedded font as `sans-serif` (once per process).
-fn register_embedded_font() -> Result<(), String> {
+fn register_embedded_font() -> Result<(), DrawError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     if ok {
         Ok(())
     } else {
-        Err("the embedded DejaVu Sans font could not be loaded".into())
+        Err(DrawError(
+            "the embedded DejaVu Sans font could not be loaded".into(),
+        ))
     }
 }
 
@@ -167,7 +169,7 @@ pub(super) fn axes<'a, 'b>(
         BitMapBackend<'b>,
         Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
     >,
-    String,
+    DrawError,
 > {
     let mut chart = ChartBuilder::on(root)
         .caption(title, (FAMILY, 26))
@@ -196,7 +198,7 @@ pub(super) fn legend<'a, 'b: 'a>(
     >,
     font_size: u32,
     position: SeriesLabelPosition,
-) -> Result<(), String> {
+) -> Result<(), DrawError> {
     chart
         .configure_series_labels()
         .label_font((FAMILY, font_size))
@@ -207,9 +209,19 @@ pub(super) fn legend<'a, 'b: 'a>(
         .map_err(text)
 }
 
-/// Any displayable drawing error as text.
-pub(super) fn text(e: impl std::fmt::Display) -> String {
-    e.to_string()
+/// A drawing backend's error, as its text (plotters' errors are generic over the backend).
+#[derive(Debug)]
+pub(super) struct DrawError(String);
+
+impl std::fmt::Display for DrawError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Any displayable drawing error as a [`DrawError`].
+pub(super) fn text(e: impl std::fmt::Display) -> DrawError {
+    DrawError(e.to_string())
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::policy::PolicyKind;
-use crate::error::ConfigError;
+use crate::error::base::ConfigError;
 use crate::stress::exact::LowestMode;
 use crate::stress::result::Predictor;
 

@@ -1,7 +1,5 @@
-//! Crate errors: one enum per module, gathered in [`Error`].
-//!
-//! Messages are lowercase, name the file and the line or field where there is one, and say
-//! what was expected and what was found.
+//! The errors shared by several modules: configuration values and names, the atomistic
+//! core's, and the RS-cell library's.
 
 use thiserror::Error;
 
@@ -26,6 +24,27 @@ pub enum ConfigError {
     Invalid { path: String, message: String },
     #[error("{field}: {message}")]
     Value { field: String, message: String },
+}
+
+impl ConfigError {
+    /// A value error of a field, `field: message`.
+    pub fn value(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::Value {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    /// The error with its field named inside table `prefix` (`prefix.field`).
+    pub fn within(self, prefix: &str) -> Self {
+        match self {
+            Self::Value { field, message } => Self::Value {
+                field: format!("{prefix}.{field}"),
+                message,
+            },
+            other => other,
+        }
+    }
 }
 
 /// Errors of the atomistic core: cells, neighbour search, data files.
@@ -94,17 +113,10 @@ pub enum LibraryError {
     /// A data file given to `library import` that does not parse.
     #[error(transparent)]
     Read(AtomisticError),
-}
-
-/// Any mstz error.
-#[derive(Debug, Error)]
-pub enum Error {
+    /// The library's settings are invalid.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// A glass could not be made.
     #[error(transparent)]
-    Atomistic(#[from] AtomisticError),
-    #[error(transparent)]
-    Library(#[from] LibraryError),
+    Quench(AtomisticError),
 }
-
-pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,88 @@
+//! The errors of a run: why it could not start ([`SetupError`]) and why it stopped
+//! ([`RunError`]); each names the step, element, file or key.
+
+use thiserror::Error;
+
+use crate::diagnostics::DiagnosticsError;
+use crate::error::base::ConfigError;
+use crate::fe::MeshError;
+use crate::fe::grips::GripError;
+use crate::io::framed::FileError;
+use crate::io::gmsh::GmshError;
+use crate::output::run_files::OutputError;
+use crate::output::summary::SummaryError;
+use crate::stress::StressError;
+
+/// Why a run could not start.
+#[derive(Debug, Error)]
+pub enum SetupError {
+    #[error("the library has no cells")]
+    EmptyLibrary,
+    #[error("cells.cell = {cell} but the library has {cells} cells (0..{last})", last = cells - 1)]
+    NoSuchCell { cell: usize, cells: usize },
+    #[error("library cell {0}: cannot compute its elastic moduli")]
+    Moduli(usize),
+    #[error(
+        "time step {dt:e} s exceeds the stable step 2/ω_max = {stable:e} s of this mesh and its cells (the explicit scheme would blow up); set time.dt <= {stable:e} or time.safety <= 1"
+    )]
+    Unstable { dt: f64, stable: f64 },
+    #[error(
+        "the checkpoint was written with a different RS-cell library; resume with the library the run started with"
+    )]
+    ForeignLibrary,
+    #[error(
+        "the checkpoint holds {points} elements and {nodes} nodes, the scene's mesh {elements} and {mesh_nodes}"
+    )]
+    CheckpointMismatch {
+        points: usize,
+        nodes: usize,
+        elements: usize,
+        mesh_nodes: usize,
+    },
+}
+
+/// Why a run stopped early.
+#[derive(Debug, Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error(transparent)]
+    Gmsh(#[from] GmshError),
+    #[error(transparent)]
+    Grips(#[from] GripError),
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error(
+        "step {step}: element {element}: element inverted or degenerate (det F = {det:e}); reduce time.dt or time.safety, or the loading rate"
+    )]
+    Inverted {
+        step: usize,
+        element: usize,
+        det: f64,
+    },
+    #[error("step {step}: element {element}: {source}")]
+    Stress {
+        step: usize,
+        element: usize,
+        #[source]
+        source: StressError,
+    },
+    #[error("step {step}: diagnostics: {source}")]
+    Diagnostics {
+        step: usize,
+        #[source]
+        source: DiagnosticsError,
+    },
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error(transparent)]
+    Summary(#[from] SummaryError),
+    #[error("cannot write the checkpoint (any earlier one is intact): {0}")]
+    Checkpoint(FileError),
+    #[error(
+        "interrupted at step {step}; checkpoint written; continue with `mstz run --resume {dir}`"
+    )]
+    Interrupted { step: usize, dir: String },
+}
