@@ -548,3 +548,56 @@ fn a_one_evaluation_estimate_tracks_the_converged_one_and_still_flags_the_basin_
         "{work_single} ≥ {work_converged}"
     );
 }
+
+/// The serve-or-relax rule is swapped from the scene's settings alone: two entries that
+/// disagree by far more than the tolerance make the default (guarded) policy relax, naming
+/// the reason, while `nearest-only` serves the nearer one; the store is the same.
+#[test]
+fn the_serve_policy_is_swapped_by_the_settings_alone() {
+    use mstz::stress::Fallback;
+    use mstz::stress::cache::PolicyKind;
+    let lib = common::reference_library();
+    let with = |policy: PolicyKind| {
+        let svc = CachedService::new(
+            exact(&lib),
+            &lib,
+            CacheSettings {
+                enabled: true,
+                recheck_fraction: 0.0,
+                predictor: Predictor::Linear,
+                policy,
+                ..Default::default()
+            },
+        );
+        // S' differs by 1 (200 × the tolerance) between entries 2e-4 apart in E'.
+        svc.insert_synthetic(0, 0, [1e-4, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0; 6]);
+        svc.insert_synthetic(
+            0,
+            0,
+            [-1e-4, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let mut p = PointState::new(0, &lib.cells[0], Matrix3::identity());
+        let f = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0 + 0.5e-4, 1.0, 1.0));
+        (svc.evaluate(&mut p, &f).unwrap().provenance, svc.stats())
+    };
+    let (guarded, g) = with(PolicyKind::Guarded);
+    assert_eq!(
+        guarded,
+        Provenance::Relaxed {
+            fallback: Some(Fallback::ErrorEstimate)
+        }
+    );
+    assert_eq!((g.hits, g.exact_error_estimate), (0, 1));
+    let (nearest, n) = with(PolicyKind::NearestOnly);
+    match nearest {
+        Provenance::Served { distance, .. } => {
+            assert!(
+                (distance - 0.5e-4).abs() < 1e-8,
+                "nearest entry at {distance:e}"
+            )
+        }
+        other => panic!("nearest-only relaxed: {other:?}"),
+    }
+    assert_eq!((n.hits, n.exact_error_estimate), (1, 0));
+}

@@ -355,11 +355,6 @@ impl NeighbourList {
             true
         }
     }
-
-    /// Force a rebuild at the next [`Self::ensure`].
-    pub fn invalidate(&mut self) {
-        self.built = false;
-    }
 }
 
 #[cfg(test)]

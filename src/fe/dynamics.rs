@@ -224,11 +224,6 @@ pub fn von_mises(s: &Matrix3<f64>) -> f64 {
     (0.5 * d + 3.0 * t).sqrt()
 }
 
-/// Cauchy stress `σ = P·Fᵀ / det F`.
-pub fn cauchy_from_piola(p: &Matrix3<f64>, f: &Matrix3<f64>) -> Matrix3<f64> {
-    p * f.transpose() / f.determinant()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
