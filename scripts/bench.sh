@@ -49,9 +49,14 @@ now() { date +%s.%N; }
 since() { awk -v a="$1" -v b="$(now)" 'BEGIN {printf "%.4f", b - a}'; }
 # ratio a / b with two decimals
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN {printf "%.2f", a / b}'; }
-# a key of a summary.json (a number)
-# summary FILE KEY...: the values of KEYs of a summary.json, on one line
-summary() { python3 -c 'import json, sys; s = json.load(open(sys.argv[1])); print(*(s[k] for k in sys.argv[2:]))' "$@"; }
+# summary FILE KEY...: the values of KEYs of a summary.json, on one line (read and checked
+# by `mstz analyse summary`)
+summary() {
+    local dir=${1%/summary.json} values=()
+    shift
+    for k in "$@"; do values+=("$("$MSTZ" analyse summary "$dir" --get "$k")"); done
+    echo "${values[*]}"
+}
 # med FILE KEY COL: the median of column COL over the rows of FILE whose first field is KEY
 med() { awk -v k="$2" -v c="$3" '$1 == k {print $c}' "$1" | median; }
 

@@ -37,7 +37,7 @@ run() {
     local name=$1 scene=$2
     shift 2
     local dir=$OUT/$name
-    if [ -f "$dir/summary.json" ] && grep -q '"status": "completed"' "$dir/summary.json"; then
+    if [ -f "$dir/summary.json" ] && [ "$("$M" analyse summary "$dir" --get status 2>/dev/null)" = completed ]; then
         say "$name: completed earlier, kept"
         return
     fi
@@ -136,7 +136,7 @@ run_dir() {
 have() { [ -n "$(run_dir "$1")" ]; }
 label() { if [ "$(run_dir "$1")" = "$OUT/$1" ]; then echo "$1"; else echo "$1 (quick mode)"; fi; }
 table() { "$M" analyse curve "$(run_dir "$1")"; }
-field() { python3 -c "import json,sys; print(json.load(open('$(run_dir "$1")/summary.json'))['$2'])"; }
+field() { "$M" analyse summary "$(run_dir "$1")" --get "$2"; }
 curves() { # out title [--shear] runs...
     local out=$1 title=$2
     shift 2

@@ -2,6 +2,8 @@
 
 mod common;
 
+use std::path::Path;
+
 use common::mstz;
 
 const GLASS: &str = "tests/data/ka250_glass.data";
@@ -352,4 +354,93 @@ fn mesh_units_and_override_errors_are_stated() {
         "{err}"
     );
     assert!(!err.contains("(in ["), "{err}");
+}
+
+/// `mstz analyse compare` and `mstz analyse summary` read runs typed: a run compared with
+/// itself has no error, one at another rate has one, and a summary key comes back bare.
+#[test]
+fn analyse_compare_measures_two_runs_and_summary_reads_one() {
+    let dir = common::scratch("analyse-compare");
+    let lib = common::save_library(&common::reference_library(), &dir);
+    let scene = common::small_box_scene(&dir, &lib, 0.02, 12);
+    let run = |name: &str, sets: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "run",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        args.push("--quiet");
+        let (ok, _, err) = common::mstz(&args);
+        assert!(ok, "{err}");
+        out
+    };
+    let a = run("a", &[]);
+    let b = run("b", &["loading.rate=4e8"]);
+    let compare = |x: &Path, y: &Path, extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
+            "analyse",
+            "compare",
+            x.to_str().unwrap(),
+            y.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        args.push("--json");
+        let (ok, out, err) = common::mstz(&args);
+        assert!(ok, "{err}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let same = compare(&a, &a, &[]);
+    assert_eq!(same["curve_error"], 0.0, "{same}");
+    assert_eq!(same["field_error"], 0.0, "{same}");
+    let status = same["reference"]["status"].as_str().unwrap().to_string();
+    assert!(
+        ["completed", "stopped-at-max-steps"].contains(&status.as_str()),
+        "{same}"
+    );
+    let other = compare(&a, &b, &[]);
+    let e = other["curve_error"].as_f64().unwrap();
+    assert!(e > 1e-3, "a run at twice the rate differs: {other}");
+    // up to a strain the reference reaches early, the error covers less of the runs
+    let half = format!(
+        "{}",
+        0.5 * same["reference"]["final_nominal_strain"].as_f64().unwrap()
+    );
+    let early = compare(&a, &a, &["--until-strain", &half]);
+    let until = |v: &serde_json::Value| v["until_time_s"].as_f64().unwrap();
+    assert!(until(&early) < until(&same), "{early}");
+    let peak = compare(&a, &b, &["--until-peak"]);
+    assert!(peak["curve_error"].as_f64().unwrap() <= e, "{peak}");
+    let (ok, text, err) = common::mstz(&[
+        "analyse",
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        text.contains("curve error") && text.contains("| wall time (s) |"),
+        "{text}"
+    );
+
+    let get = |key: &str| common::mstz(&["analyse", "summary", a.to_str().unwrap(), "--get", key]);
+    assert_eq!(get("status").1.trim(), status);
+    assert_eq!(
+        get("steps").1.trim(),
+        same["reference"]["steps"].to_string()
+    );
+    let (ok, _, err) = get("cache.hit_rate");
+    assert!(!ok && err.contains("no key 'cache.hit_rate'"), "{err}");
+    // a folder without a run is refused, naming the file
+    let (ok, _, err) = common::mstz(&[
+        "analyse",
+        "compare",
+        a.to_str().unwrap(),
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("summary.json"), "{err}");
 }

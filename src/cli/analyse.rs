@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use mstz::output::plots::{Series, line_plot};
+use mstz::output::summary::Summary;
 use mstz::scene::analysis::{band_geometry, leg_summaries, read_map, read_rows};
 use mstz::scene::compare::{Until, compare};
 
@@ -47,6 +48,14 @@ pub enum AnalyseCommand {
         #[arg(long)]
         json: bool,
     },
+    /// A run's summary.json, read and checked: all of it (JSON), or one key (`--get status`,
+    /// `--get cache.hit_rate`) printed bare, for scripts.
+    Summary {
+        run_dir: PathBuf,
+        /// A key, dotted for nested ones.
+        #[arg(long)]
+        get: Option<String>,
+    },
     /// Draw the stress–strain curves of several runs in one PNG (labelled by folder name).
     Curves {
         /// Run folders.
@@ -81,6 +90,7 @@ pub fn run(command: AnalyseCommand) -> Result<()> {
             split_x,
             json,
         } => bands(&run_dir, quantile, split_x, json),
+        AnalyseCommand::Summary { run_dir, get } => summary(&run_dir, get.as_deref()),
         AnalyseCommand::Compare {
             reference,
             run,
@@ -96,6 +106,28 @@ pub fn run(command: AnalyseCommand) -> Result<()> {
             compare_runs(&reference, &run, until, json)
         }
     }
+}
+
+fn summary(run_dir: &Path, get: Option<&str>) -> Result<()> {
+    let s = serde_json::to_value(Summary::read(run_dir)?)?;
+    let Some(key) = get else {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(());
+    };
+    let mut v = &s;
+    for part in key.split('.') {
+        v = v.get(part).with_context(|| {
+            format!(
+                "{}: the summary has no key '{key}' (at '{part}')",
+                run_dir.join("summary.json").display()
+            )
+        })?;
+    }
+    match v {
+        serde_json::Value::String(text) => println!("{text}"),
+        other => println!("{other}"),
+    }
+    Ok(())
 }
 
 fn compare_runs(reference: &Path, run: &Path, until: Until, json: bool) -> Result<()> {
