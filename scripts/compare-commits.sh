@@ -17,7 +17,7 @@ REPEATS=${2:-3}
 case "$REPEATS" in '' | *[!0-9]*) echo "REPEATS must be a number, found '$REPEATS'" >&2; exit 2 ;; esac
 base_sha=$(git rev-parse --verify "$BASE^{commit}")
 head_sha=$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- src benches Cargo.toml || echo "+changes")
-WT=target/compare/$base_sha
+WT=$PWD/target/compare/$base_sha
 if [ ! -d "$WT" ]; then
     git worktree add --detach "$WT" "$base_sha" >/dev/null
 fi
@@ -33,11 +33,12 @@ trap 'rm -rf "$WORK"' EXIT
 exe() { ls -t "$1"/target/release/deps/"$2"-* | grep -v '\.d$' | head -1; }
 for rep in $(seq 1 "$REPEATS"); do
     for side in base head; do
-        if [ $side = base ]; then dir=$WT; else dir=.; fi
+        if [ $side = base ]; then dir=$WT; else dir=$PWD; fi
         for b in lj_forces minimise cache; do
             say "repeat $rep: $side $b"
             # bencher format: "test NAME ... bench: N ns/iter (+/- M)"
-            (cd "$dir" && "$(exe "$dir" $b)" --bench --warm-up-time 1 --measurement-time 4 \
+            bin=$(exe "$dir" $b)
+            (cd "$dir" && "$bin" --bench --warm-up-time 1 --measurement-time 4 \
                 --output-format bencher 2>/dev/null) |
                 awk -v s=$side '/^test / {gsub(",", "", $5); print s, $2, $5}' >> "$WORK/bench"
         done
