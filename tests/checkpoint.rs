@@ -182,7 +182,7 @@ fn sigkill_at_an_arbitrary_moment_then_resume_is_bitwise_identical() {
 }
 
 #[test]
-fn ctrl_c_checkpoints_and_exits_with_130_and_the_cache_resumes_exactly() {
+fn ctrl_c_and_sigterm_checkpoint_and_exit_with_130_and_the_cache_resumes_exactly() {
     let dir = scratch("checkpoint-int");
     let scene = scene(&dir, "lbfgs", true);
     let reference = reference_run(&scene, &dir);
@@ -190,29 +190,81 @@ fn ctrl_c_checkpoints_and_exits_with_130_and_the_cache_resumes_exactly() {
         summary(&reference)["cache"]["hits"].as_u64().unwrap() > 0,
         "cache unused"
     );
-    let out = dir.join("interrupted");
-    let mut child = spawn(&scene, &out);
-    wait_for_checkpoint(&mut child, &out);
-    std::thread::sleep(Duration::from_millis(40));
-    // SAFETY: signalling our own child process.
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGINT);
+    // SIGTERM is what `timeout`, Slurm and PBS send before they kill: the same as Ctrl-C.
+    for (name, signal) in [("sigint", libc::SIGINT), ("sigterm", libc::SIGTERM)] {
+        let out = dir.join(name);
+        let mut child = spawn(&scene, &out);
+        wait_for_checkpoint(&mut child, &out);
+        std::thread::sleep(Duration::from_millis(40));
+        // SAFETY: signalling our own child process.
+        unsafe {
+            libc::kill(child.id() as i32, signal);
+        }
+        let output = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(130), "{name}: {stderr}");
+        assert!(stderr.contains("--resume"), "{name}: {stderr}");
+        let s = summary(&out);
+        assert_eq!(s["status"], "interrupted", "{name}: {s}");
+        assert!(
+            s["message"]
+                .as_str()
+                .unwrap()
+                .starts_with("interrupted at step"),
+            "{name}: {s}"
+        );
+        resume(&out);
+        assert_same(&reference, &out);
     }
-    let output = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(130), "{stderr}");
-    assert!(stderr.contains("--resume"), "{stderr}");
-    let s = summary(&out);
-    assert_eq!(s["status"], "interrupted", "{s}");
+}
+
+/// One run per folder: a folder another live run holds is refused, naming it and the
+/// holder; once it is free the run goes ahead, and the temporary file a killed writer left
+/// behind is removed.
+#[test]
+fn a_folder_another_run_holds_is_refused_and_stale_temporaries_are_removed() {
+    let dir = scratch("checkpoint-lock");
+    let scene = scene(&dir, "lbfgs", false);
+    let out = dir.join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let lock = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(out.join(".mstz.lock"))
+        .unwrap();
+    lock.lock().unwrap();
+    std::fs::write(out.join(".mstz.lock"), "4242").unwrap();
+    let args = |out: &Path| {
+        vec![
+            "run".to_string(),
+            scene.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--quiet".into(),
+            "--set".into(),
+            "time.max_steps=3".into(),
+        ]
+    };
+    let a = args(&out);
+    let (ok, _, err) = mstz(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(!ok, "a held folder was written into");
     assert!(
-        s["message"]
-            .as_str()
-            .unwrap()
-            .starts_with("interrupted at step"),
-        "{s}"
+        err.contains("another mstz run (pid 4242)") && err.contains(&*out.display().to_string()),
+        "{err}"
     );
-    resume(&out);
-    assert_same(&reference, &out);
+    assert!(
+        !out.join("stress_strain.csv").exists(),
+        "the held folder was touched"
+    );
+    drop(lock);
+    // a checkpoint write killed midway (no process has this id: it exceeds pid_max)
+    let stale = out.join(".checkpoint.mstzckpt.99999999.tmp");
+    std::fs::write(&stale, b"half a checkpoint").unwrap();
+    let (ok, _, err) = mstz(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok, "{err}");
+    assert!(!stale.exists(), "the stale temporary file is still there");
+    assert!(err.contains("left by an interrupted write"), "{err}");
 }
 
 #[test]

@@ -103,11 +103,13 @@ fn install_interrupt_handler() {
                 eprintln!("\nsecond interrupt: quitting without a checkpoint");
                 std::process::exit(130);
             }
-            eprintln!("\ninterrupt: writing a checkpoint at the end of this step (Ctrl-C again to quit now)");
+            eprintln!(
+                "\ninterrupt (SIGINT, SIGTERM or SIGHUP): writing a checkpoint at the end of this step (a second one quits now)"
+            );
             mstz::scene::run::request_stop();
         });
         if let Err(e) = result {
-            eprintln!("warning: cannot install the Ctrl-C handler: {e}");
+            eprintln!("warning: cannot install the interrupt handler: {e}");
         }
     });
 }

@@ -27,6 +27,10 @@ pub enum OutputError {
     },
     #[error("{path}: {message}")]
     Plot { path: String, message: String },
+    #[error(
+        "{path}: another mstz run (pid {holder}) is writing into this folder; wait for it, or choose another --out"
+    )]
+    Locked { path: String, holder: String },
 }
 
 impl OutputError {
@@ -78,8 +82,52 @@ pub struct Snapshot<'a> {
     pub rs_cell: &'a [i32],
 }
 
+/// The lock file a run holds in its folder while it writes.
+pub const LOCK_FILE: &str = ".mstz.lock";
+
+/// An exclusive advisory lock on a run folder, held while a run writes into it (the
+/// operating system releases it when the process ends, however it ends). The lock file holds
+/// the owner's process id, for the message of a run that finds the folder taken.
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: std::fs::File,
+}
+
+impl FolderLock {
+    pub fn acquire(dir: &Path) -> Result<Self, OutputError> {
+        let path = dir.join(LOCK_FILE);
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(OutputError::io(&path))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&path)
+                    .ok()
+                    .map(|s| s.trim().to_string())
+                    .filter(|s| !s.is_empty())
+                    .unwrap_or_else(|| "unknown".into());
+                return Err(OutputError::Locked {
+                    path: dir.display().to_string(),
+                    holder,
+                });
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(OutputError::io(&path)(e)),
+        }
+        file.set_len(0)
+            .and_then(|()| write!(file, "{}", std::process::id()))
+            .map_err(OutputError::io(&path))?;
+        Ok(Self { _file: file })
+    }
+}
+
 /// A run folder's growing files.
 pub struct RunFiles {
+    _lock: FolderLock,
     dir: PathBuf,
     csv: std::io::BufWriter<std::fs::File>,
     pvd: Option<PvdWriter>,
@@ -89,11 +137,13 @@ pub struct RunFiles {
 impl RunFiles {
     /// Starts the files of a new run in `dir` (the CSV with its header).
     pub fn create(dir: &Path) -> Result<Self, OutputError> {
+        let lock = FolderLock::acquire(dir)?;
         let path = dir.join("stress_strain.csv");
         let mut file = std::fs::File::create(&path).map_err(OutputError::io(&path))?;
         file.write_all(CSV_HEADER.as_bytes())
             .map_err(OutputError::io(&path))?;
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             csv: std::io::BufWriter::new(file),
             pvd: None,
@@ -108,6 +158,7 @@ impl RunFiles {
     /// Continues the files of a run in `dir` as a checkpoint left them: rows after it are
     /// dropped (the resumed run writes them again).
     pub fn resume(dir: &Path, state: &FilesState) -> Result<Self, OutputError> {
+        let lock = FolderLock::acquire(dir)?;
         let path = dir.join("stress_strain.csv");
         let mut file = std::fs::OpenOptions::new()
             .write(true)
@@ -118,6 +169,7 @@ impl RunFiles {
         std::io::Seek::seek(&mut file, std::io::SeekFrom::End(0))
             .map_err(OutputError::io(&path))?;
         Ok(Self {
+            _lock: lock,
             dir: dir.to_path_buf(),
             csv: std::io::BufWriter::new(file),
             pvd: state

@@ -173,6 +173,10 @@ impl<'a> Runner<'a> {
             None => RunFiles::create(out)?,
             Some(ck) => RunFiles::resume(out, &ck.files)?,
         };
+        // (the folder is ours now: what a killed writer left half-written goes)
+        for stale in crate::io::remove_stale_temporaries(out).unwrap_or_default() {
+            eprintln!("removed {}, left by an interrupted write", stale.display());
+        }
         let program = match resume {
             Some(ck) => ck.program.clone(),
             None => scene.loading.program()?,
