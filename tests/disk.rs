@@ -211,8 +211,10 @@ fn a_read_only_run_folder_is_a_clear_error_and_keeps_the_checkpoint() {
     mount.remount("ro");
     let (ok, so, se) = mstz(&["run", "--resume", out.to_str().unwrap(), "--quiet"]);
     let log = format!("{so}{se}");
+    // (the first file a run writes in its folder is its lock, `.mstz.lock`)
     assert!(
-        !ok && log.contains("Read-only file system") && log.contains("stress_strain.csv"),
+        !ok && log.contains("Read-only file system")
+            && log.contains(&format!("{}/", out.display())),
         "{log}"
     );
     let fresh = mount.0.join("fresh");

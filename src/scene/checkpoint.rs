@@ -43,7 +43,7 @@ pub struct Checkpoint {
     pub files: FilesState,
     pub points: Vec<PointState>,
     pub program: Program,
-    /// The stress service's own state ([`crate::stress::Service::checkpoint`]).
+    /// The stress service's own state ([`crate::stress::RunService::checkpoint`]).
     pub service: ServiceState,
     pub recorder: Option<Recorder>,
     /// The `newton` factors were left out (over `checkpoint.max_factor_mb`).
