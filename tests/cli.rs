@@ -444,3 +444,26 @@ fn analyse_compare_measures_two_runs_and_summary_reads_one() {
     ]);
     assert!(!ok && err.contains("summary.json"), "{err}");
 }
+
+/// A thread count that would exhaust the process table is refused before anything starts.
+#[test]
+fn an_absurd_thread_count_is_refused() {
+    let (ok, _, err) = mstz(&[
+        "run",
+        "configs/default.toml",
+        "--threads",
+        "100000",
+        "--out",
+        "target/test-scratch/threads",
+    ]);
+    assert!(!ok && err.contains("--threads 100000: at most"), "{err}");
+    let (ok, _, err) = mstz(&[
+        "run",
+        "configs/default.toml",
+        "--threads",
+        "0",
+        "--out",
+        "target/test-scratch/threads",
+    ]);
+    assert!(!ok && err.contains("--threads must be >= 1"), "{err}");
+}

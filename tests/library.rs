@@ -273,3 +273,33 @@ fn imported_glasses_are_checked_relaxed_and_run() {
         assert!(!target.exists(), "{name}: a library was written");
     }
 }
+
+/// A checksum proves a library's bytes, not its values: one written with a negative cutoff
+/// or a cell with zero moduli is refused on load, naming the field or the cell.
+#[test]
+fn a_library_with_nonsense_values_is_refused_on_load_by_name() {
+    let dir = common::scratch("library-values");
+    let good = common::reference_library();
+    let path = dir.join("lib.mstzlib");
+    let load_error = |lib: &Library| {
+        lib.save(&path).unwrap();
+        Library::load(&path).unwrap_err().to_string()
+    };
+    let mut bad = good.clone();
+    bad.spec.mixture.cutoff = -1.0;
+    let err = load_error(&bad);
+    assert!(
+        err.contains("spec.mixture.cutoff") && err.contains("lib.mstzlib"),
+        "{err}"
+    );
+    let mut bad = good.clone();
+    let m = bad.cells[0]
+        .moduli
+        .get_or_insert_with(|| good.cells[0].compute_moduli(&good.potential()).unwrap());
+    m.shear = 0.0;
+    let err = load_error(&bad);
+    assert!(err.contains("cell 0") && err.contains("moduli"), "{err}");
+    // the good one still loads
+    good.save(&path).unwrap();
+    assert!(Library::load(&path).is_ok());
+}

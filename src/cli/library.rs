@@ -165,7 +165,7 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
                 ftol,
                 ..ImportOptions::default()
             };
-            let pool = thread_pool(threads)?;
+            let pool = super::thread_pool(threads)?;
             let lib = pool.install(|| import_library(&files, mixture, cutoff, options, true))?;
             lib.save(&out)?;
             for (c, file) in lib.cells.iter().zip(&files) {
@@ -210,17 +210,8 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
     }
 }
 
-/// A pool of `threads` workers (all cores when none is given).
-fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    let mut b = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = threads {
-        b = b.num_threads(t);
-    }
-    Ok(b.build()?)
-}
-
 pub fn build_and_save(spec: &LibrarySpec, out: &Path, threads: Option<usize>) -> Result<Library> {
-    let pool = thread_pool(threads)?;
+    let pool = super::thread_pool(threads)?;
     eprintln!(
         "building {} glasses ({} {}, quench rate {:.3e}/tau, {} MD steps each) on {} threads",
         spec.cells,

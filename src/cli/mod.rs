@@ -178,3 +178,24 @@ pub fn load_cell(spec: &str, library: &std::path::Path) -> Result<(System, Optio
 pub fn library_path(opt: &Option<PathBuf>) -> PathBuf {
     opt.clone().unwrap_or_else(default_library_path)
 }
+
+/// Most worker threads per core a command accepts: more only thrash (and a typo such as
+/// `--threads 100000` would exhaust the process table).
+const MAX_THREADS_PER_CORE: usize = 64;
+
+/// A pool of `threads` workers (all cores when none is given), refusing 0 and more than
+/// [`MAX_THREADS_PER_CORE`] per core.
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let max = MAX_THREADS_PER_CORE * cores;
+        anyhow::ensure!(t >= 1, "--threads must be >= 1");
+        anyhow::ensure!(
+            t <= max,
+            "--threads {t}: at most {max} ({MAX_THREADS_PER_CORE} per core, {cores} cores here)"
+        );
+        b = b.num_threads(t);
+    }
+    Ok(b.build()?)
+}

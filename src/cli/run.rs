@@ -151,6 +151,7 @@ pub fn run_loaded(
     progress: bool,
     resume: Option<Checkpoint>,
 ) -> Result<Summary> {
+    let pool = super::thread_pool(threads)?;
     let library = scene_library(scene)?;
     let service = mstz::scene::build::service(scene, &library)?;
     if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.load) {
@@ -175,14 +176,6 @@ pub fn run_loaded(
             .context("cannot restore the stress service from the checkpoint")?;
     }
     install_interrupt_handler();
-    let pool = {
-        let mut b = rayon::ThreadPoolBuilder::new();
-        if let Some(t) = threads {
-            anyhow::ensure!(t >= 1, "--threads must be >= 1");
-            b = b.num_threads(t);
-        }
-        b.build()?
-    };
     let options = RunOptions {
         out_dir: out.to_path_buf(),
         progress,

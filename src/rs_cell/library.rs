@@ -313,6 +313,11 @@ impl Library {
             path: path.display().to_string(),
             message,
         };
+        // (a checksum proves the bytes, not the values: a library written with a negative
+        // cutoff or zero moduli would run with zero stress or fail far from its cause)
+        self.spec
+            .validate()
+            .map_err(|e| bad(e.within("spec").to_string()))?;
         for (k, c) in self.cells.iter().enumerate() {
             if c.id != k {
                 return Err(bad(format!("cell {k} carries id {}", c.id)));
@@ -333,6 +338,14 @@ impl Library {
             }
             if c.positions.iter().flatten().any(|x| !x.is_finite()) {
                 return Err(bad(format!("cell {k}: non-finite position")));
+            }
+            if let Some(m) = &c.moduli
+                && !(m.bulk.is_finite() && m.bulk > 0.0 && m.shear.is_finite() && m.shear > 0.0)
+            {
+                return Err(bad(format!(
+                    "cell {k}: elastic moduli must be finite and > 0, found bulk {} and shear {}",
+                    m.bulk, m.shear
+                )));
             }
         }
         Ok(())
