@@ -219,32 +219,37 @@ elements = [0]
 at = [0.005]
 k = 2
 "#,
-            lib_path.display()
+            lib_path.file_name().unwrap().to_string_lossy()
         ),
     )
     .unwrap();
+    // Both runs start in the scratch folder with relative paths, so the files record no
+    // path of the machine that made them.
     let run = dir.join("run");
-    let (ok, _, err) = common::mstz(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        run.to_str().unwrap(),
-        "--set",
-        "time.max_steps=3",
-        "--quiet",
-    ]);
-    assert!(ok, "{err}");
+    let first = Command::new(env!("CARGO_BIN_EXE_mstz"))
+        .args([
+            "run",
+            "scene.toml",
+            "--out",
+            "run",
+            "--set",
+            "time.max_steps=3",
+            "--quiet",
+        ])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
     let snapshots = std::fs::read(run.join("clusters/snapshots.mstzsnap")).unwrap();
     // A finished run deletes its checkpoint: interrupt a second run with max_steps instead.
     let run2 = dir.join("run2");
     let mut child = Command::new(env!("CARGO_BIN_EXE_mstz"))
-        .args([
-            "run",
-            scene.to_str().unwrap(),
-            "--out",
-            run2.to_str().unwrap(),
-            "--quiet",
-        ])
+        .args(["run", "scene.toml", "--out", "run2", "--quiet"])
+        .current_dir(&dir)
         .spawn()
         .unwrap();
     let ck_path = run2.join("checkpoint.mstzckpt");
@@ -257,6 +262,13 @@ k = 2
     let _ = child.kill();
     let _ = child.wait();
     let checkpoint = std::fs::read(&ck_path).unwrap();
+    for (name, bytes) in [("checkpoint", &checkpoint), ("snapshots", &snapshots)] {
+        let root = env!("CARGO_MANIFEST_DIR").as_bytes();
+        assert!(
+            !bytes.windows(root.len()).any(|w| w == root),
+            "the {name} file records the repository's path"
+        );
+    }
 
     let flip = |b: &[u8]| {
         let mut v = b.to_vec();
