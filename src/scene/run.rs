@@ -453,11 +453,19 @@ impl<'a> Runner<'a> {
         if regular || output.fields_at.iter().any(crossed) {
             self.write_fields()?;
         }
-        for &at in output.maps_at.iter().filter(|v| crossed(v)) {
+        let maps: Vec<f64> = output
+            .maps_at
+            .iter()
+            .copied()
+            .filter(|v| crossed(v))
+            .collect();
+        if !maps.is_empty() {
             let (plastic, cells) = self.point_fields();
             let snapshot = snapshot(&self.s, &self.model, &plastic, &cells);
-            self.files
-                .write_map(&self.scene.title, at, self.s.strain, &snapshot)?;
+            for at in maps {
+                self.files
+                    .write_map(&self.scene.title, at, self.s.strain, &snapshot)?;
+            }
         }
         self.s.phases.output += out_start.elapsed().as_secs_f64();
         if let Some((recorder, _)) = &mut self.diagnostics
