@@ -9,7 +9,8 @@
 //! returns P; the internal forces move the nodes, and the run's [`output`] (CSV, VTU/PVD,
 //! maps, summary) and [`diagnostics`] (STZ clusters) are written as the run goes. [`io`]
 //! reads and writes the file formats (LAMMPS data and dumps, Gmsh, VTU, framed binary
-//! files); [`error`] gathers every module's error. docs/architecture.md maps the modules
+//! files); [`reproduce`] runs a manifest's matrix of scenes and writes the page that reports
+//! them; [`error`] gathers every module's error. docs/architecture.md maps the modules
 //! and says where to add a minimiser, a predictor, a serve policy or a service. All
 //! atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass); the finite
 //! elements work in SI.
@@ -23,6 +24,7 @@ pub mod error;
 pub mod fe;
 pub mod io;
 pub mod output;
+pub mod reproduce;
 pub mod rs_cell;
 pub mod scene;
 pub mod stability;

@@ -19,7 +19,11 @@ fn every_shipped_scene_parses_and_builds_its_mesh() {
     for entry in std::fs::read_dir(configs()).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        if path.extension().is_none_or(|e| e != "toml") || name.starts_with("library-") {
+        // (libraries are not scenes; tests/reproduce.rs checks the reproduction's scenes)
+        if path.extension().is_none_or(|e| e != "toml")
+            || name.starts_with("library-")
+            || name.starts_with("reproduce-")
+        {
             continue;
         }
         if name.starts_with("ablation-") {

@@ -153,14 +153,7 @@ impl Mixture {
 
     /// Read a mixture from a TOML file (fields as in [`Mixture`]).
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            path: path.display().to_string(),
-            source: e,
-        })?;
-        let mut m: Mixture = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let mut m: Mixture = crate::error::base::read_toml(path)?;
         if m.name.is_empty() {
             m.name = path.display().to_string();
         }

@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+use mstz::output::markdown::{bands_table, legs_table};
 use mstz::output::plots::{Series, line_plot};
 use mstz::output::summary::Summary;
-use mstz::scene::analysis::{band_geometry, leg_summaries, read_map, read_rows};
+use mstz::scene::analysis::{leg_summaries, read_rows, run_bands};
 use mstz::scene::compare::{Until, compare};
 
 #[derive(Debug, clap::Subcommand)]
@@ -219,27 +220,8 @@ fn curve(run_dir: &Path, json: bool) -> Result<()> {
     let legs = leg_summaries(&read_rows(run_dir)?);
     if json {
         println!("{}", serde_json::to_string_pretty(&legs)?);
-        return Ok(());
-    }
-    println!(
-        "| leg | kind | strain from → to | modulus (GPa) | 0.2 % yield (MPa) | peak (MPa) | residual strain |"
-    );
-    println!("|---|---|---|---|---|---|---|");
-    let opt = |v: Option<f64>, scale: f64, digits: usize| {
-        v.map_or("—".to_string(), |x| format!("{:.*}", digits, x * scale))
-    };
-    for l in legs {
-        println!(
-            "| {} | {} | {:.4} → {:.4} | {} | {} | {:.1} | {} |",
-            l.leg,
-            l.kind,
-            l.start_strain,
-            l.end_strain,
-            opt(l.modulus_mpa, 1e-3, 2),
-            opt(l.offset_yield_mpa, 1.0, 1),
-            l.peak_stress_mpa,
-            opt(l.residual_strain, 1.0, 4)
-        );
+    } else {
+        print!("{}", legs_table(&legs));
     }
     Ok(())
 }
@@ -249,59 +231,15 @@ fn bands(run_dir: &Path, quantile: f64, split_x: Option<f64>, json: bool) -> Res
         quantile > 0.0 && quantile < 1.0,
         "--quantile must lie in (0, 1), found {quantile}"
     );
-    let dir = run_dir.join("maps");
-    let mut maps: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .with_context(|| {
-            format!(
-                "{}: no maps (set output.maps_at in the scene)",
-                dir.display()
-            )
-        })?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
-        .collect();
-    maps.sort();
-    anyhow::ensure!(!maps.is_empty(), "{}: no map CSV files", dir.display());
-    let mut rows = Vec::new();
-    for m in &maps {
-        let (points, size) = read_map(m)?;
-        let (lo, hi) = points
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                (a.min(p.0), b.max(p.0))
-            });
-        let split = split_x.unwrap_or(0.5 * (lo + hi));
-        let name = m.file_name().unwrap().to_string_lossy().into_owned();
-        rows.push((name, band_geometry(&points, split, quantile, size)));
-    }
+    let rows = run_bands(run_dir, quantile, split_x)?;
     if json {
         let v: Vec<serde_json::Value> = rows
             .iter()
             .map(|(n, b)| serde_json::json!({"map": n, "bands": b}))
             .collect();
         println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
-    }
-    println!(
-        "| map | band angles to x (°) | angle between (°) | widths (elements) | widths (µm) | elements |"
-    );
-    println!("|---|---|---|---|---|---|");
-    for (n, b) in rows {
-        match b {
-            Some(b) => println!(
-                "| {n} | {:.1}, {:.1} | {:.1} | {:.1}, {:.1} | {:.1}, {:.1} | {}, {} |",
-                b.angles_deg[0],
-                b.angles_deg[1],
-                b.angle_between_deg,
-                b.widths_elements[0],
-                b.widths_elements[1],
-                1e6 * b.widths[0],
-                1e6 * b.widths[1],
-                b.elements[0],
-                b.elements[1]
-            ),
-            None => println!("| {n} | no two bands found | | | | |"),
-        }
+    } else {
+        print!("{}", bands_table(&rows));
     }
     Ok(())
 }

@@ -7,6 +7,7 @@ mod inspect;
 mod library;
 mod point;
 mod report;
+mod reproduce;
 mod run;
 mod stress_test;
 
@@ -56,6 +57,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run one scene in several variants and compare time against error.
     Ablate(ablate::AblateArgs),
+    /// Run a reproduction's matrix of scenes (a manifest) and write its page.
+    Reproduce(reproduce::ReproduceArgs),
     /// Inspect a Gmsh mesh file.
     Mesh {
         #[command(subcommand)]
@@ -88,6 +91,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Aqs(args)) => aqs::run(args),
         Some(Command::Run(args)) => run::run(args),
         Some(Command::Ablate(args)) => ablate::run(args),
+        Some(Command::Reproduce(args)) => reproduce::run(args),
         Some(Command::Report { what }) => report::run(what),
         Some(Command::Analyse { what }) => analyse::run(what),
         Some(Command::StressTest(args)) => stress_test::run(args),

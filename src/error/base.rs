@@ -1,6 +1,8 @@
 //! The errors shared by several modules: configuration values and names, the atomistic
 //! core's, and the RS-cell library's.
 
+use std::path::Path;
+
 use thiserror::Error;
 
 /// Errors in configuration values and names.
@@ -24,6 +26,20 @@ pub enum ConfigError {
     Invalid { path: String, message: String },
     #[error("{field}: {message}")]
     Value { field: String, message: String },
+}
+
+/// Reads and parses the TOML file at `path` (its errors name the file, and the parser's
+/// the line and key).
+pub fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+    let name = || path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        path: name(),
+        source,
+    })?;
+    toml::from_str(&text).map_err(|e: toml::de::Error| ConfigError::Parse {
+        path: name(),
+        message: e.to_string(),
+    })
 }
 
 impl ConfigError {

@@ -46,6 +46,8 @@ pub enum Error {
     Read(#[from] crate::scene::analysis::ReadError),
     #[error(transparent)]
     Run(#[from] crate::scene::error::RunError),
+    #[error(transparent)]
+    Reproduce(#[from] crate::reproduce::ReproduceError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

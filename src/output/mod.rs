@@ -1,5 +1,6 @@
 //! Run outputs: the growing files of a run folder, the summary, progress, and plots.
 
+pub mod markdown;
 pub mod plots;
 pub mod progress;
 pub mod run_files;

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::base::ConfigError;
+use crate::error::base::{ConfigError, read_toml};
 
 /// An ablation file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,14 +53,7 @@ pub enum Role {
 impl AblationSpec {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: name.clone(),
-            source,
-        })?;
-        let spec: Self = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: name.clone(),
-            message: e.to_string(),
-        })?;
+        let spec: Self = read_toml(path)?;
         let invalid = |message: String| ConfigError::Invalid {
             path: name.clone(),
             message,

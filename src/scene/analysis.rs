@@ -24,6 +24,8 @@ pub enum ReadError {
         line: usize,
         column: usize,
     },
+    #[error("{path}: no map CSV files (set output.maps_at in the scene)")]
+    NoMaps { path: String },
     #[error("{path}:{line}: expected {expected}")]
     Shape {
         path: String,
@@ -296,6 +298,53 @@ pub fn band_geometry(
         widths: [a.1, b.1],
         elements: [left.len(), right.len()],
     })
+}
+
+/// The shear bands of each map of run folder `run` (`maps/*.csv`, in name order): the
+/// elements above `quantile` of the field, split at `split_x` (default: the middle of each
+/// map).
+pub fn run_bands(
+    run: &Path,
+    quantile: f64,
+    split_x: Option<f64>,
+) -> Result<Vec<(String, Option<Bands>)>, ReadError> {
+    let dir = run.join("maps");
+    let no_maps = || ReadError::NoMaps {
+        path: dir.display().to_string(),
+    };
+    let mut maps: Vec<std::path::PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|_| no_maps())?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
+    maps.sort();
+    if maps.is_empty() {
+        return Err(no_maps());
+    }
+    let mut rows = Vec::new();
+    for m in &maps {
+        let (points, size) = read_map(m)?;
+        let (lo, hi) = points
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.0), b.max(p.0))
+            });
+        let split = split_x.unwrap_or(0.5 * (lo + hi));
+        let name = m
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        rows.push((name, band_geometry(&points, split, quantile, size)));
+    }
+    Ok(rows)
+}
+
+/// The nominal strain in a map's file name (`equivalent_shear_strain_0.040_step0001234.csv`
+/// → `0.040`).
+pub fn map_strain(name: &str) -> Option<&str> {
+    let head = &name[..name.find("_step")?];
+    let strain = &head[head.rfind('_')? + 1..];
+    strain.parse::<f64>().ok().map(|_| strain)
 }
 
 /// A map's `(x, z, value)` points and its mean element size (m).
