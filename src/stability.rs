@@ -351,6 +351,7 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
         out_dir: dir.to_path_buf(),
         progress: false,
         resume: None,
+        overwrite: true,
     };
     let r = run_scene(&scene, Path::new("stress-test"), library, &exact, &options);
     let clean = outputs_are_finite(dir);

@@ -280,3 +280,165 @@ fn a_corrupt_or_missing_checkpoint_is_refused_by_name() {
         "{err}"
     );
 }
+
+/// `mstz run SCENE --out OUT --quiet EXTRA...`: (success, stderr).
+fn run_into(scene: &Path, out: &Path, extra: &[&str]) -> (bool, String) {
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let (ok, _, err) = mstz(&args);
+    (ok, err)
+}
+
+/// Nothing of an earlier run is mixed into a new one: a folder with an earlier run's outputs
+/// is refused, untouched, unless `--overwrite` deletes them first.
+#[test]
+fn a_folder_with_an_earlier_run_is_refused_unless_overwritten() {
+    let dir = scratch("checkpoint-earlier");
+    let scene = scene(&dir, "lbfgs", false);
+    let out = dir.join("run");
+    let (ok, err) = run_into(&scene, &out, &["--set", "time.max_steps=4"]);
+    assert!(ok, "{err}");
+    assert!(out.join("fields").is_dir() && out.join("fields.pvd").is_file());
+    let csv = std::fs::read(out.join("stress_strain.csv")).unwrap();
+    let (ok, err) = run_into(&scene, &out, &["--set", "loading.rate=1e8"]);
+    assert!(!ok, "a folder with an earlier run was written into");
+    for want in [
+        "earlier run's outputs",
+        "stress_strain.csv",
+        "fields.pvd",
+        "--overwrite",
+        "--resume",
+    ] {
+        assert!(err.contains(want), "{want:?}: {err}");
+    }
+    assert_eq!(std::fs::read(out.join("stress_strain.csv")).unwrap(), csv);
+    // --overwrite: the earlier series goes, and none of it is listed by the new run.
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let (ok, err) = run_into(
+        &scene,
+        &out,
+        &[
+            "--overwrite",
+            "--set",
+            "time.max_steps=3",
+            "--set",
+            "output.final_fields=false",
+            "--set",
+            "output.fields_at=[]",
+        ],
+    );
+    assert!(ok, "{err}");
+    assert!(err.contains("deleted the earlier run's"), "{err}");
+    assert!(!out.join("fields").exists() && !out.join("fields.pvd").exists());
+    assert_eq!(summary(&out)["steps"], 3);
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine",
+        "a file that is not an output of a run was deleted"
+    );
+}
+
+/// A run killed after its first checkpoint, in folder `out`.
+fn killed_run(scene: &Path, out: &Path) {
+    let mut child = spawn(scene, out);
+    wait_for_checkpoint(&mut child, out);
+    std::thread::sleep(Duration::from_millis(20));
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+/// `mstz run --resume OUT`: (success, stderr).
+fn try_resume(out: &Path) -> (bool, String) {
+    let (ok, _, err) = mstz(&["run", "--resume", out.to_str().unwrap(), "--quiet"]);
+    (ok, err)
+}
+
+/// Resume continues only the files its checkpoint describes: rows written after the
+/// checkpoint are dropped (the run ends bitwise as an uninterrupted one), a CSV cut shorter
+/// or changed is refused by name, and so is another run's checkpoint.
+#[test]
+fn resume_checks_the_files_it_continues() {
+    let dir = scratch("checkpoint-integrity");
+    let scene = scene(&dir, "newton", false);
+    let reference = reference_run(&scene, &dir);
+    let runs: Vec<PathBuf> = (0..4).map(|i| dir.join(format!("killed-{i}"))).collect();
+    for out in &runs {
+        killed_run(&scene, out);
+    }
+    let csv = |out: &Path| out.join("stress_strain.csv");
+    // Longer: rows after the checkpoint (and a torn line) are dropped.
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(csv(&runs[0]))
+        .unwrap();
+    std::io::Write::write_all(&mut f, b"999999,1e0,torn").unwrap();
+    drop(f);
+    let (ok, err) = try_resume(&runs[0]);
+    assert!(ok, "{err}");
+    assert_same(&reference, &runs[0]);
+    // Shorter: refused, the file named, nothing changed.
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(csv(&runs[1]))
+        .unwrap();
+    f.set_len(50).unwrap();
+    let (ok, err) = try_resume(&runs[1]);
+    assert!(
+        !ok && err.contains("shorter than") && err.contains("stress_strain.csv"),
+        "{err}"
+    );
+    assert_eq!(std::fs::metadata(csv(&runs[1])).unwrap().len(), 50);
+    // Changed within the checkpointed bytes: refused.
+    let mut bytes = std::fs::read(csv(&runs[2])).unwrap();
+    bytes[0] = b'S';
+    std::fs::write(csv(&runs[2]), &bytes).unwrap();
+    let (ok, err) = try_resume(&runs[2]);
+    assert!(
+        !ok && err.contains("differ from those the checkpoint recorded"),
+        "{err}"
+    );
+    // Another run's checkpoint: refused, naming both runs.
+    std::fs::copy(
+        runs[2].join("checkpoint.mstzckpt"),
+        runs[3].join("checkpoint.mstzckpt"),
+    )
+    .unwrap();
+    let (ok, err) = try_resume(&runs[3]);
+    assert!(
+        !ok && err.contains("the checkpoint belongs to run"),
+        "{err}"
+    );
+    // A refused resume leaves the interrupted run's own summary and checkpoint.
+    assert!(runs[3].join("checkpoint.mstzckpt").is_file());
+}
+
+/// A run that cannot start says why in its folder: summary.json with status `failed`, the
+/// message and the stage.
+#[test]
+fn a_run_that_cannot_start_leaves_a_summary_with_its_stage() {
+    let dir = scratch("checkpoint-setup");
+    let scene = scene(&dir, "lbfgs", false);
+    let text = std::fs::read_to_string(&scene).unwrap().replace(
+        "kind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\ndivisions = [1, 1, 2]",
+        "kind = \"gmsh\"\nfile = \"missing.msh\"\nscale = 1e-3",
+    );
+    assert!(text.contains("missing.msh"));
+    std::fs::write(&scene, text).unwrap();
+    std::fs::write(dir.join("missing.msh"), "not a mesh\n").unwrap();
+    let out = dir.join("run");
+    let (ok, err) = run_into(&scene, &out, &[]);
+    assert!(!ok);
+    let s = summary(&out);
+    assert_eq!(s["status"], "failed", "{s}");
+    assert_eq!(s["stage"], "mesh", "{s}");
+    assert!(
+        s["message"].as_str().unwrap().contains("missing.msh"),
+        "{s} {err}"
+    );
+}

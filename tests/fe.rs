@@ -203,6 +203,7 @@ fn slow_bar_reactions_balance_and_match_youngs_modulus() {
         out_dir: out.clone(),
         progress: false,
         resume: None,
+        overwrite: false,
     };
     let summary = run_scene(
         &scene,

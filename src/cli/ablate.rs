@@ -137,7 +137,10 @@ fn run_variants(args: &AblateArgs, spec: &AblationSpec, out: &Path) -> Result<()
                 v.set.join(" ")
             }
         );
-        if let Err(e) = super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, None) {
+        // (a variant run again replaces its earlier run)
+        let start = super::run::Start::New { overwrite: true };
+        if let Err(e) = super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, start)
+        {
             eprintln!("variant '{}' failed: {e:#}", v.name);
         }
         if mstz::scene::run::stop_requested() {

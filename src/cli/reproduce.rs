@@ -112,7 +112,8 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                     let ck = Checkpoint::load(&dir)
                         .with_context(|| format!("run '{}': cannot resume", run.name))?;
                     let (scene, path) = (ck.scene.clone(), ck.scene_path.clone());
-                    super::run::run_loaded(&scene, &path, &dir, args.threads, true, Some(ck))
+                    let start = super::run::Start::Resume(Box::new(ck));
+                    super::run::run_loaded(&scene, &path, &dir, args.threads, true, start)
                 }
                 _ => {
                     say(&format!(
@@ -120,7 +121,9 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                         run.scene.display(),
                         run.overrides(r.mode()).join(" ")
                     ));
-                    super::run::run_loaded(scene, &r.scene(run), &dir, args.threads, true, None)
+                    // (what is there did not complete and left no checkpoint: it is replaced)
+                    let start = super::run::Start::New { overwrite: true };
+                    super::run::run_loaded(scene, &r.scene(run), &dir, args.threads, true, start)
                 }
             };
             if mstz::scene::run::stop_requested() {

@@ -35,6 +35,10 @@ pub struct RunArgs {
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Delete an earlier run's outputs in the run folder first (without it, such a folder is
+    /// refused: nothing of an earlier run is lost or mixed into this one).
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
@@ -53,7 +57,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             dir,
             args.threads,
             !args.quiet,
-            Some(ck),
+            Start::Resume(Box::new(ck)),
         ));
     }
     let scene_file = args
@@ -75,7 +79,9 @@ pub fn run(args: RunArgs) -> Result<()> {
         &out,
         args.threads,
         !args.quiet,
-        None,
+        Start::New {
+            overwrite: args.overwrite,
+        },
     ))
 }
 
@@ -142,6 +148,14 @@ pub fn scene_library(scene: &Scene) -> Result<Library> {
     }
 }
 
+/// How a run starts in its folder.
+pub enum Start {
+    /// Afresh; `overwrite` deletes an earlier run's outputs there instead of refusing them.
+    New { overwrite: bool },
+    /// From the folder's checkpoint.
+    Resume(Box<Checkpoint>),
+}
+
 /// Runs a parsed scene into `out` on `threads` threads and prints where the outputs are.
 pub fn run_loaded(
     scene: &Scene,
@@ -149,8 +163,12 @@ pub fn run_loaded(
     out: &Path,
     threads: Option<usize>,
     progress: bool,
-    resume: Option<Checkpoint>,
+    start: Start,
 ) -> Result<Summary> {
+    let (resume, overwrite) = match start {
+        Start::New { overwrite } => (None, overwrite),
+        Start::Resume(ck) => (Some(*ck), false),
+    };
     let pool = super::thread_pool(threads)?;
     let library = scene_library(scene)?;
     let service = mstz::scene::build::service(scene, &library)?;
@@ -180,6 +198,7 @@ pub fn run_loaded(
         out_dir: out.to_path_buf(),
         progress,
         resume: resume.map(std::sync::Arc::new),
+        overwrite,
     };
     eprintln!(
         "running '{}' on {} threads into {}",
@@ -254,7 +273,15 @@ pub fn default_job() -> Result<()> {
     let name = Path::new("configs/default.toml (embedded)");
     let scene = Scene::parse(DEFAULT_SCENE, name, &[])?;
     let out = Path::new("runs").join("default");
-    run_loaded(&scene, name, &out, None, true, None)?;
+    // (the default job is a demonstration: each one replaces the last in runs/default)
+    run_loaded(
+        &scene,
+        name,
+        &out,
+        None,
+        true,
+        Start::New { overwrite: true },
+    )?;
     println!(
         "open {}/stress_strain.png for the loop, {}/fields.pvd in ParaView for the fields",
         out.display(),

@@ -31,6 +31,38 @@ pub enum OutputError {
         "{path}: another mstz run (pid {holder}) is writing into this folder; wait for it, or choose another --out"
     )]
     Locked { path: String, holder: String },
+    #[error(
+        "{path} holds an earlier run's outputs ({files}): continue that run with `mstz run --resume {path}`, choose another --out, or pass --overwrite to delete them first"
+    )]
+    Earlier { path: String, files: String },
+    #[error(
+        "{path}: {found} bytes, shorter than the {expected} the checkpoint recorded: the file was cut after the checkpoint; the run cannot be resumed"
+    )]
+    Shortened {
+        path: String,
+        found: u64,
+        expected: u64,
+    },
+    #[error(
+        "{path}: its first {bytes} bytes differ from those the checkpoint recorded (CRC-32 {found:08x}, expected {expected:08x}): the file was changed, or the checkpoint belongs to another run"
+    )]
+    Changed {
+        path: String,
+        bytes: u64,
+        found: u32,
+        expected: u32,
+    },
+    #[error(
+        "{path}: the checkpoint belongs to run {checkpoint} (started {started}), the folder to run {folder}: refusing to continue another run's files"
+    )]
+    ForeignCheckpoint {
+        path: String,
+        checkpoint: String,
+        started: String,
+        folder: String,
+    },
+    #[error("{path}: listed in the checkpoint's ParaView series but missing")]
+    Missing { path: String },
 }
 
 impl OutputError {
@@ -58,11 +90,114 @@ pub struct Row {
     pub leg: usize,
 }
 
-/// What a checkpoint keeps of the files: the CSV's length, the series so far, the list.
+/// Who made a run folder's files: written to `.mstz-run` when the run starts and kept in its
+/// checkpoints, so a resume continues only the run that wrote the folder.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunIdentity {
+    /// Unique per run: the start time (ns since 1970) and process id, in hex.
+    pub run_id: String,
+    /// The start time (UTC, RFC 3339).
+    pub started_utc: String,
+    /// CRC-32 of the scene as run (overrides applied).
+    pub scene_crc: u32,
+    /// The library's fingerprint.
+    pub library_crc: u32,
+}
+
+/// The identity file of a run folder.
+pub const IDENTITY_FILE: &str = ".mstz-run";
+
+impl RunIdentity {
+    /// A new run's identity.
+    pub fn new(scene_crc: u32, library_crc: u32) -> Self {
+        let now = std::time::SystemTime::now();
+        let nanos = now
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        Self {
+            run_id: format!("{nanos:x}-{:x}", std::process::id()),
+            started_utc: humantime::format_rfc3339_seconds(now).to_string(),
+            scene_crc,
+            library_crc,
+        }
+    }
+
+    /// The identity recorded in run folder `dir` (None when it has none or it is unreadable).
+    pub fn read(dir: &Path) -> Option<Self> {
+        let bytes = std::fs::read(dir.join(IDENTITY_FILE)).ok()?;
+        serde_json::from_slice(&bytes).ok()
+    }
+
+    fn write(&self, dir: &Path) -> Result<(), OutputError> {
+        let path = dir.join(IDENTITY_FILE);
+        let json = serde_json::to_vec_pretty(self).expect("an identity serialises");
+        crate::io::write_atomically(&path, &json).map_err(OutputError::io(&path))
+    }
+}
+
+/// The names a run writes in its folder (besides the lock): what `--overwrite` deletes and
+/// what makes a folder hold an earlier run.
+pub const RUN_OUTPUTS: &[&str] = &[
+    "stress_strain.csv",
+    "stress_strain.png",
+    "summary.json",
+    "checkpoint.mstzckpt",
+    "final_stress.csv",
+    "fields.pvd",
+    "fields",
+    "maps",
+    "clusters.csv",
+    "clusters",
+    IDENTITY_FILE,
+];
+
+/// The outputs of an earlier run in `dir`, by name.
+pub fn earlier_outputs(dir: &Path) -> Vec<&'static str> {
+    RUN_OUTPUTS
+        .iter()
+        .copied()
+        .filter(|n| dir.join(n).symlink_metadata().is_ok())
+        .collect()
+}
+
+/// Takes run folder `dir` for a new run: refuses one with an earlier run's outputs unless
+/// `overwrite`, which deletes them (and only them) first; the summary of a run that failed
+/// before its first step is deleted without asking. Returns what was deleted.
+pub fn prepare_new(dir: &Path, overwrite: bool) -> Result<Vec<&'static str>, OutputError> {
+    let earlier = earlier_outputs(dir);
+    if earlier.is_empty() {
+        return Ok(earlier);
+    }
+    // (the summary of a run that failed before its first step protects nothing)
+    let never_started = earlier == [super::summary::SUMMARY_FILE]
+        && super::summary::Summary::read(dir).is_ok_and(|s| s.stage.is_some());
+    if !overwrite && !never_started {
+        return Err(OutputError::Earlier {
+            path: dir.display().to_string(),
+            files: earlier.join(", "),
+        });
+    }
+    for name in &earlier {
+        let path = dir.join(name);
+        let removed = if path.is_dir() && !path.is_symlink() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        removed.map_err(OutputError::io(&path))?;
+    }
+    Ok(earlier)
+}
+
+/// What a checkpoint keeps of the files: who made them, the CSV's length and checksum, the
+/// series so far, the list.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FilesState {
+    pub identity: RunIdentity,
     /// Bytes of `stress_strain.csv` written.
     pub csv_bytes: u64,
+    /// CRC-32 of those bytes.
+    pub csv_crc: u32,
     /// ParaView collection entries (None: no collection yet).
     pub pvd: Option<Vec<(f64, String)>>,
     /// The outputs written, relative to the run folder.
@@ -80,6 +215,45 @@ pub struct Snapshot<'a> {
     pub sigma: &'a [Matrix3<f64>],
     pub plastic_events: &'a [i32],
     pub rs_cell: &'a [i32],
+}
+
+/// Checks that `file` holds at least `bytes` bytes whose CRC-32 is `crc`; returns the hasher
+/// of those bytes.
+fn checked_prefix(
+    file: &mut std::fs::File,
+    path: &Path,
+    bytes: u64,
+    crc: u32,
+) -> Result<crc32fast::Hasher, OutputError> {
+    use std::io::Read;
+    let found = file.metadata().map_err(OutputError::io(path))?.len();
+    if found < bytes {
+        return Err(OutputError::Shortened {
+            path: path.display().to_string(),
+            found,
+            expected: bytes,
+        });
+    }
+    let mut hash = crc32fast::Hasher::new();
+    let mut buf = vec![0u8; 1 << 16];
+    let mut left = bytes;
+    while left > 0 {
+        let n = buf.len().min(left as usize);
+        file.read_exact(&mut buf[..n])
+            .map_err(OutputError::io(path))?;
+        hash.update(&buf[..n]);
+        left -= n as u64;
+    }
+    let found = hash.clone().finalize();
+    if found != crc {
+        return Err(OutputError::Changed {
+            path: path.display().to_string(),
+            bytes,
+            found,
+            expected: crc,
+        });
+    }
+    Ok(hash)
 }
 
 /// The lock file a run holds in its folder while it writes.
@@ -130,48 +304,85 @@ pub struct RunFiles {
     _lock: FolderLock,
     dir: PathBuf,
     csv: std::io::BufWriter<std::fs::File>,
+    /// The CRC-32 of the CSV so far.
+    csv_hash: crc32fast::Hasher,
     pvd: Option<PvdWriter>,
     state: FilesState,
 }
 
 impl RunFiles {
-    /// Starts the files of a new run in `dir` (the CSV with its header).
-    pub fn create(dir: &Path) -> Result<Self, OutputError> {
-        let lock = FolderLock::acquire(dir)?;
+    /// Starts the files of a new run in `dir`, held by `lock` and cleared by
+    /// [`prepare_new`]: the identity file and the CSV with its header.
+    pub fn create(
+        dir: &Path,
+        lock: FolderLock,
+        identity: RunIdentity,
+    ) -> Result<Self, OutputError> {
+        identity.write(dir)?;
         let path = dir.join("stress_strain.csv");
         let mut file = std::fs::File::create(&path).map_err(OutputError::io(&path))?;
         file.write_all(CSV_HEADER.as_bytes())
             .map_err(OutputError::io(&path))?;
+        let mut csv_hash = crc32fast::Hasher::new();
+        csv_hash.update(CSV_HEADER.as_bytes());
         Ok(Self {
             _lock: lock,
             dir: dir.to_path_buf(),
             csv: std::io::BufWriter::new(file),
+            csv_hash,
             pvd: None,
             state: FilesState {
+                identity,
                 csv_bytes: CSV_HEADER.len() as u64,
+                csv_crc: 0,
                 pvd: None,
                 outputs: vec!["stress_strain.csv".into()],
             },
         })
     }
 
-    /// Continues the files of a run in `dir` as a checkpoint left them: rows after it are
-    /// dropped (the resumed run writes them again).
-    pub fn resume(dir: &Path, state: &FilesState) -> Result<Self, OutputError> {
-        let lock = FolderLock::acquire(dir)?;
+    /// Continues the files of a run in `dir` (held by `lock`) as a checkpoint left them,
+    /// after checking they are that run's: the folder's identity is the checkpoint's, the
+    /// CSV holds at least the checkpointed bytes and they are the same (rows after them are
+    /// dropped: the resumed run writes them again), and every listed field file is there.
+    pub fn resume(dir: &Path, lock: FolderLock, state: &FilesState) -> Result<Self, OutputError> {
+        let folder = RunIdentity::read(dir).unwrap_or_default();
+        if folder != state.identity {
+            return Err(OutputError::ForeignCheckpoint {
+                path: dir.display().to_string(),
+                checkpoint: state.identity.run_id.clone(),
+                started: state.identity.started_utc.clone(),
+                folder: if folder.run_id.is_empty() {
+                    format!("unknown (no readable {IDENTITY_FILE})")
+                } else {
+                    folder.run_id
+                },
+            });
+        }
         let path = dir.join("stress_strain.csv");
         let mut file = std::fs::OpenOptions::new()
+            .read(true)
             .write(true)
             .open(&path)
             .map_err(OutputError::io(&path))?;
+        let csv_hash = checked_prefix(&mut file, &path, state.csv_bytes, state.csv_crc)?;
         file.set_len(state.csv_bytes)
             .map_err(OutputError::io(&path))?;
         std::io::Seek::seek(&mut file, std::io::SeekFrom::End(0))
             .map_err(OutputError::io(&path))?;
+        for (_, name) in state.pvd.iter().flatten() {
+            let vtu = dir.join(name);
+            if !vtu.is_file() {
+                return Err(OutputError::Missing {
+                    path: vtu.display().to_string(),
+                });
+            }
+        }
         Ok(Self {
             _lock: lock,
             dir: dir.to_path_buf(),
             csv: std::io::BufWriter::new(file),
+            csv_hash,
             pvd: state
                 .pvd
                 .clone()
@@ -183,6 +394,7 @@ impl RunFiles {
     /// The state a checkpoint keeps.
     pub fn state(&self) -> FilesState {
         FilesState {
+            csv_crc: self.csv_hash.clone().finalize(),
             pvd: self.pvd.as_ref().map(|p| p.entries().to_vec()),
             ..self.state.clone()
         }
@@ -217,6 +429,8 @@ impl RunFiles {
             r.leg
         );
         self.state.csv_bytes += line.len() as u64 + 1;
+        self.csv_hash.update(line.as_bytes());
+        self.csv_hash.update(b"\n");
         writeln!(self.csv, "{line}")
             .and_then(|_| self.csv.flush())
             .map_err(OutputError::io(&self.dir.join("stress_strain.csv")))

@@ -98,6 +98,10 @@ pub struct Summary {
     /// interruption and how to resume).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub message: Option<String>,
+    /// The part of the set-up that failed, for a run that could not start (`mesh`, `grips`,
+    /// `cells`, …; [`crate::scene::error::RunError::stage`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage: Option<String>,
     pub elements: usize,
     pub nodes: usize,
     pub quadrature_points: usize,
@@ -181,6 +185,53 @@ impl Summary {
             path: path.display().to_string(),
             source,
         })
+    }
+
+    /// The summary of a run that failed before its first step: its status, message and
+    /// stage, and zeros where nothing was counted.
+    pub fn setup_failed(
+        title: &str,
+        stage: &str,
+        message: String,
+        wall: std::time::Duration,
+    ) -> Self {
+        Self {
+            title: title.to_string(),
+            status: Status::Failed,
+            message: Some(message),
+            stage: Some(stage.to_string()),
+            elements: 0,
+            nodes: 0,
+            quadrature_points: 0,
+            atoms_total: 0,
+            steps: 0,
+            dt_seconds: 0.0,
+            dt_stable_seconds: 0.0,
+            simulated_seconds: 0.0,
+            wall_seconds: wall.as_secs_f64(),
+            exact_relaxations: 0,
+            substeps: 0,
+            cached_answers: 0,
+            force_evaluations: 0,
+            factorisations: 0,
+            failed_factorisations: 0,
+            plastic_events: 0,
+            final_nominal_strain: 0.0,
+            peak_nominal_stress_mpa: 0.0,
+            min_nominal_stress_mpa: 0.0,
+            nominal_strain_rate_per_second: 0.0,
+            grip_speed_m_per_s: 0.0,
+            gauge_length_m: 0.0,
+            loaded_area_m2: 0.0,
+            library_cells_used: 0,
+            threads: rayon::current_num_threads(),
+            phases_seconds: Phases::default(),
+            relaxation_times: RelaxationTimes::default(),
+            outputs: vec![SUMMARY_FILE.to_string()],
+            cache: None,
+            resumed_from_step: None,
+            last_checkpoint_step: None,
+        }
     }
 
     /// Whether the run ended as its program asked.

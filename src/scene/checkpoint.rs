@@ -23,8 +23,9 @@ use crate::output::run_files::FilesState;
 use crate::stress::{PointState, ServiceState};
 
 const MAGIC: &[u8; 8] = b"MSTZCKPT";
-/// Version 3: the points' service slots and the service state typed.
-const VERSION: u32 = 3;
+/// Version 4: the run's identity and the CSV's checksum in `files` (version 3: the points' service
+/// slots and the service state typed).
+const VERSION: u32 = 4;
 
 /// The checkpoint's file name in a run folder.
 pub const FILE_NAME: &str = "checkpoint.mstzckpt";

@@ -86,3 +86,24 @@ pub enum RunError {
     )]
     Interrupted { step: usize, dir: String },
 }
+
+impl RunError {
+    /// The part of a run an error stopped: `scene`, `mesh`, `grips`, `cells`, `time step`,
+    /// `checkpoint`, `outputs`, `diagnostics` or `step` (a failure while stepping).
+    pub fn stage(&self) -> &'static str {
+        match self {
+            Self::Config(_) => "scene",
+            Self::Mesh(_) | Self::Gmsh(_) => "mesh",
+            Self::Grips(_) => "grips",
+            Self::Setup(SetupError::Unstable { .. }) => "time step",
+            Self::Setup(SetupError::ForeignLibrary | SetupError::CheckpointMismatch { .. }) => {
+                "checkpoint"
+            }
+            Self::Setup(_) => "cells",
+            Self::Output(_) | Self::Summary(_) => "outputs",
+            Self::Checkpoint(_) => "checkpoint",
+            Self::Diagnostics { .. } => "diagnostics",
+            Self::Inverted { .. } | Self::Stress { .. } | Self::Interrupted { .. } => "step",
+        }
+    }
+}

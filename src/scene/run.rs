@@ -28,7 +28,9 @@ use crate::fe::dynamics::Model;
 use crate::fe::explicit::{Explicit, Inverted};
 use crate::fe::grips::{Drive, Grips};
 use crate::output::progress::Progress;
-use crate::output::run_files::{OutputError, Row, RunFiles, Snapshot};
+use crate::output::run_files::{
+    FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, prepare_new,
+};
 use crate::output::summary::{Status, Summary};
 use crate::rs_cell::Library;
 use crate::stress::cache::CacheReport;
@@ -56,6 +58,8 @@ pub struct RunOptions {
     /// Continue from this checkpoint of the run in `out_dir` (the service must already hold
     /// the checkpoint's service state, see [`RunService::restore`]).
     pub resume: Option<Arc<Checkpoint>>,
+    /// A new run deletes an earlier run's outputs in `out_dir` instead of refusing the folder.
+    pub overwrite: bool,
 }
 
 /// Runs a scene into `options.out_dir`. The summary is written also when the run fails.
@@ -72,7 +76,35 @@ pub fn run_scene(
         path: out.display().to_string(),
         source,
     })?;
-    let mut runner = Runner::new(scene, scene_path, library, options)?;
+    // The folder is this run's from here: locked, and cleared of (or refused for) an earlier
+    // run's outputs; what a killed writer left half-written goes.
+    let lock = FolderLock::acquire(out)?;
+    if options.resume.is_none() {
+        let deleted = prepare_new(out, options.overwrite)?;
+        if !deleted.is_empty() {
+            eprintln!(
+                "deleted the earlier run's {} in {}",
+                deleted.join(", "),
+                out.display()
+            );
+        }
+    }
+    for stale in crate::io::remove_stale_temporaries(out).unwrap_or_default() {
+        eprintln!("removed {}, left by an interrupted write", stale.display());
+    }
+    let mut runner = match Runner::new(scene, scene_path, library, options, lock) {
+        Ok(r) => r,
+        Err(e) => {
+            // A new run that could not start says so in its folder; a resume that could not
+            // leaves the interrupted run's summary as it was.
+            if options.resume.is_none() {
+                let summary =
+                    Summary::setup_failed(&scene.title, e.stage(), e.to_string(), wall.elapsed());
+                let _ = summary.write(out);
+            }
+            return Err(e);
+        }
+    };
     runner.s.phases.setup = wall.elapsed().as_secs_f64();
     let result = runner.run(service);
     let (status, message) = match &result {
@@ -154,6 +186,7 @@ impl<'a> Runner<'a> {
         scene_path: &Path,
         library: &Library,
         options: &RunOptions,
+        lock: FolderLock,
     ) -> Result<Self, RunError> {
         let mesh = build_mesh(scene, scene_path)?;
         let states = assign_cells(scene, library, mesh.element_count())?;
@@ -170,13 +203,14 @@ impl<'a> Runner<'a> {
         let resume = options.resume.as_deref();
         let out = &options.out_dir;
         let files = match resume {
-            None => RunFiles::create(out)?,
-            Some(ck) => RunFiles::resume(out, &ck.files)?,
+            None => {
+                let scene_json = serde_json::to_vec(scene).expect("a scene serialises");
+                let identity =
+                    RunIdentity::new(crc32fast::hash(&scene_json), library.fingerprint());
+                RunFiles::create(out, lock, identity)?
+            }
+            Some(ck) => RunFiles::resume(out, lock, &ck.files)?,
         };
-        // (the folder is ours now: what a killed writer left half-written goes)
-        for stale in crate::io::remove_stale_temporaries(out).unwrap_or_default() {
-            eprintln!("removed {}, left by an interrupted write", stale.display());
-        }
         let program = match resume {
             Some(ck) => ck.program.clone(),
             None => scene.loading.program()?,
@@ -618,6 +652,7 @@ impl<'a> Runner<'a> {
             title: self.scene.title.clone(),
             status,
             message,
+            stage: None,
             elements: self.model.elements(),
             nodes: self.model.nodes(),
             quadrature_points: self.states.len(),
