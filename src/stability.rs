@@ -352,6 +352,7 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
         progress: false,
         resume: None,
         overwrite: true,
+        allow_memory: false,
     };
     let r = run_scene(&scene, Path::new("stress-test"), library, &exact, &options);
     let clean = outputs_are_finite(dir);

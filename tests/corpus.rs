@@ -41,6 +41,13 @@ fn command_for(file: &Path, scratch: &Path) -> Vec<String> {
     match kind {
         "scenes" => vec!["run".into(), f, "--out".into(), out, "--quiet".into()],
         "lammps" => vec!["point".into(), "--cell".into(), f],
+        "mixture" => vec![
+            "point".into(),
+            "--cell".into(),
+            "tests/data/ka250_glass.data".into(),
+            "--mixture".into(),
+            f,
+        ],
         "gmsh" => vec!["mesh".into(), "info".into(), f],
         "library" => vec!["library".into(), "list".into(), "--library".into(), f],
         "cache" => vec!["cache".into(), "info".into(), f],

@@ -204,6 +204,7 @@ fn slow_bar_reactions_balance_and_match_youngs_modulus() {
         progress: false,
         resume: None,
         overwrite: false,
+        allow_memory: false,
     };
     let summary = run_scene(
         &scene,

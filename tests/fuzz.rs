@@ -1,4 +1,5 @@
-//! Property-based fuzzing of every parser: mutated scenes, LAMMPS data files, Gmsh meshes and
+//! Property-based fuzzing of every parser: mutated scenes, LAMMPS data files, mixture files,
+//! Gmsh meshes and
 //! framed binary files (library, cache, checkpoint, snapshots) must give `Ok` or an error,
 //! never a panic. Mutations start from valid files so they reach deep into each parser;
 //! binary mutations are also re-framed with a correct checksum so the decoders themselves see
@@ -117,6 +118,27 @@ proptest! {
     fn lammps_data_never_panics(edits in prop::collection::vec(text_edit(), 1..6)) {
         let text = mutate_text(&glass_text(), &edits);
         let _ = mstz::io::lammps_data::parse_data(&text, Path::new("fuzz.data"), 2);
+    }
+
+    /// A mutated mixture file is refused or gives a potential that evaluates the reference
+    /// glass (its cutoff checked against the cell first, as `mstz point` does).
+    #[test]
+    fn mixtures_never_panic(edits in prop::collection::vec(text_edit(), 1..6)) {
+        use mstz::atomistic::{CutoffKind, LennardJones, Mixture, Request, Workspace};
+        let dir = std::env::temp_dir().join(format!("mstz-fuzz-mixture-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = mutate_text(&toml::to_string(&Mixture::kob_andersen()).unwrap(), &edits);
+        let path = dir.join("mixture.toml");
+        std::fs::write(&path, text).unwrap();
+        if let Ok(m) = Mixture::from_toml_file(&path) {
+            let glass = common::reference_glass();
+            if glass.check_range(m.cutoff).is_ok() {
+                let potential = LennardJones::new(m, CutoffKind::Smooth);
+                let mut ws = Workspace::new(potential.mixture().cutoff, 0.3);
+                let mut forces = vec![[0.0; 3]; glass.len()];
+                let _ = ws.evaluate_system(&potential, &glass, &mut forces, Request::ALL);
+            }
+        }
     }
 
     #[test]

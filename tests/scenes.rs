@@ -94,7 +94,7 @@ fn mistakes_are_named_with_their_line() {
     // A misspelt key: named, with its line.
     let e = parse_err(&BASE.replace("divisions", "divisons"), &[]);
     assert!(
-        e.contains("divisons") && e.contains("scene.toml") && e.contains("line"),
+        e.contains("divisons") && e.contains("scene.toml") && e.contains("is on line 7"),
         "{e}"
     );
     // A wrong type.
@@ -110,6 +110,9 @@ fn mistakes_are_named_with_their_line() {
         &[],
     );
     assert!(e.contains("loading.program[0]"), "{e}");
+    // A title is a line, not a book (it goes into every plot and summary).
+    let e = parse_err(BASE, &[&format!("title=\"{}\"", "x".repeat(5000))]);
+    assert!(e.contains("title") && e.contains("5000 characters"), "{e}");
     // Overrides are checked like the file.
     let e = parse_err(BASE, &["loading.rat=1e8"]);
     assert!(e.contains("rat") && e.contains("--set"), "{e}");
@@ -431,4 +434,39 @@ fn the_last_leg_ends_at_full_speed_and_inner_targets_are_approached_slowly() {
         csv.lines().take(6).map(str::to_string).collect()
     };
     assert_eq!(head(&one_dir), head(&two_dir));
+}
+
+/// A run says what it will hold in memory, and one that would not fit in the memory
+/// available (here `MSTZ_MEMORY_GB`, a batch job's allocation) is refused before it starts,
+/// unless `--allow-memory`.
+#[test]
+fn a_run_too_big_for_the_memory_available_is_refused_unless_allowed() {
+    let dir = common::scratch("scene-memory");
+    let scene = tiny_scene(&dir);
+    let run = |out: &str, extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_mstz"))
+            .args(["run", scene.to_str().unwrap(), "--quiet", "--out"])
+            .arg(dir.join(out))
+            .args(["--set", "time.max_steps=2"])
+            .args(extra)
+            // 100 kB: less than the 12 points' states (about 14 kB each)
+            .env("MSTZ_MEMORY_GB", "1e-4")
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let (ok, err) = run("refused", &[]);
+    assert!(!ok, "{err}");
+    assert!(
+        err.contains("memory estimate: 0.00 GiB (12 points")
+            && err.contains("MSTZ_MEMORY_GB")
+            && err.contains("--allow-memory"),
+        "{err}"
+    );
+    assert_eq!(summary(&dir.join("refused"))["stage"], "memory");
+    let (ok, err) = run("allowed", &["--allow-memory"]);
+    assert!(ok, "{err}");
 }

@@ -107,6 +107,9 @@ fn default_cutoff() -> f64 {
     PAPER_CUTOFF
 }
 
+/// The largest cutoff a mixture may have, in its largest sigma.
+pub const MAX_CUTOFF_SIGMAS: f64 = 10.0;
+
 impl Mixture {
     /// The standard Kob–Andersen mixture (eps_AB = 1.5, eps_BB = 0.5, sig_AB = 0.8,
     /// sig_BB = 0.88); the paper's table swaps AB and BB, which we read as a typo.
@@ -182,6 +185,19 @@ impl Mixture {
                     format!("must be finite and > 0, found {v}"),
                 ));
             }
+        }
+        // The cutoff sizes the neighbour lists: at glass density (about 1.2) a cutoff of c
+        // sigma gives about 5 c^3 neighbours per atom, so 10 sigma is thousands already.
+        let sigma = self.sigma_aa.max(self.sigma_ab).max(self.sigma_bb);
+        if self.cutoff > MAX_CUTOFF_SIGMAS * sigma {
+            return Err(ConfigError::value(
+                "cutoff",
+                format!(
+                    "{} is over {MAX_CUTOFF_SIGMAS} times the largest sigma ({sigma}): about {:.0e} neighbours per atom at glass density",
+                    self.cutoff,
+                    5.0 * (self.cutoff / sigma).powi(3)
+                ),
+            ));
         }
         if !(0.0..=1.0).contains(&self.fraction_b) {
             return Err(ConfigError::value(

@@ -24,6 +24,10 @@ pub struct System {
     pub positions: Vec<[f64; 3]>,
 }
 
+/// The most neighbours per atom a cutoff may imply (a Lennard-Jones glass at the usual 2.5
+/// sigma has about 80).
+pub const MAX_NEIGHBOURS: f64 = 10_000.0;
+
 impl System {
     /// A system; checks that types and positions have the same length and are finite.
     pub fn new(
@@ -54,6 +58,52 @@ impl System {
 
     pub fn len(&self) -> usize {
         self.positions.len()
+    }
+
+    /// Neighbours per atom a pair range implies at this cell's density (4/3 π r³ N/V).
+    pub fn neighbours_within(&self, range: f64) -> f64 {
+        let density = self.len() as f64 / self.cell.volume();
+        4.0 / 3.0 * std::f64::consts::PI * range.powi(3) * density
+    }
+
+    /// Refuses a pair range whose neighbour lists would not fit in memory
+    /// ([`MAX_NEIGHBOURS`] per atom).
+    pub fn check_range(&self, range: f64) -> Result<(), AtomisticError> {
+        let per_atom = self.neighbours_within(range);
+        if per_atom > MAX_NEIGHBOURS || !per_atom.is_finite() {
+            return Err(AtomisticError::TooManyNeighbours {
+                range,
+                density: self.len() as f64 / self.cell.volume(),
+                per_atom,
+                limit: MAX_NEIGHBOURS,
+            });
+        }
+        Ok(())
+    }
+
+    /// The closest pair of atoms (periodic images included) nearer than `range`: `(i, j,
+    /// distance)` with i < j, or None.
+    pub fn closest_pair(&self, range: f64) -> Option<(usize, usize, f64)> {
+        let mut list = NeighbourList::new(range, 0.0);
+        list.build(&self.cell, &self.positions);
+        let mut shifts = Vec::new();
+        list.populate_shifts(&self.cell, &mut shifts);
+        let mut best: Option<(usize, usize, f64)> = None;
+        for i in 0..self.len() {
+            let (js, images) = list.neighbours_of(i);
+            let ri = self.positions[i];
+            for (&j, &k) in js.iter().zip(images) {
+                let (rj, t) = (self.positions[j as usize], shifts[k as usize]);
+                let d = (0..3)
+                    .map(|c| (rj[c] - ri[c] + t[c]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if d < range && best.is_none_or(|b| d < b.2) {
+                    best = Some((i.min(j as usize), i.max(j as usize), d));
+                }
+            }
+        }
+        best
     }
 
     pub fn is_empty(&self) -> bool {
@@ -418,6 +468,18 @@ mod tests {
     use super::*;
     use crate::atomistic::LennardJones;
     use rand::{Rng, SeedableRng};
+
+    /// The closest pair is found across the periodic boundary, and none beyond the range.
+    #[test]
+    fn the_closest_pair_counts_periodic_images() {
+        let cell = Cell::new(Matrix3::from_diagonal_element(4.0)).unwrap();
+        let positions = vec![[0.05, 1.0, 1.0], [3.0, 3.0, 3.0], [3.9, 1.0, 1.0]];
+        let s = System::new(cell, vec![0, 1, 0], positions).unwrap();
+        let (i, j, d) = s.closest_pair(0.5).expect("atoms 0 and 2 are 0.15 apart");
+        assert_eq!((i, j), (0, 2));
+        assert!((d - 0.15).abs() < 1e-12, "{d}");
+        assert_eq!(s.closest_pair(0.1), None);
+    }
 
     /// The AVX2 build of the pair loop gives bitwise the portable one's energy, forces and
     /// virial (no fused multiply-adds, sums in the same order).

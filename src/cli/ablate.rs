@@ -139,7 +139,8 @@ fn run_variants(args: &AblateArgs, spec: &AblationSpec, out: &Path) -> Result<()
         );
         // (a variant run again replaces its earlier run)
         let start = super::run::Start::New { overwrite: true };
-        if let Err(e) = super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, start)
+        if let Err(e) =
+            super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, start, false)
         {
             eprintln!("variant '{}' failed: {e:#}", v.name);
         }

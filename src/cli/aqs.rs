@@ -77,7 +77,9 @@ pub fn run(args: AqsArgs) -> Result<()> {
         bail!("--max must be finite and > 0, found {}", args.max);
     }
     let (system, lib) = load_cell(&args.cell, &library_path(&args.library))?;
-    let potential = args.potential.potential(lib.as_ref())?;
+    let potential = args
+        .potential
+        .potential_for(&system, &args.cell, lib.as_ref())?;
     let settings = ServiceSettings {
         minimiser: args.minimiser.kind()?,
         minimise: args.minimiser.settings()?,

@@ -112,6 +112,26 @@ pub struct PotentialArgs {
 }
 
 impl PotentialArgs {
+    /// [`Self::potential`] for the cell `system` (read from `cell`): refused when its
+    /// cutoff would give the cell's atoms more neighbours than fit in memory.
+    pub fn potential_for(
+        &self,
+        system: &System,
+        cell: &str,
+        library: Option<&Library>,
+    ) -> Result<LennardJones> {
+        let potential = self.potential(library)?;
+        system
+            .check_range(potential.mixture().cutoff)
+            .with_context(|| {
+                format!(
+                    "--cell {cell} with the mixture {}",
+                    self.mixture.as_deref().unwrap_or("of the library")
+                )
+            })?;
+        Ok(potential)
+    }
+
     /// The potential, defaulting to the library's (if any) or Kob–Andersen smooth.
     pub fn potential(&self, library: Option<&Library>) -> Result<LennardJones> {
         let mixture = match (&self.mixture, library) {

@@ -59,7 +59,9 @@ pub fn parse_matrix(text: &str, what: &str) -> Result<Matrix3<f64>> {
 
 pub fn run(args: PointArgs) -> Result<()> {
     let (mut system, lib) = load_cell(&args.cell, &library_path(&args.library))?;
-    let potential = args.potential.potential(lib.as_ref())?;
+    let potential = args
+        .potential
+        .potential_for(&system, &args.cell, lib.as_ref())?;
     if let Some(text) = &args.deform {
         let f = parse_matrix(text, "--deform")?;
         let det = f.determinant();

@@ -113,7 +113,7 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                         .with_context(|| format!("run '{}': cannot resume", run.name))?;
                     let (scene, path) = (ck.scene.clone(), ck.scene_path.clone());
                     let start = super::run::Start::Resume(Box::new(ck));
-                    super::run::run_loaded(&scene, &path, &dir, args.threads, true, start)
+                    super::run::run_loaded(&scene, &path, &dir, args.threads, true, start, false)
                 }
                 _ => {
                     say(&format!(
@@ -123,7 +123,15 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                     ));
                     // (what is there did not complete and left no checkpoint: it is replaced)
                     let start = super::run::Start::New { overwrite: true };
-                    super::run::run_loaded(scene, &r.scene(run), &dir, args.threads, true, start)
+                    super::run::run_loaded(
+                        scene,
+                        &r.scene(run),
+                        &dir,
+                        args.threads,
+                        true,
+                        start,
+                        false,
+                    )
                 }
             };
             if mstz::scene::run::stop_requested() {

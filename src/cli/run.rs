@@ -39,6 +39,10 @@ pub struct RunArgs {
     /// refused: nothing of an earlier run is lost or mixed into this one).
     #[arg(long, conflicts_with = "resume")]
     pub overwrite: bool,
+    /// Run even when the memory estimate exceeds 90 % of the memory available (the machine's,
+    /// or MSTZ_MEMORY_GB).
+    #[arg(long)]
+    pub allow_memory: bool,
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
@@ -58,6 +62,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             args.threads,
             !args.quiet,
             Start::Resume(Box::new(ck)),
+            args.allow_memory,
         ));
     }
     let scene_file = args
@@ -82,6 +87,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         Start::New {
             overwrite: args.overwrite,
         },
+        args.allow_memory,
     ))
 }
 
@@ -164,6 +170,7 @@ pub fn run_loaded(
     threads: Option<usize>,
     progress: bool,
     start: Start,
+    allow_memory: bool,
 ) -> Result<Summary> {
     let (resume, overwrite) = match start {
         Start::New { overwrite } => (None, overwrite),
@@ -199,6 +206,7 @@ pub fn run_loaded(
         progress,
         resume: resume.map(std::sync::Arc::new),
         overwrite,
+        allow_memory,
     };
     eprintln!(
         "running '{}' on {} threads into {}",
@@ -281,6 +289,7 @@ pub fn default_job() -> Result<()> {
         None,
         true,
         Start::New { overwrite: true },
+        false,
     )?;
     println!(
         "open {}/stress_strain.png for the loop, {}/fields.pvd in ParaView for the fields",

@@ -38,8 +38,36 @@ pub fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Confi
     })?;
     toml::from_str(&text).map_err(|e: toml::de::Error| ConfigError::Parse {
         path: name(),
-        message: e.to_string(),
+        message: toml_message(&text, &e),
     })
+}
+
+/// A TOML error's message, with the line of an unknown key added: the parser reports a key
+/// inside a tagged table (a mesh `kind`, a block `kind`) at the table's start.
+pub fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let message = e.to_string();
+    let Some(key) = message
+        .split("unknown field `")
+        .nth(1)
+        .and_then(|rest| rest.split('`').next())
+    else {
+        return message;
+    };
+    let lines: Vec<usize> = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            l.trim_start()
+                .strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map(|(i, _)| i + 1)
+        .collect();
+    match lines.as_slice() {
+        [] => message,
+        [one] => format!("{message}(the key `{key}` is on line {one})"),
+        more => format!("{message}(the key `{key}` is on lines {more:?})"),
+    }
 }
 
 impl ConfigError {
@@ -72,6 +100,15 @@ pub enum AtomisticError {
     InvertedDeformation { det: f64, context: String },
     #[error("non-finite value in {what}")]
     NonFinite { what: String },
+    #[error(
+        "a cutoff of {range} at this cell's density ({density:.4} atoms per unit volume) gives about {per_atom:.1e} neighbours per atom; at most {limit} are accepted (is the cutoff in the cell's length unit?)"
+    )]
+    TooManyNeighbours {
+        range: f64,
+        density: f64,
+        per_atom: f64,
+        limit: f64,
+    },
     #[error("{path}:{line}: {message}")]
     DataFile {
         path: String,
@@ -113,8 +150,8 @@ pub enum LibraryError {
         stored: u32,
         computed: u32,
     },
-    #[error("{path}: file is truncated ({len} bytes)")]
-    Truncated { path: String, len: usize },
+    #[error("{path}: {reason}")]
+    Length { path: String, reason: String },
     #[error("{path}: cannot decode library: {message}")]
     Decode { path: String, message: String },
     #[error("{path}: library is inconsistent: {message}")]

@@ -23,12 +23,27 @@ pub enum FrameError {
         found: u32,
         expected: u32,
     },
-    #[error("truncated or padded: header says {expected} payload bytes, file has {found}")]
+    #[error("{}", length_text(*expected, *found))]
     Length { expected: u64, found: u64 },
+    #[error("truncated: {found} bytes, shorter than the {HEADER_LEN}-byte header")]
+    Header { found: u64 },
     #[error(
         "checksum mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt"
     )]
     Checksum { stored: u32, computed: u32 },
+}
+
+/// What a payload of `found` bytes where the header says `expected` is: cut short, or with
+/// bytes after it.
+fn length_text(expected: u64, found: u64) -> String {
+    if found < expected {
+        format!("truncated: the header says {expected} payload bytes, the file holds {found}")
+    } else {
+        format!(
+            "{} bytes of trailing data after the {expected}-byte payload (the file was appended to or padded)",
+            found - expected
+        )
+    }
 }
 
 /// Errors reading or writing a framed file; each names it.
@@ -134,8 +149,7 @@ pub fn unframe_versions<'a>(
         return Err(FrameError::Magic { kind });
     }
     if bytes.len() < HEADER_LEN {
-        return Err(FrameError::Length {
-            expected: 0,
+        return Err(FrameError::Header {
             found: bytes.len() as u64,
         });
     }
@@ -185,6 +199,23 @@ mod tests {
             unframe(&bytes[..bytes.len() - 1], b"MSTZTEST", 3, "test"),
             Err(FrameError::Length { .. })
         ));
+        // A cut file says truncated, a padded one says trailing data: the cause, not a guess.
+        let cut = unframe(&bytes[..bytes.len() - 1], b"MSTZTEST", 3, "test").unwrap_err();
+        assert!(cut.to_string().starts_with("truncated"), "{cut}");
+        let mut padded = bytes.clone();
+        padded.extend_from_slice(b"xx");
+        let pad = unframe(&padded, b"MSTZTEST", 3, "test").unwrap_err();
+        assert!(
+            pad.to_string().starts_with("2 bytes of trailing data"),
+            "{pad}"
+        );
+        let short = unframe(&bytes[..10], b"MSTZTEST", 3, "test").unwrap_err();
+        assert!(
+            short
+                .to_string()
+                .contains("shorter than the 24-byte header"),
+            "{short}"
+        );
         assert!(matches!(
             unframe(&bytes, b"MSTZCACH", 3, "test"),
             Err(FrameError::Magic { .. })

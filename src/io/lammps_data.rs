@@ -77,7 +77,8 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     // allocated (a corrupt header may claim 10^18 atoms); such a file fails below, with the
     // count of atoms it does have.
     let slots = natoms.min(lines.len() - k.min(lines.len()));
-    let mut atoms: Vec<Option<(u8, [f64; 3])>> = vec![None; slots];
+    // (type, position, line) by id
+    let mut atoms: Vec<Option<(u8, [f64; 3], usize)>> = vec![None; slots];
     let mut seen_atoms = false;
     while k < lines.len() {
         let l = strip(lines[k]);
@@ -103,14 +104,39 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     }
     let mut types = Vec::with_capacity(natoms);
     let mut positions = Vec::with_capacity(natoms);
+    let mut atom_lines = Vec::with_capacity(natoms);
     for (i, a) in atoms.into_iter().enumerate() {
-        let (t, r) =
+        let (t, r, line) =
             a.ok_or_else(|| err(path, lines.len(), format!("atom id {} missing", i + 1)))?;
         types.push(t);
         positions.push(r);
+        atom_lines.push(line);
     }
-    System::new(header.cell, types, positions).map_err(|e| err(path, 0, e.to_string()))
+    let system =
+        System::new(header.cell, types, positions).map_err(|e| err(path, 0, e.to_string()))?;
+    if let Some((i, j, d)) = system.closest_pair(MIN_PAIR_DISTANCE) {
+        return Err(err(
+            path,
+            atom_lines[j],
+            format!(
+                "atoms {} (line {}) and {} are {d:.3e} apart (periodic images included): overlapping atoms (at least {MIN_PAIR_DISTANCE} sigma expected)",
+                i + 1,
+                atom_lines[i],
+                j + 1
+            ),
+        ));
+    }
+    Ok(system)
 }
+
+/// The largest atom count a data file may declare (RS-cells hold hundreds).
+pub const MAX_ATOMS: usize = 10_000_000;
+
+/// How far outside the cell (in cell lengths, image flags applied) an atom may lie.
+pub const MAX_CELL_LENGTHS: f64 = 100.0;
+
+/// Atoms closer than this (reduced length) overlap: their energy is beyond any glass's.
+pub const MIN_PAIR_DISTANCE: f64 = 0.2;
 
 /// The header, from line 2 to the first section keyword; also returns the index of the
 /// keyword's line.
@@ -138,11 +164,11 @@ fn parse_header(
         match words.as_slice() {
             [n, "atoms"] => {
                 let v = parse_int(Some(n), path, lineno, "atom count")?;
-                if v <= 0 {
+                if v <= 0 || v > MAX_ATOMS as i64 {
                     return Err(err(
                         path,
                         lineno,
-                        format!("atom count must be > 0, found {v}"),
+                        format!("atom count must lie in 1..={MAX_ATOMS}, found {v}"),
                     ));
                 }
                 natoms = Some(v as usize);
@@ -248,7 +274,7 @@ fn read_atoms(
     mut k: usize,
     path: &Path,
     header: &Header,
-    atoms: &mut [Option<(u8, [f64; 3])>],
+    atoms: &mut [Option<(u8, [f64; 3], usize)>],
 ) -> Result<usize, AtomisticError> {
     let natoms = header.natoms;
     let mut count = 0;
@@ -276,7 +302,7 @@ fn read_atoms(
         if slot.is_some() {
             return Err(err(path, lineno, format!("atom id {id} appears twice")));
         }
-        *slot = Some(atom);
+        *slot = Some((atom.0, atom.1, lineno));
         count += 1;
     }
     if count < natoms {
@@ -337,6 +363,20 @@ fn parse_atom(
             parse_int(Some(w[7]), path, lineno, "iz")? as f64,
         );
         r += header.h * n;
+    }
+    let s = header.cell.inverse() * r;
+    if s.iter().any(|x| !(x.abs() <= MAX_CELL_LENGTHS)) {
+        return Err(err(
+            path,
+            lineno,
+            format!(
+                "atom id {id}: at ({:e}, {:e}, {:e}) (image flags applied), {:.3e} cell lengths from the cell; at most {MAX_CELL_LENGTHS} accepted",
+                r.x,
+                r.y,
+                r.z,
+                s.amax()
+            ),
+        ));
     }
     Ok((id as usize, ((t - 1) as u8, [r.x, r.y, r.z])))
 }
@@ -503,7 +543,7 @@ mod tests {
             (good.replace("2 atoms", "two atoms"), ":3:"),
             (
                 good.replace("2 atoms", "5504538195551781160 atoms"),
-                "header says 5504538195551781160",
+                "atom count must lie in 1..=10000000, found 5504538195551781160",
             ),
         ];
         for (text, needle) in cases {

@@ -121,6 +121,9 @@ pub fn import_cell(
     let mut system = read_data_file(path, 2).map_err(LibraryError::Read)?;
     check_composition(&system).map_err(|e| bad(e.into()))?;
     check_inside(&system).map_err(|e| bad(e.into()))?;
+    system
+        .check_range(potential.cutoff())
+        .map_err(|e| bad(e.to_string()))?;
     system.wrap();
     let mut ws = Workspace::new(potential.cutoff(), DEFAULT_SKIN);
     let mut forces = vec![[0.0; 3]; system.len()];

@@ -139,7 +139,20 @@ impl LibrarySpec {
             return Err(ConfigError::value("cells", "must be >= 1, found 0"));
         }
         self.mixture.validate().map_err(|e| e.within("mixture"))?;
-        self.protocol.validate().map_err(|e| e.within("protocol"))
+        self.protocol.validate().map_err(|e| e.within("protocol"))?;
+        // (the glasses are made at the protocol's density: their neighbour lists must fit)
+        let (cutoff, density) = (self.mixture.cutoff, self.protocol.density);
+        let per_atom = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3) * density;
+        let limit = crate::atomistic::system::MAX_NEIGHBOURS;
+        if per_atom > limit {
+            return Err(ConfigError::value(
+                "mixture.cutoff",
+                format!(
+                    "{cutoff} at protocol.density {density} gives about {per_atom:.1e} neighbours per atom; at most {limit} accepted"
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -290,10 +303,12 @@ impl Library {
                     found,
                     expected,
                 },
-                FrameError::Length { .. } => LibraryError::Truncated {
-                    path: p(),
-                    len: bytes.len(),
-                },
+                e @ (FrameError::Length { .. } | FrameError::Header { .. }) => {
+                    LibraryError::Length {
+                        path: p(),
+                        reason: e.to_string(),
+                    }
+                }
                 FrameError::Checksum { stored, computed } => LibraryError::Checksum {
                     path: p(),
                     stored,
@@ -329,6 +344,13 @@ impl Library {
                     c.positions.len()
                 )));
             }
+            if c.positions.is_empty() || c.positions.len() > crate::io::lammps_data::MAX_ATOMS {
+                return Err(bad(format!(
+                    "cell {k}: {} atoms; 1..={} accepted",
+                    c.positions.len(),
+                    crate::io::lammps_data::MAX_ATOMS
+                )));
+            }
             if c.types.iter().any(|&t| t > 1) {
                 return Err(bad(format!("cell {k}: atom type outside 0..=1")));
             }
@@ -338,6 +360,16 @@ impl Library {
             }
             if c.positions.iter().flatten().any(|x| !x.is_finite()) {
                 return Err(bad(format!("cell {k}: non-finite position")));
+            }
+            // (the neighbour lists the library's cutoff gives in this cell must fit)
+            let density = c.positions.len() as f64 / h.determinant().abs();
+            let cutoff = self.spec.mixture.cutoff;
+            let per_atom = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3) * density;
+            if per_atom > crate::atomistic::system::MAX_NEIGHBOURS {
+                return Err(bad(format!(
+                    "cell {k}: the cutoff {cutoff} gives about {per_atom:.1e} neighbours per atom at its density {density:.4}; at most {} accepted",
+                    crate::atomistic::system::MAX_NEIGHBOURS
+                )));
             }
             if let Some(m) = &c.moduli
                 && !(m.bulk.is_finite() && m.bulk > 0.0 && m.shear.is_finite() && m.shear > 0.0)

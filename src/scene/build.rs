@@ -135,26 +135,92 @@ pub fn model_and_time_step(
     Ok((model, dt, stable))
 }
 
-/// Warns when the `newton` Hessian factors of all points would take more than 4 GiB.
-pub fn warn_factor_memory(scene: &Scene, states: &[PointState]) {
-    if scene.relaxation.minimiser != MinimiserKind::Newton {
-        return;
+/// What a run will hold in memory, by part (bytes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryEstimate {
+    /// The points' states: positions now and one step back, and their records.
+    pub points: f64,
+    /// The `newton` Hessian factors (packed f32 lower triangle of the 3N×3N Hessian).
+    pub factors: f64,
+    /// The cache store at its capacity.
+    pub cache: f64,
+}
+
+impl MemoryEstimate {
+    pub fn total(&self) -> f64 {
+        self.points + self.factors + self.cache
     }
-    // packed f32 lower triangle of the 3N×3N Hessian
-    let bytes: f64 = states
-        .iter()
-        .map(|s| {
-            let n = 3 * s.types.len() as u64;
-            (2 * n * (n + 1)) as f64
-        })
-        .sum();
-    let gib = bytes / (1u64 << 30) as f64;
-    if gib > 4.0 {
-        eprintln!(
-            "warning: relaxation.minimiser = \"newton\" keeps a Hessian factor of {:.1} MB per point: {} points need about {gib:.1} GiB (lbfgs needs almost none)",
-            bytes / states.len() as f64 / 1e6,
-            states.len()
-        );
+}
+
+/// Bytes a cache entry takes with its kd-tree node (key, value, tangent, path, curvature).
+const CACHE_ENTRY_BYTES: f64 = 700.0;
+
+/// The memory a run of `scene` on `states` will hold.
+pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
+    let atoms = |s: &PointState| s.types.len() as f64;
+    let points = states.iter().map(|s| 2048.0 + 48.0 * atoms(s)).sum();
+    let factors = if scene.relaxation.minimiser == MinimiserKind::Newton {
+        states
+            .iter()
+            .map(|s| {
+                let n = 3.0 * atoms(s);
+                2.0 * n * (n + 1.0)
+            })
+            .sum()
+    } else {
+        0.0
+    };
+    let cache = if scene.cache.enabled {
+        scene.cache.capacity as f64 * CACHE_ENTRY_BYTES
+    } else {
+        0.0
+    };
+    MemoryEstimate {
+        points,
+        factors,
+        cache,
+    }
+}
+
+/// The memory this process may use: `MSTZ_MEMORY_GB` when set (a batch job's allocation),
+/// else the machine's physical memory (bytes; None when unknown).
+pub fn memory_available() -> Option<f64> {
+    if let Some(gb) = std::env::var("MSTZ_MEMORY_GB")
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|g| *g > 0.0)
+    {
+        return Some(gb * (1u64 << 30) as f64);
+    }
+    // SAFETY: sysconf reads a system constant and has no preconditions.
+    let (pages, size) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    (pages > 0 && size > 0).then_some(pages as f64 * size as f64)
+}
+
+/// Says what the run will hold and refuses one that would not fit in the memory available
+/// (unless `allow`).
+pub fn check_memory(scene: &Scene, states: &[PointState], allow: bool) -> Result<(), SetupError> {
+    let m = memory_estimate(scene, states);
+    let gib = |b: f64| b / (1u64 << 30) as f64;
+    eprintln!(
+        "memory estimate: {:.2} GiB ({} points {:.2} GiB, newton factors {:.2} GiB, cache at capacity {:.2} GiB)",
+        gib(m.total()),
+        states.len(),
+        gib(m.points),
+        gib(m.factors),
+        gib(m.cache)
+    );
+    match memory_available() {
+        Some(limit) if m.total() > 0.9 * limit && !allow => Err(SetupError::Memory {
+            estimate_gib: gib(m.total()),
+            available_gib: gib(limit),
+        }),
+        _ => Ok(()),
     }
 }
 

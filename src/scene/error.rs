@@ -27,6 +27,13 @@ pub enum SetupError {
     )]
     Unstable { dt: f64, stable: f64 },
     #[error(
+        "the run would hold about {estimate_gib:.1} GiB, over 90 % of the {available_gib:.1} GiB available (MSTZ_MEMORY_GB, or the machine's memory); use relaxation.minimiser = \"lbfgs\" (no Hessian factors), a smaller cache.capacity or a coarser mesh, or pass --allow-memory to run anyway"
+    )]
+    Memory {
+        estimate_gib: f64,
+        available_gib: f64,
+    },
+    #[error(
         "the checkpoint was written with a different RS-cell library; resume with the library the run started with"
     )]
     ForeignLibrary,
@@ -89,13 +96,14 @@ pub enum RunError {
 
 impl RunError {
     /// The part of a run an error stopped: `scene`, `mesh`, `grips`, `cells`, `time step`,
-    /// `checkpoint`, `outputs`, `diagnostics` or `step` (a failure while stepping).
+    /// `memory`, `checkpoint`, `outputs`, `diagnostics` or `step` (a failure while stepping).
     pub fn stage(&self) -> &'static str {
         match self {
             Self::Config(_) => "scene",
             Self::Mesh(_) | Self::Gmsh(_) => "mesh",
             Self::Grips(_) => "grips",
             Self::Setup(SetupError::Unstable { .. }) => "time step",
+            Self::Setup(SetupError::Memory { .. }) => "memory",
             Self::Setup(SetupError::ForeignLibrary | SetupError::CheckpointMismatch { .. }) => {
                 "checkpoint"
             }

@@ -45,7 +45,7 @@ impl Scene {
         // Parse the file as written first, so that errors carry its line numbers.
         let scene: Scene = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: name.clone(),
-            message: e.to_string(),
+            message: crate::error::base::toml_message(text, &e),
         })?;
         let scene = if overrides.is_empty() {
             scene

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use super::build::{
-    assign_cells, build_mesh, diagnostics, grips, model_and_time_step, warn_factor_memory,
+    assign_cells, build_mesh, check_memory, diagnostics, grips, model_and_time_step,
 };
 use super::checkpoint::Checkpoint;
 pub use super::error::{RunError, SetupError};
@@ -60,6 +60,8 @@ pub struct RunOptions {
     pub resume: Option<Arc<Checkpoint>>,
     /// A new run deletes an earlier run's outputs in `out_dir` instead of refusing the folder.
     pub overwrite: bool,
+    /// Run even when the memory estimate exceeds the memory available.
+    pub allow_memory: bool,
 }
 
 /// Runs a scene into `options.out_dir`. The summary is written also when the run fails.
@@ -197,7 +199,7 @@ impl<'a> Runner<'a> {
             ids.len()
         };
         let (model, dt, dt_stable) = model_and_time_step(scene, library, mesh, &states)?;
-        warn_factor_memory(scene, &states);
+        check_memory(scene, &states, options.allow_memory)?;
         let grips = grips(scene, &model.mesh)?;
         let (speed, rate) = scene.loading.speed_and_rate(grips.gauge)?;
         let resume = options.resume.as_deref();

@@ -5,10 +5,23 @@ use super::Scene;
 use super::config::{MAX_ELEMENTS, MeshSpec, positive, value_error};
 use crate::error::base::ConfigError;
 
+/// The longest scene title accepted.
+pub const MAX_TITLE_CHARS: usize = 1000;
+
 impl Scene {
     /// Checks values that types cannot.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.units.validate()?;
+        // (the title goes into plots and summaries: a page of text, not a book)
+        if self.title.chars().count() > MAX_TITLE_CHARS {
+            return Err(value_error(
+                "title",
+                &format!(
+                    "{} characters; at most {MAX_TITLE_CHARS}",
+                    self.title.chars().count()
+                ),
+            ));
+        }
         match &self.mesh {
             MeshSpec::Box { size, divisions } => {
                 for (i, s) in size.iter().enumerate() {
