@@ -470,3 +470,51 @@ fn a_run_too_big_for_the_memory_available_is_refused_unless_allowed() {
     let (ok, err) = run("allowed", &["--allow-memory"]);
     assert!(ok, "{err}");
 }
+
+/// `relaxation.factor_memory_mb` holds the kept `newton` factors within its budget after
+/// every step, the points relaxed longest ago losing theirs first; the run stays the same on
+/// any number of threads and close to the unlimited one (a dropped factor is rebuilt, and
+/// the relaxation converges to the same tolerance).
+#[test]
+fn the_newton_factor_budget_drops_and_rebuilds_factors_deterministically() {
+    let dir = common::scratch("scene-factor-budget");
+    let scene = tiny_scene(&dir);
+    let newton = ["--set", "relaxation.minimiser=\"newton\""];
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = newton.to_vec();
+        args.extend_from_slice(extra);
+        let (ok, _, err) = run_scene(&scene, &out, &args);
+        assert!(ok, "{name}: {err}");
+        out
+    };
+    let unlimited = run("unlimited", &["--set", "relaxation.factor_memory_mb=inf"]);
+    // about 1.1 MB a factor: room for two of the twelve points'
+    let budget = ["--set", "relaxation.factor_memory_mb=2.5"];
+    let one = run("budget-1", &[&budget[..], &["--threads", "1"]].concat());
+    let two = run("budget-2", &[&budget[..], &["--threads", "2"]].concat());
+    let (s, u) = (summary(&one), summary(&unlimited));
+    assert_eq!(u["factors"]["dropped"], 0, "{u}");
+    assert_eq!(u["factors"]["kept"], 12, "{u}");
+    assert!(s["factors"]["kept"].as_u64().unwrap() <= 2, "{s}");
+    assert!(s["factors"]["dropped"].as_u64().unwrap() >= 10, "{s}");
+    assert!(s["factors"]["rebuilt"].as_u64().unwrap() > 0, "{s}");
+    assert!(
+        s["factorisations"].as_u64() > u["factorisations"].as_u64(),
+        "a dropped factor is made again"
+    );
+    assert!(s["peak_rss_mb"].as_f64().unwrap() > 1.0, "{s}");
+    let csv = |d: &Path| std::fs::read_to_string(d.join("stress_strain.csv")).unwrap();
+    assert_eq!(
+        csv(&one),
+        csv(&two),
+        "1 and 2 threads differ under the budget"
+    );
+    let c =
+        mstz::scene::compare::compare(&unlimited, &one, mstz::scene::compare::Until::End).unwrap();
+    assert!(
+        c.curve_error < 2e-2,
+        "curve error {} against the unlimited run",
+        c.curve_error
+    );
+}

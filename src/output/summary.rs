@@ -145,6 +145,34 @@ pub struct Summary {
     pub resumed_from_step: Option<usize>,
     /// The step of the last checkpoint written (None: none written).
     pub last_checkpoint_step: Option<usize>,
+    /// The process's peak resident memory (MB, getrusage), over this session.
+    #[serde(default)]
+    pub peak_rss_mb: f64,
+    /// The `newton` factors kept at the end, and dropped and rebuilt by the budget.
+    #[serde(default)]
+    pub factors: FactorCounts,
+}
+
+/// The `newton` Hessian factors under `relaxation.factor_memory_mb`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct FactorCounts {
+    /// Points holding a factor at the end.
+    pub kept: u64,
+    /// Factors dropped to keep the budget.
+    pub dropped: u64,
+    /// Dropped factors made again by a later relaxation.
+    pub rebuilt: u64,
+}
+
+/// This process's peak resident memory (MB) so far; 0 where unknown.
+pub fn peak_rss_mb() -> f64 {
+    // SAFETY: getrusage writes into the struct it is given and has no other precondition.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return 0.0;
+    }
+    // ru_maxrss is in kilobytes on Linux
+    usage.ru_maxrss as f64 / 1024.0
 }
 
 /// The file name of a run's summary.
@@ -231,6 +259,8 @@ impl Summary {
             cache: None,
             resumed_from_step: None,
             last_checkpoint_step: None,
+            peak_rss_mb: peak_rss_mb(),
+            factors: FactorCounts::default(),
         }
     }
 

@@ -140,7 +140,8 @@ pub fn model_and_time_step(
 pub struct MemoryEstimate {
     /// The points' states: positions now and one step back, and their records.
     pub points: f64,
-    /// The `newton` Hessian factors (packed f32 lower triangle of the 3N×3N Hessian).
+    /// The `newton` Hessian factors (packed f32 lower triangle of the 3N×3N Hessian), at most
+    /// `relaxation.factor_memory_mb`.
     pub factors: f64,
     /// The cache store at its capacity.
     pub cache: f64,
@@ -160,13 +161,17 @@ pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
     let atoms = |s: &PointState| s.types.len() as f64;
     let points = states.iter().map(|s| 2048.0 + 48.0 * atoms(s)).sum();
     let factors = if scene.relaxation.minimiser == MinimiserKind::Newton {
-        states
+        let all: f64 = states
             .iter()
             .map(|s| {
                 let n = 3.0 * atoms(s);
                 2.0 * n * (n + 1.0)
             })
-            .sum()
+            .sum();
+        // the budget holds them after each step; one step may add a factor per point it
+        // relaxes, so count one point's worth over it
+        let one = all / states.len().max(1) as f64;
+        all.min(scene.relaxation.factor_memory_mb * 1e6 + one)
     } else {
         0.0
     };

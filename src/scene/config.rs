@@ -158,6 +158,10 @@ pub struct RelaxationSpec {
     pub max_increment: f64,
     /// `newton` only: refactorise when a step contracts the gradient by less than this.
     pub refactor_contraction: f64,
+    /// `newton` only: the most memory (MB, per process) the points' kept Hessian factors may
+    /// hold after a step; the factors of the points relaxed longest ago are dropped first,
+    /// and such a point factorises afresh at its next relaxation (`inf`: no limit).
+    pub factor_memory_mb: f64,
 }
 
 impl Default for RelaxationSpec {
@@ -171,13 +175,27 @@ impl Default for RelaxationSpec {
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
             refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
+            factor_memory_mb: DEFAULT_FACTOR_MEMORY_MB,
         }
     }
 }
 
+/// The default budget of kept `newton` factors: the fine notched bar (9,358 points of
+/// 1.1 MB) keeps under a third of its factors and stays within 4 GB.
+pub const DEFAULT_FACTOR_MEMORY_MB: f64 = 3000.0;
+
 impl RelaxationSpec {
     pub fn service_settings(&self) -> Result<ServiceSettings, ConfigError> {
         positive("relaxation.ftol", self.ftol)?;
+        if !(self.factor_memory_mb > 0.0) {
+            return Err(value_error(
+                "relaxation.factor_memory_mb",
+                &format!(
+                    "must be > 0 (inf: no limit), found {}",
+                    self.factor_memory_mb
+                ),
+            ));
+        }
         positive("relaxation.plastic_displacement", self.plastic_displacement)?;
         if self.max_iterations == 0 {
             return Err(value_error("relaxation.max_iterations", "must be >= 1"));

@@ -31,7 +31,7 @@ use crate::output::progress::Progress;
 use crate::output::run_files::{
     FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, prepare_new,
 };
-use crate::output::summary::{Status, Summary};
+use crate::output::summary::{FactorCounts, Status, Summary};
 use crate::rs_cell::Library;
 use crate::stress::cache::CacheReport;
 use crate::stress::{ExactService, PointState, RunService};
@@ -275,6 +275,13 @@ impl<'a> Runner<'a> {
         }
         self.states = ck.points.clone();
         self.s = ck.state.clone();
+        // (a checkpoint written before the factor budget kept no record of it)
+        let n = self.states.len();
+        let f = &mut self.s.factors;
+        if f.last_relaxed.len() != n || f.dropped.len() != n {
+            f.last_relaxed = vec![0; n];
+            f.dropped = vec![false; n];
+        }
         self.resumed_from = Some(self.s.step);
         self.last_checkpoint_step = Some(self.s.step);
         self.progress.set_position(self.s.step);
@@ -435,6 +442,7 @@ impl<'a> Runner<'a> {
             })?;
             if r.provenance.is_relaxed() {
                 s.exact += 1;
+                s.factors.last_relaxed[element] = s.step;
             }
             s.force_evals += r.relax.evaluations as u64;
             p.push(r.p * self.stress_pa);
@@ -461,7 +469,41 @@ impl<'a> Runner<'a> {
         s.trough = s.trough.min(s.stress_mpa);
         s.curve.push((s.strain, s.stress_mpa));
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
+        self.keep_factor_budget();
         Ok(())
+    }
+
+    /// Holds the kept `newton` factors within `relaxation.factor_memory_mb`: those of the
+    /// points relaxed longest ago (then the lowest point index) go first. Sequential and in
+    /// point order, so a run is the same on any number of threads.
+    fn keep_factor_budget(&mut self) {
+        let f = &mut self.s.factors;
+        let mut held = 0usize;
+        for (i, p) in self.states.iter().enumerate() {
+            let bytes = p.slots.relax.factor_bytes();
+            if f.dropped[i] && bytes > 0 {
+                f.dropped[i] = false;
+                f.rebuilt_total += 1;
+            }
+            held += bytes;
+        }
+        let budget = self.scene.relaxation.factor_memory_mb * 1e6;
+        if held as f64 <= budget {
+            return;
+        }
+        let mut order: Vec<usize> = (0..self.states.len())
+            .filter(|&i| self.states[i].slots.relax.factor.is_some())
+            .collect();
+        order.sort_by_key(|&i| (f.last_relaxed[i], i));
+        for i in order {
+            if held as f64 <= budget {
+                break;
+            }
+            held -= self.states[i].slots.relax.factor_bytes();
+            self.states[i].slots.relax.factor = None;
+            f.dropped[i] = true;
+            f.dropped_total += 1;
+        }
     }
 
     /// After a step: the loading program, the outputs due, the diagnostics' records.
@@ -686,6 +728,16 @@ impl<'a> Runner<'a> {
             cache,
             resumed_from_step: self.resumed_from,
             last_checkpoint_step: self.last_checkpoint_step,
+            peak_rss_mb: crate::output::summary::peak_rss_mb(),
+            factors: FactorCounts {
+                kept: self
+                    .states
+                    .iter()
+                    .filter(|p| p.slots.relax.factor.is_some())
+                    .count() as u64,
+                dropped: s.factors.dropped_total,
+                rebuilt: s.factors.rebuilt_total,
+            },
         }
     }
 }

@@ -37,6 +37,19 @@ pub struct LoopState {
     pub phases: Phases,
     /// Wall time of the run over all its sessions before this one (s).
     pub wall_seconds: f64,
+    /// The `newton` factor budget's record: the step of each point's last exact relaxation,
+    /// whether its factor was dropped, and the factors dropped and rebuilt so far.
+    #[serde(default)]
+    pub factors: FactorRecord,
+}
+
+/// What the `newton` factor budget keeps track of (scene/run.rs, `Runner::keep_factor_budget`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FactorRecord {
+    pub last_relaxed: Vec<usize>,
+    pub dropped: Vec<bool>,
+    pub dropped_total: u64,
+    pub rebuilt_total: u64,
 }
 
 impl LoopState {
@@ -61,6 +74,11 @@ impl LoopState {
             curve: vec![(0.0, 0.0)],
             phases: Phases::default(),
             wall_seconds: 0.0,
+            factors: FactorRecord {
+                last_relaxed: vec![0; elements],
+                dropped: vec![false; elements],
+                ..FactorRecord::default()
+            },
         }
     }
 
