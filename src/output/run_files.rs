@@ -189,6 +189,27 @@ pub fn prepare_new(dir: &Path, overwrite: bool) -> Result<Vec<&'static str>, Out
     Ok(earlier)
 }
 
+/// Takes run folder `dir` for a run: locked, and for a `new` run cleared of (with
+/// `overwrite`) or refused for an earlier run's outputs; what a killed writer left
+/// half-written there goes.
+pub fn take_folder(dir: &Path, new: bool, overwrite: bool) -> Result<FolderLock, OutputError> {
+    let lock = FolderLock::acquire(dir)?;
+    if new {
+        let deleted = prepare_new(dir, overwrite)?;
+        if !deleted.is_empty() {
+            eprintln!(
+                "deleted the earlier run's {} in {}",
+                deleted.join(", "),
+                dir.display()
+            );
+        }
+    }
+    for stale in crate::io::remove_stale_temporaries(dir).unwrap_or_default() {
+        eprintln!("removed {}, left by an interrupted write", stale.display());
+    }
+    Ok(lock)
+}
+
 /// What a checkpoint keeps of the files: who made them, the CSV's length and checksum, the
 /// series so far, the list.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -29,7 +29,7 @@ use crate::fe::explicit::{Explicit, Inverted};
 use crate::fe::grips::{Drive, Grips};
 use crate::output::progress::Progress;
 use crate::output::run_files::{
-    FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, prepare_new,
+    FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, take_folder,
 };
 use crate::output::summary::{FactorCounts, Status, Summary};
 use crate::rs_cell::Library;
@@ -78,22 +78,7 @@ pub fn run_scene(
         path: out.display().to_string(),
         source,
     })?;
-    // The folder is this run's from here: locked, and cleared of (or refused for) an earlier
-    // run's outputs; what a killed writer left half-written goes.
-    let lock = FolderLock::acquire(out)?;
-    if options.resume.is_none() {
-        let deleted = prepare_new(out, options.overwrite)?;
-        if !deleted.is_empty() {
-            eprintln!(
-                "deleted the earlier run's {} in {}",
-                deleted.join(", "),
-                out.display()
-            );
-        }
-    }
-    for stale in crate::io::remove_stale_temporaries(out).unwrap_or_default() {
-        eprintln!("removed {}, left by an interrupted write", stale.display());
-    }
+    let lock = take_folder(out, options.resume.is_none(), options.overwrite)?;
     let mut runner = match Runner::new(scene, scene_path, library, options, lock) {
         Ok(r) => r,
         Err(e) => {
@@ -469,41 +454,9 @@ impl<'a> Runner<'a> {
         s.trough = s.trough.min(s.stress_mpa);
         s.curve.push((s.strain, s.stress_mpa));
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
-        self.keep_factor_budget();
-        Ok(())
-    }
-
-    /// Holds the kept `newton` factors within `relaxation.factor_memory_mb`: those of the
-    /// points relaxed longest ago (then the lowest point index) go first. Sequential and in
-    /// point order, so a run is the same on any number of threads.
-    fn keep_factor_budget(&mut self) {
-        let f = &mut self.s.factors;
-        let mut held = 0usize;
-        for (i, p) in self.states.iter().enumerate() {
-            let bytes = p.slots.relax.factor_bytes();
-            if f.dropped[i] && bytes > 0 {
-                f.dropped[i] = false;
-                f.rebuilt_total += 1;
-            }
-            held += bytes;
-        }
         let budget = self.scene.relaxation.factor_memory_mb * 1e6;
-        if held as f64 <= budget {
-            return;
-        }
-        let mut order: Vec<usize> = (0..self.states.len())
-            .filter(|&i| self.states[i].slots.relax.factor.is_some())
-            .collect();
-        order.sort_by_key(|&i| (f.last_relaxed[i], i));
-        for i in order {
-            if held as f64 <= budget {
-                break;
-            }
-            held -= self.states[i].slots.relax.factor_bytes();
-            self.states[i].slots.relax.factor = None;
-            f.dropped[i] = true;
-            f.dropped_total += 1;
-        }
+        self.s.factors.keep_budget(&mut self.states, budget);
+        Ok(())
     }
 
     /// After a step: the loading program, the outputs due, the diagnostics' records.

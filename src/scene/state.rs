@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::fe::dynamics::Kinematics;
 use crate::output::summary::{Phases, RelaxationTimes};
+use crate::stress::PointState;
 
 /// The run loop's variables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,7 +44,7 @@ pub struct LoopState {
     pub factors: FactorRecord,
 }
 
-/// What the `newton` factor budget keeps track of (scene/run.rs, `Runner::keep_factor_budget`).
+/// What the `newton` factor budget keeps track of ([`FactorRecord::keep_budget`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FactorRecord {
     pub last_relaxed: Vec<usize>,
@@ -88,5 +89,38 @@ impl LoopState {
             && self.sigma.len() == elements
             && self.kin.u.len() == self.kin.v.len()
             && self.kin.u.len() == self.f_int.len()
+    }
+}
+
+impl FactorRecord {
+    /// Holds the points' kept `newton` factors within `budget` bytes (after a step): those of
+    /// the points relaxed longest ago (then the lowest point index) go first. Sequential and
+    /// in point order, so a run is the same on any number of threads.
+    pub fn keep_budget(&mut self, states: &mut [PointState], budget: f64) {
+        let mut held = 0usize;
+        for (i, p) in states.iter().enumerate() {
+            let bytes = p.slots.relax.factor_bytes();
+            if self.dropped[i] && bytes > 0 {
+                self.dropped[i] = false;
+                self.rebuilt_total += 1;
+            }
+            held += bytes;
+        }
+        if held as f64 <= budget {
+            return;
+        }
+        let mut order: Vec<usize> = (0..states.len())
+            .filter(|&i| states[i].slots.relax.factor.is_some())
+            .collect();
+        order.sort_by_key(|&i| (self.last_relaxed[i], i));
+        for i in order {
+            if held as f64 <= budget {
+                break;
+            }
+            held -= states[i].slots.relax.factor_bytes();
+            states[i].slots.relax.factor = None;
+            self.dropped[i] = true;
+            self.dropped_total += 1;
+        }
     }
 }
