@@ -28,6 +28,11 @@ pub struct System {
 /// sigma has about 80).
 pub const MAX_NEIGHBOURS: f64 = 10_000.0;
 
+/// Neighbours per atom within `range` at number density `density` (4/3 π r³ ρ).
+pub fn neighbours_per_atom(range: f64, density: f64) -> f64 {
+    4.0 / 3.0 * std::f64::consts::PI * range.powi(3) * density
+}
+
 impl System {
     /// A system; checks that types and positions have the same length and are finite.
     pub fn new(
@@ -60,20 +65,15 @@ impl System {
         self.positions.len()
     }
 
-    /// Neighbours per atom a pair range implies at this cell's density (4/3 π r³ N/V).
-    pub fn neighbours_within(&self, range: f64) -> f64 {
-        let density = self.len() as f64 / self.cell.volume();
-        4.0 / 3.0 * std::f64::consts::PI * range.powi(3) * density
-    }
-
     /// Refuses a pair range whose neighbour lists would not fit in memory
-    /// ([`MAX_NEIGHBOURS`] per atom).
+    /// ([`MAX_NEIGHBOURS`] per atom at this cell's density).
     pub fn check_range(&self, range: f64) -> Result<(), AtomisticError> {
-        let per_atom = self.neighbours_within(range);
+        let density = self.len() as f64 / self.cell.volume();
+        let per_atom = neighbours_per_atom(range, density);
         if per_atom > MAX_NEIGHBOURS || !per_atom.is_finite() {
             return Err(AtomisticError::TooManyNeighbours {
                 range,
-                density: self.len() as f64 / self.cell.volume(),
+                density,
                 per_atom,
                 limit: MAX_NEIGHBOURS,
             });

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use mstz::output::markdown::{bands_table, legs_table};
-use mstz::output::plots::{Series, line_plot};
+use mstz::output::plots::stress_strain_plot;
 use mstz::output::summary::Summary;
-use mstz::scene::analysis::{leg_summaries, read_rows, run_bands};
+use mstz::scene::analysis::{curve_series, leg_summaries, read_rows, run_bands};
 use mstz::scene::compare::{Until, compare};
 
 #[derive(Debug, clap::Subcommand)]
@@ -195,23 +195,14 @@ fn curves(
     );
     let mut series = Vec::new();
     for (i, dir) in run_dirs.iter().enumerate() {
-        let rows = read_rows(dir)?;
         let label = labels.get(i).cloned().unwrap_or_else(|| {
             dir.file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default()
         });
-        series.push(Series {
-            label,
-            points: rows.iter().map(|r| (r.strain, r.stress_mpa)).collect(),
-        });
+        series.push(curve_series(label, dir)?);
     }
-    let (x, y) = if shear {
-        ("nominal shear strain", "nominal shear stress (MPa)")
-    } else {
-        ("nominal strain", "nominal stress (MPa)")
-    };
-    line_plot(out, title, x, y, &series)?;
+    stress_strain_plot(out, title, shear, &series)?;
     println!("{}", out.display());
     Ok(())
 }

@@ -11,7 +11,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::plots::{Series, field_map_xz, line_plot};
+use super::plots::{Series, field_map_xz, stress_strain_plot};
 use crate::atomistic::voigt::voigt;
 use crate::fe::dynamics::{Kinematics, Model, equivalent_shear_strain, von_mises};
 use crate::io::vtu::{PvdWriter, VtuEncoding, VtuField, write_vtu};
@@ -597,16 +597,11 @@ impl RunFiles {
         curve: &[(f64, f64)],
     ) -> Result<(), OutputError> {
         let png = self.dir.join("stress_strain.png");
-        let (x_label, y_label) = if shear {
-            ("nominal shear strain", "nominal shear stress (MPa)")
-        } else {
-            ("nominal strain", "nominal stress (MPa)")
-        };
         let series = [Series {
             label: "mstz".into(),
             points: curve.to_vec(),
         }];
-        line_plot(&png, title, x_label, y_label, &series).map_err(|e| OutputError::Plot {
+        stress_strain_plot(&png, title, shear, &series).map_err(|e| OutputError::Plot {
             path: png.display().to_string(),
             message: e.to_string(),
         })?;

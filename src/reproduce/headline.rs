@@ -13,7 +13,7 @@ use super::page::{Page, thousands};
 use crate::output::summary::Summary;
 use crate::scene::ablation::{AblationSpec, Role};
 use crate::scene::analysis::{Row, read_rows, run_bands};
-use crate::scene::compare::{Until, compare};
+use crate::scene::compare::{Until, compare, curve_error_until, read_curve};
 
 /// The headline block `h` of `page`.
 pub(super) fn render(h: &Headline, page: &Page) -> Result<String, ReproduceError> {
@@ -196,10 +196,13 @@ fn costs(exact: &Path, cached: &Path, er: &[Row]) -> Result<String, ReproduceErr
 }
 
 /// The curve error of `run` against `reference` up to each mark the shared time passes, and
-/// over all of it.
+/// over all of it (scene/compare.rs's definition; each file read once).
 fn errors(h: &Headline, reference: &Path, run: &Path) -> Result<String, ReproduceError> {
-    let all = compare(reference, run, Until::End)?;
     let rows = read_rows(reference)?;
+    let ref_curve: Vec<(f64, f64)> = rows.iter().map(|r| (r.time_s, r.stress_mpa)).collect();
+    let curve = read_curve(run)?;
+    let last = |c: &[(f64, f64)]| c.last().map_or(f64::NAN, |p| p.0);
+    let end = last(&ref_curve).min(last(&curve));
     let strain_at = |t: f64| {
         rows.iter()
             .take_while(|r| r.time_s <= t)
@@ -212,19 +215,19 @@ fn errors(h: &Headline, reference: &Path, run: &Path) -> Result<String, Reproduc
             Mark::Strain(x) => (Until::Strain(*x), format!("{} %", 100.0 * x)),
             Mark::Word(_) => (Until::Peak, "the exact peak".to_string()),
         };
-        let c = compare(reference, run, until)?;
-        if c.until_time_s < all.until_time_s {
+        let limit = until.limit_time(&rows);
+        if limit < end {
             cells.push(format!(
                 "{:.2} % up to {label} ({:.2} %)",
-                100.0 * c.curve_error,
-                100.0 * strain_at(c.until_time_s)
+                100.0 * curve_error_until(&ref_curve, &curve, limit),
+                100.0 * strain_at(limit)
             ));
         }
     }
     cells.push(format!(
         "{:.2} % over the time both runs cover (to {:.2} %)",
-        100.0 * all.curve_error,
-        100.0 * strain_at(all.until_time_s)
+        100.0 * curve_error_until(&ref_curve, &curve, f64::INFINITY),
+        100.0 * strain_at(end)
     ));
     Ok(cells.join("; "))
 }

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use super::template::{self, PageVars, RunVars};
 use super::{Found, ReproduceError, Reproduction};
-use crate::output::plots::{Series, line_plot};
-use crate::scene::analysis::read_rows;
+use crate::output::plots::stress_strain_plot;
+use crate::scene::analysis::curve_series;
 
 /// One page being written.
 pub struct Page<'r, 'a> {
@@ -86,20 +86,11 @@ impl<'r, 'a> Page<'r, 'a> {
         runs: &[(String, &Path)],
         shear: bool,
     ) -> Result<String, ReproduceError> {
-        let mut series = Vec::new();
-        for (label, dir) in runs {
-            let rows = read_rows(dir)?;
-            series.push(Series {
-                label: label.clone(),
-                points: rows.iter().map(|r| (r.strain, r.stress_mpa)).collect(),
-            });
-        }
-        let (x, y) = if shear {
-            ("nominal shear strain", "nominal shear stress (MPa)")
-        } else {
-            ("nominal strain", "nominal stress (MPa)")
-        };
-        line_plot(&self.r.figures.join(file), title, x, y, &series)?;
+        let series = runs
+            .iter()
+            .map(|(label, dir)| curve_series(label.clone(), dir))
+            .collect::<Result<Vec<_>, _>>()?;
+        stress_strain_plot(&self.r.figures.join(file), title, shear, &series)?;
         Ok(format!("![{title}]({})\n\n", self.link(file)))
     }
 

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::quench::{QuenchProtocol, ZeroStressReport, quench_glass};
 use crate::atomistic::elastic::{IsotropicModuli, isotropic_moduli, relaxed_tangent};
 use crate::atomistic::system::DEFAULT_SKIN;
+use crate::atomistic::system::{MAX_NEIGHBOURS, neighbours_per_atom};
 use crate::atomistic::voigt::voigt;
 use crate::atomistic::{
     Cell, CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
@@ -142,8 +143,8 @@ impl LibrarySpec {
         self.protocol.validate().map_err(|e| e.within("protocol"))?;
         // (the glasses are made at the protocol's density: their neighbour lists must fit)
         let (cutoff, density) = (self.mixture.cutoff, self.protocol.density);
-        let per_atom = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3) * density;
-        let limit = crate::atomistic::system::MAX_NEIGHBOURS;
+        let per_atom = neighbours_per_atom(cutoff, density);
+        let limit = MAX_NEIGHBOURS;
         if per_atom > limit {
             return Err(ConfigError::value(
                 "mixture.cutoff",
@@ -364,11 +365,10 @@ impl Library {
             // (the neighbour lists the library's cutoff gives in this cell must fit)
             let density = c.positions.len() as f64 / h.determinant().abs();
             let cutoff = self.spec.mixture.cutoff;
-            let per_atom = 4.0 / 3.0 * std::f64::consts::PI * cutoff.powi(3) * density;
-            if per_atom > crate::atomistic::system::MAX_NEIGHBOURS {
+            let per_atom = neighbours_per_atom(cutoff, density);
+            if per_atom > MAX_NEIGHBOURS {
                 return Err(bad(format!(
-                    "cell {k}: the cutoff {cutoff} gives about {per_atom:.1e} neighbours per atom at its density {density:.4}; at most {} accepted",
-                    crate::atomistic::system::MAX_NEIGHBOURS
+                    "cell {k}: the cutoff {cutoff} gives about {per_atom:.1e} neighbours per atom at its density {density:.4}; at most {MAX_NEIGHBOURS} accepted"
                 )));
             }
             if let Some(m) = &c.moduli

@@ -78,6 +78,17 @@ pub fn read_rows(run: &Path) -> Result<Vec<Row>, ReadError> {
         .collect()
 }
 
+/// A run's nominal stress–strain curve, labelled, for a plot.
+pub fn curve_series(label: String, run: &Path) -> Result<crate::output::plots::Series, ReadError> {
+    Ok(crate::output::plots::Series {
+        label,
+        points: read_rows(run)?
+            .iter()
+            .map(|r| (r.strain, r.stress_mpa))
+            .collect(),
+    })
+}
+
 /// What one leg of the loading program did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LegSummary {

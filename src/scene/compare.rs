@@ -13,7 +13,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::analysis::{ReadError, read_rows};
+use super::analysis::{ReadError, Row, read_rows};
 use crate::output::summary::{Status, Summary, SummaryError};
 
 /// Why two runs could not be compared.
@@ -36,6 +36,25 @@ pub enum Until {
     Peak,
     /// Up to the time the reference first reaches this nominal strain.
     Strain(f64),
+}
+
+impl Until {
+    /// The time this limit reaches in the reference's rows (infinite for `End`, or when the
+    /// reference never reaches the strain).
+    pub fn limit_time(self, reference: &[Row]) -> f64 {
+        match self {
+            Until::End => f64::INFINITY,
+            Until::Peak => {
+                let curve: Vec<(f64, f64)> =
+                    reference.iter().map(|r| (r.time_s, r.stress_mpa)).collect();
+                peak_time(&curve)
+            }
+            Until::Strain(x) => reference
+                .iter()
+                .find(|r| r.strain.abs() >= x.abs() && r.strain * x >= 0.0)
+                .map_or(f64::INFINITY, |r| r.time_s),
+        }
+    }
 }
 
 /// One side of a comparison, from its summary.
@@ -89,14 +108,7 @@ pub fn compare(reference: &Path, run: &Path, until: Until) -> Result<Comparison,
     let ref_rows = read_rows(reference)?;
     let ref_curve: Vec<(f64, f64)> = ref_rows.iter().map(|r| (r.time_s, r.stress_mpa)).collect();
     let curve = read_curve(run)?;
-    let limit = match until {
-        Until::End => f64::INFINITY,
-        Until::Peak => peak_time(&ref_curve),
-        Until::Strain(x) => ref_rows
-            .iter()
-            .find(|r| r.strain.abs() >= x.abs() && r.strain * x >= 0.0)
-            .map_or(f64::INFINITY, |r| r.time_s),
-    };
+    let limit = until.limit_time(&ref_rows);
     let last = |c: &[(f64, f64)]| c.last().map_or(f64::NAN, |p| p.0);
     let until_time_s = limit.min(last(&ref_curve)).min(last(&curve));
     let field_error = match (read_final_stress(reference), read_final_stress(run)) {

@@ -22,6 +22,7 @@ pub use super::error::{RunError, SetupError};
 use super::loading::{Leg, Program};
 use super::state::LoopState;
 use super::{DampingReference, Scene};
+use crate::atomistic::minimise::MinimiserKind;
 use crate::diagnostics::report::write_report;
 use crate::diagnostics::snapshots::Recorder;
 use crate::fe::dynamics::Model;
@@ -454,8 +455,10 @@ impl<'a> Runner<'a> {
         s.trough = s.trough.min(s.stress_mpa);
         s.curve.push((s.strain, s.stress_mpa));
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
-        let budget = self.scene.relaxation.factor_memory_mb * 1e6;
-        self.s.factors.keep_budget(&mut self.states, budget);
+        if self.scene.relaxation.minimiser == MinimiserKind::Newton {
+            let budget = self.scene.relaxation.factor_memory_mb * 1e6;
+            self.s.factors.keep_budget(&mut self.states, budget);
+        }
         Ok(())
     }
 

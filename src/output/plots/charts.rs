@@ -7,6 +7,21 @@ use plotters::prelude::*;
 
 use super::{COLOURS, PlotError, Series, axes, legend, padded_range, render, text};
 
+/// Nominal stress–strain curves, with shear axis labels when `shear`.
+pub fn stress_strain_plot(
+    path: &Path,
+    title: &str,
+    shear: bool,
+    series: &[Series],
+) -> Result<(), PlotError> {
+    let (x, y) = if shear {
+        ("nominal shear strain", "nominal shear stress (MPa)")
+    } else {
+        ("nominal strain", "nominal stress (MPa)")
+    };
+    line_plot(path, title, x, y, series)
+}
+
 pub fn line_plot(
     path: &Path,
     title: &str,

@@ -65,6 +65,7 @@ pub(super) const COLOURS: [RGBColor; 10] = [
 /// get a unit or relative range instead.
 pub use charts::{
     CLUSTER_NAMES, Labelled, cluster_colour, cluster_projection, line_plot, scatter_plot,
+    stress_strain_plot,
 };
 pub use map::field_map_xz;
 
