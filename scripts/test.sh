@@ -1,34 +1,33 @@
 #!/usr/bin/env bash
 # The full test suite, exactly as CI runs it. Installs what the tests need on a fresh
 # Debian machine (LAMMPS for the parity tests, Chromium for the cluster report, meshio in a
-# Python virtual environment for the VTU reader test), then runs every test in release mode.
+# Python virtual environment for the VTU reader test, Open MPI for the MPI build), then runs
+# every test in release mode, the MPI tests last.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# installs the Debian packages named, if any
+install_debian() {
+    [ $# -gt 0 ] || return 0
+    echo "[test.sh] installing Debian packages: $*"
+    SUDO=""
+    if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+    export DEBIAN_FRONTEND=noninteractive
+    $SUDO apt-get update -qq
+    $SUDO apt-get install -y -qq "$@" >/dev/null
+}
 # Debian packages the tests use: LAMMPS (parity tests) and Chromium (the cluster report is
 # rendered headless).
 missing=()
 command -v lmp >/dev/null 2>&1 || missing+=(lammps)
 command -v chromium >/dev/null 2>&1 || missing+=(chromium)
-if [ ${#missing[@]} -gt 0 ]; then
-    echo "[test.sh] installing Debian packages: ${missing[*]}"
-    SUDO=""
-    if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-    export DEBIAN_FRONTEND=noninteractive
-    $SUDO apt-get update -qq
-    $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
-fi
+install_debian "${missing[@]}"
 # Python packages the tests use (meshio reads the VTU files back), from PyPI into a virtual
 # environment under target/ (Debian's python3-venv where the venv module is missing).
 venv=target/test-venv
 if ! "$venv/bin/python" -c "import meshio, numpy" >/dev/null 2>&1; then
     if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" >/dev/null 2>&1; then
-        echo "[test.sh] installing Debian package: python3-venv"
-        SUDO=""
-        if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-        export DEBIAN_FRONTEND=noninteractive
-        $SUDO apt-get update -qq
-        $SUDO apt-get install -y -qq python3-venv >/dev/null
+        install_debian python3-venv
     fi
     echo "[test.sh] making $venv with meshio and numpy from PyPI"
     rm -rf "$venv"
@@ -50,5 +49,19 @@ set +e
 cargo test --release --lib --bins --tests "$@" 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 set -e
+# The MPI build (`--features mpi`) and its tests: runs on two and three ranks, bitwise against
+# one. Open MPI and libclang (for the MPI bindings) from Debian when missing. It runs last: it
+# replaces target/release/mstz with the MPI build.
+mpi_missing=()
+for pkg in openmpi-bin libopenmpi-dev libclang1-14 libclang-common-14-dev; do
+    dpkg -s "$pkg" >/dev/null 2>&1 || mpi_missing+=("$pkg")
+done
+install_debian "${mpi_missing[@]}"
+echo "[test.sh] $(mpirun --version | head -1)"
+set +e
+cargo test --release --features mpi --test mpi "$@" 2>&1 | tee -a "$log"
+mpi_status=${PIPESTATUS[0]}
+set -e
+if [ "$status" -eq 0 ]; then status=$mpi_status; fi
 awk '/^test result:/ {p += $4; f += $6} END {printf "tests: %d passed, %d failed\n", p, f}' "$log"
 exit "$status"

@@ -24,6 +24,7 @@ pub mod error;
 pub mod fe;
 pub mod io;
 pub mod output;
+pub mod parallel;
 pub mod reproduce;
 pub mod rs_cell;
 pub mod scene;

@@ -13,14 +13,33 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // (with the `mpi` feature a program started by mpirun or srun is one of its ranks; MPI is
+    // finalised when `universe` is dropped, before the process exits)
+    #[cfg(feature = "mpi")]
+    let universe = mstz::parallel::mpi::initialise();
     let args = cli::Cli::parse();
-    if let Err(e) = cli::run(args) {
-        eprintln!("error: {e}");
-        let mut source = e.source();
-        while let Some(s) = source {
-            eprintln!("  caused by: {s}");
-            source = s.source();
+    let code = match cli::run(args) {
+        Ok(()) => 0,
+        // an interrupted run wrote its checkpoint: 130, as after SIGINT
+        Err(e) if cli::run::interrupted(&e) => {
+            if mstz::parallel::world().is_root() {
+                eprintln!("{e:#}");
+            }
+            130
         }
-        std::process::exit(1);
-    }
+        // (under several ranks every rank holds the error; rank 0 says it)
+        Err(_) if !mstz::parallel::world().is_root() => 1,
+        Err(e) => {
+            eprintln!("error: {e}");
+            let mut source = e.source();
+            while let Some(s) = source {
+                eprintln!("  caused by: {s}");
+                source = s.source();
+            }
+            1
+        }
+    };
+    #[cfg(feature = "mpi")]
+    drop(universe);
+    std::process::exit(code);
 }

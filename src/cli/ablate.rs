@@ -76,6 +76,10 @@ pub fn run(args: AblateArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&stem));
     run_variants(&args, &spec, &out)?;
+    // (under several ranks, rank 0 alone compares and writes)
+    if !mstz::parallel::world().is_root() {
+        return Ok(());
+    }
     let reference = spec
         .variants
         .iter()
@@ -126,29 +130,29 @@ fn run_variants(args: &AblateArgs, spec: &AblationSpec, out: &Path) -> Result<()
         if args.no_run || (!args.only.is_empty() && !args.only.contains(&v.name)) {
             continue;
         }
-        eprintln!(
-            "[{}/{}] variant '{}' ({})",
-            i + 1,
-            spec.variants.len(),
-            v.name,
-            if v.set.is_empty() {
-                "no overrides".to_string()
-            } else {
-                v.set.join(" ")
-            }
-        );
+        let root = mstz::parallel::world().is_root();
+        root.then(|| {
+            eprintln!(
+                "[{}/{}] variant '{}' ({})",
+                i + 1,
+                spec.variants.len(),
+                v.name,
+                if v.set.is_empty() {
+                    "no overrides".to_string()
+                } else {
+                    v.set.join(" ")
+                }
+            )
+        });
         // (a variant run again replaces its earlier run)
         let start = super::run::Start::New { overwrite: true };
-        if let Err(e) =
-            super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, start, false)
-        {
-            eprintln!("variant '{}' failed: {e:#}", v.name);
-        }
-        if mstz::scene::run::stop_requested() {
-            anyhow::bail!(
+        match super::run::run_loaded(scene, &scene_path, &dir, args.threads, true, start, false) {
+            Err(e) if super::run::interrupted(&e) => anyhow::bail!(
                 "interrupted: variant '{}' kept its checkpoint; the variants after it were not run",
                 v.name
-            );
+            ),
+            Err(e) if root => eprintln!("variant '{}' failed: {e:#}", v.name),
+            _ => {}
         }
     }
     Ok(())

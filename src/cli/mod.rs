@@ -8,7 +8,7 @@ mod library;
 mod point;
 mod report;
 mod reproduce;
-mod run;
+pub mod run;
 mod stress_test;
 
 use std::path::PathBuf;
@@ -220,6 +220,9 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
             "--threads {t}: at most {max} ({MAX_THREADS_PER_CORE} per core, {cores} cores here)"
         );
         b = b.num_threads(t);
+    } else if let Some(share) = mstz::parallel::cores_per_local_rank() {
+        // (ranks sharing a node share its cores, unless told otherwise)
+        b = b.num_threads(share);
     }
     Ok(b.build()?)
 }

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use mstz::stress::RunService;
+use mstz::stress::{RunService, Service};
 
 use mstz::output::summary::Summary;
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
@@ -46,13 +46,16 @@ pub struct RunArgs {
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
+    let ranks = mstz::parallel::world();
     if let Some(dir) = &args.resume {
-        let ck = Checkpoint::load(dir)
+        let ck = Checkpoint::load_for_rank(dir, ranks.rank(), ranks.size())
             .context("cannot resume (the run folder needs a valid checkpoint.mstzckpt)")?;
-        eprintln!(
-            "resuming '{}' from its checkpoint at step {}",
-            ck.scene.title, ck.state.step
-        );
+        if ranks.is_root() {
+            eprintln!(
+                "resuming '{}' from its checkpoint at step {}",
+                ck.scene.title, ck.state.step
+            );
+        }
         let scene = ck.scene.clone();
         let scene_path = ck.scene_path.clone();
         return finish(run_loaded(
@@ -91,18 +94,18 @@ pub fn run(args: RunArgs) -> Result<()> {
     ))
 }
 
-/// An interrupted run exits with 130 (as after SIGINT) once its checkpoint is written.
+/// The result of a run, as the command's (an interrupted run's error makes `main` exit with
+/// 130, as after SIGINT, once its checkpoint is written).
 fn finish(result: Result<Summary>) -> Result<()> {
-    match result {
-        Ok(_) => Ok(()),
-        Err(e) => {
-            if let Some(RunError::Interrupted { .. }) = e.downcast_ref::<RunError>() {
-                eprintln!("{e:#}");
-                std::process::exit(130);
-            }
-            Err(e)
-        }
-    }
+    result.map(|_| ())
+}
+
+/// Whether `e` is a run's interruption (its checkpoint written).
+pub fn interrupted(e: &anyhow::Error) -> bool {
+    matches!(
+        e.downcast_ref::<RunError>(),
+        Some(RunError::Interrupted { .. })
+    )
 }
 
 /// Ctrl-C asks the run to checkpoint and stop at the end of its step; a second Ctrl-C quits
@@ -115,9 +118,12 @@ fn install_interrupt_handler() {
                 eprintln!("\nsecond interrupt: quitting without a checkpoint");
                 std::process::exit(130);
             }
-            eprintln!(
-                "\ninterrupt (SIGINT, SIGTERM or SIGHUP): writing a checkpoint at the end of this step (a second one quits now)"
-            );
+            // (under mpirun every rank is signalled; rank 0 says so, and any rank's stop stops all)
+            if mstz::parallel::world().is_root() {
+                eprintln!(
+                    "\ninterrupt (SIGINT, SIGTERM or SIGHUP): writing a checkpoint at the end of this step (a second one quits now)"
+                );
+            }
             mstz::scene::run::request_stop();
         });
         if let Err(e) = result {
@@ -126,13 +132,38 @@ fn install_interrupt_handler() {
     });
 }
 
-/// Loads the scene's library (building the default one when it is missing).
+/// Loads the scene's library (building the default one when it is missing). Under several
+/// ranks rank 0 loads or builds it first and the others load it after.
 pub fn scene_library(scene: &Scene) -> Result<Library> {
+    let ranks = mstz::parallel::world();
+    if ranks.size() == 1 {
+        return load_or_build(scene, true);
+    }
+    let first = ranks.is_root().then(|| load_or_build(scene, true));
+    let failure = match &first {
+        Some(Err(e)) => Some(format!("{e:#}")),
+        _ => None,
+    };
+    if let Some((rank, message)) = ranks.agree(failure) {
+        return match first {
+            Some(Err(e)) => Err(e),
+            _ => Err(anyhow::anyhow!("rank {rank}: {message}")),
+        };
+    }
+    match first {
+        Some(library) => library,
+        None => load_or_build(scene, false),
+    }
+}
+
+fn load_or_build(scene: &Scene, say: bool) -> Result<Library> {
     if scene.library == "default" {
         let path = default_library_path();
         match Library::load(&path) {
             Ok(lib) => {
-                eprintln!("using the library at {}", path.display());
+                if say {
+                    eprintln!("using the library at {}", path.display());
+                }
                 Ok(lib)
             }
             Err(e) => {
@@ -176,25 +207,18 @@ pub fn run_loaded(
         Start::New { overwrite } => (None, overwrite),
         Start::Resume(ck) => (Some(*ck), false),
     };
+    let ranks = mstz::parallel::world();
+    let root = ranks.is_root();
     let pool = super::thread_pool(threads)?;
     let library = scene_library(scene)?;
     let service = mstz::scene::build::service(scene, &library)?;
-    if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.load) {
-        let path = Path::new(file);
-        if path.exists() {
-            match c.load(path) {
-                Ok(n) => eprintln!("loaded {n} cache entries from {}", path.display()),
-                Err(e @ CacheFileError::Stale { .. }) => {
-                    eprintln!("warning: {e}; starting with an empty cache")
-                }
-                Err(e) => {
-                    return Err(anyhow::Error::new(e).context(
-                        "refusing a bad cache file (delete it, or set cache.load = false)",
-                    ));
-                }
-            }
-        }
-    }
+    // (each rank keeps the branches of its own cells: one file would need them merged)
+    let saves_cache = scene.cache.enabled && scene.cache.file.is_some() && scene.cache.save;
+    anyhow::ensure!(
+        ranks.size() == 1 || !saves_cache,
+        "cache.save is not available on more than one rank yet: set cache.save = false (cache.load works), or run on one rank"
+    );
+    load_cache_file(scene, &service, root)?;
     if let Some(ck) = &resume {
         service
             .restore(&ck.service)
@@ -208,16 +232,22 @@ pub fn run_loaded(
         overwrite,
         allow_memory,
     };
-    eprintln!(
-        "running '{}' on {} threads into {}",
-        if scene.title.is_empty() {
-            "scene"
-        } else {
-            &scene.title
-        },
-        pool.current_num_threads(),
-        out.display()
-    );
+    if root {
+        let on_ranks = match ranks.size() {
+            1 => String::new(),
+            n => format!("{n} ranks of "),
+        };
+        eprintln!(
+            "running '{}' on {on_ranks}{} threads into {}",
+            if scene.title.is_empty() {
+                "scene"
+            } else {
+                &scene.title
+            },
+            pool.current_num_threads(),
+            out.display()
+        );
+    }
     let result = pool.install(|| run_scene(scene, scene_path, &library, &service, &options));
     if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.save) {
         match c.save(Path::new(file)) {
@@ -234,6 +264,9 @@ pub fn run_loaded(
             out.display()
         )
     })?;
+    if !root {
+        return Ok(summary);
+    }
     println!(
         "done: {} elements, {} atoms, {} steps of {:.3e} s (stable {:.3e} s), {} exact relaxations, {:.1} s wall",
         summary.elements,
@@ -248,8 +281,8 @@ pub fn run_loaded(
         "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events",
         summary.peak_nominal_stress_mpa, summary.final_nominal_strain, summary.plastic_events
     );
-    if let Some(c) = service.cache() {
-        let st = c.stats();
+    if let Some(report) = &summary.cache {
+        let st = &report.stats;
         println!(
             "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} look-ahead, {} re-checks), {} entries, {} branches",
             100.0 * st.hit_rate(),
@@ -270,6 +303,30 @@ pub fn run_loaded(
         println!("  {o}");
     }
     Ok(summary)
+}
+
+/// Loads the scene's cache file into the service's cache, when the scene asks for it.
+fn load_cache_file(scene: &Scene, service: &Service, root: bool) -> Result<()> {
+    if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.load) {
+        let path = Path::new(file);
+        if path.exists() {
+            match c.load(path) {
+                Ok(n) if root => eprintln!("loaded {n} cache entries from {}", path.display()),
+                Ok(_) => {}
+                Err(e @ CacheFileError::Stale { .. }) => {
+                    if root {
+                        eprintln!("warning: {e}; starting with an empty cache")
+                    }
+                }
+                Err(e) => {
+                    return Err(anyhow::Error::new(e).context(
+                        "refusing a bad cache file (delete it, or set cache.load = false)",
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The scene the default job runs, embedded so a fresh clone needs no files.

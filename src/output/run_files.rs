@@ -142,6 +142,7 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "stress_strain.png",
     "summary.json",
     "checkpoint.mstzckpt",
+    "checkpoint.ranks",
     "final_stress.csv",
     "fields.pvd",
     "fields",

@@ -43,12 +43,22 @@ pub struct RelaxationTimes {
 impl RelaxationTimes {
     /// Adds one step's results, relaxed on `threads` threads.
     pub fn add_step<E>(&mut self, results: &[Result<StressResult, E>], threads: usize) {
+        let times: Vec<(f64, bool)> = results
+            .iter()
+            .flatten()
+            .map(|r| (r.seconds, r.plastic_event))
+            .collect();
+        self.add_times(&times, threads);
+    }
+
+    /// [`RelaxationTimes::add_step`] of the (seconds, plastic event) of each relaxation.
+    pub fn add_times(&mut self, times: &[(f64, bool)], threads: usize) {
         let (mut total, mut longest) = (0.0f64, 0.0f64);
-        for r in results.iter().flatten() {
-            total += r.seconds;
-            longest = longest.max(r.seconds);
-            if r.plastic_event {
-                self.plastic_event_seconds += r.seconds;
+        for &(seconds, plastic) in times {
+            total += seconds;
+            longest = longest.max(seconds);
+            if plastic {
+                self.plastic_event_seconds += seconds;
             }
         }
         self.core_seconds += total;
@@ -151,6 +161,27 @@ pub struct Summary {
     /// The `newton` factors kept at the end, and dropped and rebuilt by the budget.
     #[serde(default)]
     pub factors: FactorCounts,
+    /// The ranks the points were spread over (one for a run of one process).
+    #[serde(default)]
+    pub ranks: RanksSummary,
+}
+
+/// What a run's ranks did: each rank's points, relaxation busy time and peak resident
+/// memory; points moved between ranks; the relaxation phase's imbalance (the slowest rank's
+/// time over the ranks' mean) over the steps; the bytes each rank received per step.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RanksSummary {
+    pub ranks: usize,
+    pub points_owned: Vec<usize>,
+    pub busy_seconds: Vec<f64>,
+    pub peak_rss_mb: Vec<f64>,
+    pub migrations: u64,
+    pub imbalance_mean: f64,
+    pub imbalance_max: f64,
+    /// The steps' slowest-rank time over their mean-rank time: what waiting costs.
+    #[serde(default)]
+    pub imbalance_weighted: f64,
+    pub bytes_exchanged_per_step: f64,
 }
 
 /// The `newton` Hessian factors under `relaxation.factor_memory_mb`.
@@ -261,6 +292,7 @@ impl Summary {
             last_checkpoint_step: None,
             peak_rss_mb: peak_rss_mb(),
             factors: FactorCounts::default(),
+            ranks: RanksSummary::default(),
         }
     }
 

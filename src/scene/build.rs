@@ -17,6 +17,7 @@ use crate::error::base::ConfigError;
 use crate::fe::dynamics::Model;
 use crate::fe::grips::{self, GripError, GripSpec};
 use crate::fe::{Mesh, box_mesh};
+use crate::parallel::Ranks;
 use crate::rs_cell::Library;
 use crate::stress::{CachedService, ExactService, PointState, Service, random_rotation};
 
@@ -50,11 +51,11 @@ pub fn build_mesh(scene: &Scene, scene_path: &Path) -> Result<Mesh, RunError> {
 
 /// One point state per element, from the scene's assignment rule (seeded, so a scene always
 /// gets the same cells and rotations).
-pub fn assign_cells(
+pub fn cell_choices(
     scene: &Scene,
     library: &Library,
     elements: usize,
-) -> Result<Vec<PointState>, RunError> {
+) -> Result<Vec<(usize, Matrix3<f64>)>, RunError> {
     let spec = &scene.cells;
     if library.cells.is_empty() {
         return Err(SetupError::EmptyLibrary.into());
@@ -67,8 +68,8 @@ pub fn assign_cells(
         .into());
     }
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-    let states = (0..elements)
-        .map(|e| {
+    let choices = (0..elements)
+        .map(|_| {
             let id = match spec.assignment {
                 Assignment::Library => rng.gen_range(0..library.cells.len()),
                 Assignment::Single => spec.cell,
@@ -77,10 +78,10 @@ pub fn assign_cells(
                 Orientation::Random => random_rotation(&mut rng),
                 Orientation::Identity => Matrix3::identity(),
             };
-            PointState::new(e, &library.cells[id], q)
+            (id, q)
         })
         .collect();
-    Ok(states)
+    Ok(choices)
 }
 
 /// The grips the scene's `[loading]` names, on `mesh`.
@@ -105,27 +106,35 @@ pub fn model_and_time_step(
     scene: &Scene,
     library: &Library,
     mesh: Mesh,
-    states: &[PointState],
+    choices: &[(usize, Matrix3<f64>)],
 ) -> Result<(Model, f64, f64), SetupError> {
     let units = scene.units;
     let potential = library.potential();
     let mut moduli: HashMap<usize, (f64, f64)> = HashMap::new();
-    for s in states {
-        if let std::collections::hash_map::Entry::Vacant(e) = moduli.entry(s.cell_id) {
-            let cell = &library.cells[s.cell_id];
+    let mut boxes: HashMap<usize, Matrix3<f64>> = HashMap::new();
+    for &(id, _) in choices {
+        boxes
+            .entry(id)
+            .or_insert_with(|| *library.cells[id].system().cell.matrix());
+        if let std::collections::hash_map::Entry::Vacant(e) = moduli.entry(id) {
+            let cell = &library.cells[id];
             let m = cell
                 .moduli
                 .or_else(|| cell.compute_moduli(&potential))
-                .ok_or(SetupError::Moduli(s.cell_id))?;
+                .ok_or(SetupError::Moduli(id))?;
             let lambda = (m.bulk - 2.0 * m.shear / 3.0) * units.stress_pa();
             e.insert((lambda, m.shear * units.stress_pa()));
         }
     }
-    let density: Vec<f64> = states
+    // a point's reference cell h0 = Q·h as its state holds it (stress/point.rs)
+    let density: Vec<f64> = choices
         .iter()
-        .map(|s| units.mass_density(s.types.len() as f64 / s.reference_volume()))
+        .map(|(id, q)| {
+            let h0 = q * boxes[id];
+            units.mass_density(library.cells[*id].types.len() as f64 / h0.determinant())
+        })
         .collect();
-    let lame: Vec<(f64, f64)> = states.iter().map(|s| moduli[&s.cell_id]).collect();
+    let lame: Vec<(f64, f64)> = choices.iter().map(|(id, _)| moduli[id]).collect();
     let model = Model::new(mesh, density);
     let stable = 2.0 / model.max_frequency(&lame);
     let dt = scene.time.dt.unwrap_or(scene.time.safety * stable);
@@ -209,18 +218,31 @@ pub fn memory_available() -> Option<f64> {
 
 /// Says what the run will hold and refuses one that would not fit in the memory available
 /// (unless `allow`).
-pub fn check_memory(scene: &Scene, states: &[PointState], allow: bool) -> Result<(), SetupError> {
+///
+/// Under several ranks `states` are this rank's points and the estimate is per rank; the
+/// memory available is shared by the ranks on a node ([`crate::parallel::ranks_on_node`]),
+/// and rank 0 says its estimate.
+pub fn check_memory(
+    scene: &Scene,
+    states: &[PointState],
+    allow: bool,
+    ranks: &dyn Ranks,
+) -> Result<(), SetupError> {
     let m = memory_estimate(scene, states);
     let gib = |b: f64| b / (1u64 << 30) as f64;
-    eprintln!(
-        "memory estimate: {:.2} GiB ({} points {:.2} GiB, newton factors {:.2} GiB, cache at capacity {:.2} GiB)",
-        gib(m.total()),
-        states.len(),
-        gib(m.points),
-        gib(m.factors),
-        gib(m.cache)
-    );
-    match memory_available() {
+    let per_rank = if ranks.size() > 1 { " per rank" } else { "" };
+    if ranks.is_root() {
+        eprintln!(
+            "memory estimate{per_rank}: {:.2} GiB ({} points {:.2} GiB, newton factors {:.2} GiB, cache at capacity {:.2} GiB)",
+            gib(m.total()),
+            states.len(),
+            gib(m.points),
+            gib(m.factors),
+            gib(m.cache)
+        );
+    }
+    let on_node = crate::parallel::ranks_on_node() as f64;
+    match memory_available().map(|m| m / on_node) {
         Some(limit) if m.total() > 0.9 * limit && !allow => Err(SetupError::Memory {
             estimate_gib: gib(m.total()),
             available_gib: gib(limit),

@@ -46,6 +46,17 @@ pub enum SetupError {
         elements: usize,
         mesh_nodes: usize,
     },
+    #[error(transparent)]
+    Ranks(#[from] crate::parallel::PartitionError),
+    #[error("{what} is not available on more than one rank yet: run it on one rank{hint}")]
+    NotOnRanks {
+        what: &'static str,
+        hint: &'static str,
+    },
+    #[error(
+        "the checkpoint was written by {written} ranks and this run has {ranks}: resume it with `mpirun -np {written}` (a checkpoint's points and cache branches are split between its ranks' files)"
+    )]
+    RankCount { written: usize, ranks: usize },
 }
 
 /// Why a run stopped early.
@@ -92,9 +103,43 @@ pub enum RunError {
         "interrupted at step {step}; checkpoint written; continue with `mstz run --resume {dir}`"
     )]
     Interrupted { step: usize, dir: String },
+    /// Another rank failed (its own error, as it said it, is the message).
+    #[error("rank {rank}: {message}")]
+    OnRank {
+        rank: usize,
+        stage: &'static str,
+        message: String,
+    },
 }
 
+/// The stages [`RunError::stage`] names, for an error another rank reported.
+const STAGES: [&str; 12] = [
+    "scene",
+    "mesh",
+    "grips",
+    "time step",
+    "memory",
+    "checkpoint",
+    "ranks",
+    "cells",
+    "outputs",
+    "diagnostics",
+    "step",
+    "run",
+];
+
 impl RunError {
+    /// The error another rank reported as `stage`, a newline and its message.
+    pub fn on_rank(rank: usize, said: &str) -> Self {
+        let (stage, message) = said.split_once('\n').unwrap_or(("run", said));
+        let stage = STAGES.iter().find(|s| **s == stage).unwrap_or(&"run");
+        Self::OnRank {
+            rank,
+            stage,
+            message: message.to_string(),
+        }
+    }
+
     /// The part of a run an error stopped: `scene`, `mesh`, `grips`, `cells`, `time step`,
     /// `memory`, `checkpoint`, `outputs`, `diagnostics` or `step` (a failure while stepping).
     pub fn stage(&self) -> &'static str {
@@ -104,9 +149,13 @@ impl RunError {
             Self::Grips(_) => "grips",
             Self::Setup(SetupError::Unstable { .. }) => "time step",
             Self::Setup(SetupError::Memory { .. }) => "memory",
-            Self::Setup(SetupError::ForeignLibrary | SetupError::CheckpointMismatch { .. }) => {
-                "checkpoint"
-            }
+            Self::Setup(
+                SetupError::ForeignLibrary
+                | SetupError::CheckpointMismatch { .. }
+                | SetupError::RankCount { .. },
+            ) => "checkpoint",
+            Self::Setup(SetupError::Ranks(_) | SetupError::NotOnRanks { .. }) => "ranks",
+            Self::OnRank { stage, .. } => stage,
             Self::Setup(_) => "cells",
             Self::Output(_) | Self::Summary(_) => "outputs",
             Self::Checkpoint(_) => "checkpoint",

@@ -19,6 +19,7 @@ pub mod compare;
 pub mod config;
 pub mod error;
 pub mod loading;
+pub mod points;
 pub mod run;
 pub mod state;
 mod validate;

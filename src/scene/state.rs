@@ -4,6 +4,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::points::RankRecord;
 use crate::fe::dynamics::Kinematics;
 use crate::output::summary::{Phases, RelaxationTimes};
 use crate::stress::PointState;
@@ -38,10 +39,14 @@ pub struct LoopState {
     pub phases: Phases,
     /// Wall time of the run over all its sessions before this one (s).
     pub wall_seconds: f64,
-    /// The `newton` factor budget's record: the step of each point's last exact relaxation,
+    /// The `newton` factor budget's record (of this rank's points, in their order): the step
+    /// of each point's last exact relaxation,
     /// whether its factor was dropped, and the factors dropped and rebuilt so far.
     #[serde(default)]
     pub factors: FactorRecord,
+    /// The ranks' busy times and imbalance.
+    #[serde(default)]
+    pub ranks: RankRecord,
 }
 
 /// What the `newton` factor budget keeps track of ([`FactorRecord::keep_budget`]).
@@ -54,8 +59,9 @@ pub struct FactorRecord {
 }
 
 impl LoopState {
-    /// A mesh of `nodes` nodes and `elements` elements at rest, before the first step.
-    pub fn at_rest(nodes: usize, elements: usize) -> Self {
+    /// A mesh of `nodes` nodes and `elements` elements at rest, before the first step, of
+    /// which this rank holds `points` quadrature points.
+    pub fn at_rest(nodes: usize, elements: usize, points: usize) -> Self {
         Self {
             step: 0,
             time: 0.0,
@@ -76,10 +82,11 @@ impl LoopState {
             phases: Phases::default(),
             wall_seconds: 0.0,
             factors: FactorRecord {
-                last_relaxed: vec![0; elements],
-                dropped: vec![false; elements],
+                last_relaxed: vec![0; points],
+                dropped: vec![false; points],
                 ..FactorRecord::default()
             },
+            ranks: RankRecord::default(),
         }
     }
 

@@ -5,7 +5,7 @@
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
-use super::cache::{CacheCheckpoint, CacheReport, CachedService, RestoreError};
+use super::cache::{CacheCheckpoint, CacheReport, CacheStats, CachedService, RestoreError};
 use super::check::StressError;
 use super::exact::ExactService;
 use super::point::PointState;
@@ -61,6 +61,12 @@ pub trait RunService: StressService {
         ServiceReport::default()
     }
 
+    /// The cache's counters and re-check errors, unreduced (none without a cache), for the
+    /// report of several ranks' caches ([`CacheReport::merged`]).
+    fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
+        None
+    }
+
     /// The service's own state, for a checkpoint.
     fn checkpoint(&self) -> ServiceState {
         ServiceState::Stateless
@@ -82,6 +88,10 @@ impl RunService for CachedService {
         }
     }
 
+    fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
+        Some(self.report_parts())
+    }
+
     fn checkpoint(&self) -> ServiceState {
         ServiceState::Cached(Box::new(CachedService::checkpoint(self)))
     }
@@ -100,6 +110,10 @@ impl RunService for Service {
             Self::Exact(e) => e.report(),
             Self::Cached(c) => RunService::report(c),
         }
+    }
+
+    fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
+        self.cache().map(CachedService::report_parts)
     }
 
     fn checkpoint(&self) -> ServiceState {

@@ -132,6 +132,12 @@ impl CachedService {
         self.store.read().expect("cache lock").stats()
     }
 
+    /// The counters and the re-checks' errors, unreduced (to merge the ranks' caches).
+    pub fn report_parts(&self) -> (CacheStats, Vec<f64>) {
+        let store = self.store.read().expect("cache lock");
+        (store.stats(), store.recheck_errors.clone())
+    }
+
     /// The counters with the re-checks' error distribution, for a run's summary.
     pub fn report(&self) -> CacheReport {
         let store = self.store.read().expect("cache lock");

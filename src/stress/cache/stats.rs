@@ -69,6 +69,39 @@ impl CacheStats {
         *counter += 1;
     }
 
+    /// Adds the counters of another cache (another rank's) to these.
+    pub fn merge(&mut self, o: &CacheStats) {
+        let checked = self.checked_predictions + o.checked_predictions;
+        if checked > 0 {
+            self.check_error_mean = (self.check_error_mean * self.checked_predictions as f64
+                + o.check_error_mean * o.checked_predictions as f64)
+                / checked as f64;
+        }
+        self.checked_predictions = checked;
+        self.check_error_max = self.check_error_max.max(o.check_error_max);
+        for (a, b) in [
+            (&mut self.queries, o.queries),
+            (&mut self.hits, o.hits),
+            (&mut self.exact_no_entry, o.exact_no_entry),
+            (&mut self.exact_outside_radius, o.exact_outside_radius),
+            (&mut self.exact_error_estimate, o.exact_error_estimate),
+            (&mut self.exact_near_instability, o.exact_near_instability),
+            (&mut self.exact_lookahead, o.exact_lookahead),
+            (&mut self.lowest_mode_estimates, o.lowest_mode_estimates),
+            (&mut self.lowest_mode_skipped, o.lowest_mode_skipped),
+            (&mut self.exact_recheck, o.exact_recheck),
+            (&mut self.exact_disabled, o.exact_disabled),
+            (&mut self.not_stored_unconverged, o.not_stored_unconverged),
+            (&mut self.plastic_events, o.plastic_events),
+            (&mut self.evicted, o.evicted),
+        ] {
+            *a += b;
+        }
+        self.entries += o.entries;
+        self.branches += o.branches;
+        self.markers += o.markers;
+    }
+
     /// Adds the error of one prediction checked by an exact relaxation.
     pub(super) fn add_checked(&mut self, err: f64) {
         self.checked_predictions += 1;
@@ -92,6 +125,17 @@ pub struct CacheReport {
 }
 
 impl CacheReport {
+    /// The report of several caches (the ranks'): their counters and re-check errors
+    /// together. One cache's report is [`CacheReport::new`] of its own.
+    pub fn merged(parts: &[(CacheStats, Vec<f64>)]) -> Self {
+        let mut stats = parts.first().map(|p| p.0.clone()).unwrap_or_default();
+        for (other, _) in parts.iter().skip(1) {
+            stats.merge(other);
+        }
+        let errors: Vec<f64> = parts.iter().flat_map(|p| p.1.iter().copied()).collect();
+        Self::new(stats, &errors)
+    }
+
     /// The report of `stats` with the re-checks' errors `errors`.
     pub fn new(stats: CacheStats, errors: &[f64]) -> Self {
         let mut sorted = errors.to_vec();

@@ -9,21 +9,24 @@
 //! `summary.json` (output/summary.rs) says how it ended. What changes from step to step is
 //! one [`LoopState`] (scene/state.rs), which a checkpoint saves whole.
 
+mod finish;
+mod resume;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use super::build::{
-    assign_cells, build_mesh, check_memory, diagnostics, grips, model_and_time_step,
+    build_mesh, cell_choices, check_memory, diagnostics, grips, model_and_time_step,
 };
 use super::checkpoint::Checkpoint;
 pub use super::error::{RunError, SetupError};
 use super::loading::{Leg, Program};
+use super::points::Points;
 use super::state::LoopState;
 use super::{DampingReference, Scene};
 use crate::atomistic::minimise::MinimiserKind;
-use crate::diagnostics::report::write_report;
 use crate::diagnostics::snapshots::Recorder;
 use crate::fe::dynamics::Model;
 use crate::fe::explicit::{Explicit, Inverted};
@@ -32,9 +35,9 @@ use crate::output::progress::Progress;
 use crate::output::run_files::{
     FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, take_folder,
 };
-use crate::output::summary::{FactorCounts, Status, Summary};
+use crate::output::summary::{Status, Summary};
+use crate::parallel::{Partition, Ranks};
 use crate::rs_cell::Library;
-use crate::stress::cache::CacheReport;
 use crate::stress::{ExactService, PointState, RunService};
 
 /// Set by a Ctrl-C handler: the run writes a checkpoint at the end of its step and stops.
@@ -74,18 +77,27 @@ pub fn run_scene(
     options: &RunOptions,
 ) -> Result<Summary, RunError> {
     let wall = Instant::now();
+    let ranks = crate::parallel::world();
     let out = &options.out_dir;
-    std::fs::create_dir_all(out).map_err(|source| OutputError::Io {
-        path: out.display().to_string(),
-        source,
-    })?;
-    let lock = take_folder(out, options.resume.is_none(), options.overwrite)?;
-    let mut runner = match Runner::new(scene, scene_path, library, options, lock) {
+    // rank 0 alone takes the folder and writes in it
+    let lock = ranks.is_root().then(|| {
+        std::fs::create_dir_all(out).map_err(|source| OutputError::Io {
+            path: out.display().to_string(),
+            source,
+        })?;
+        take_folder(out, options.resume.is_none(), options.overwrite)
+    });
+    let took_folder = matches!(lock, Some(Ok(_)));
+    let runner = match lock.transpose() {
+        Ok(lock) => Runner::new(scene, scene_path, library, options, lock, ranks),
+        Err(e) => Err(e.into()),
+    };
+    let mut runner = match agreed(ranks, runner) {
         Ok(r) => r,
         Err(e) => {
             // A new run that could not start says so in its folder; a resume that could not
             // leaves the interrupted run's summary as it was.
-            if options.resume.is_none() {
+            if took_folder && options.resume.is_none() {
                 let summary =
                     Summary::setup_failed(&scene.title, e.stage(), e.to_string(), wall.elapsed());
                 let _ = summary.write(out);
@@ -93,6 +105,7 @@ pub fn run_scene(
             return Err(e);
         }
     };
+    runner.points.gather_plastic_events(ranks);
     runner.s.phases.setup = wall.elapsed().as_secs_f64();
     let result = runner.run(service);
     let (status, message) = match &result {
@@ -108,15 +121,28 @@ pub fn run_scene(
         Err(e) => (Status::Failed, Some(e.to_string())),
     };
     // An interrupted run leaves the final outputs to the session that resumes it.
-    let summary = runner.finish(status, message, wall.elapsed(), service.report().cache);
+    let summary = runner.finish(status, message, wall.elapsed(), service);
     match (result, summary) {
         (Ok(()), Ok(s)) => {
             // A finished run needs no checkpoint; failed and interrupted runs keep theirs.
-            let _ = std::fs::remove_file(Checkpoint::path_in(out));
+            runner.remove_checkpoint();
             Ok(s)
         }
         (Err(e), _) => Err(e),
         (Ok(()), Err(e)) => Err(e),
+    }
+}
+
+/// Every rank's `result`, agreed on: Ok on every rank when all succeeded, else an error on
+/// every rank (a rank's own, or the message of the lowest rank that failed).
+fn agreed<T>(ranks: &dyn Ranks, result: Result<T, RunError>) -> Result<T, RunError> {
+    let failure = result.as_ref().err().map(|e| format!("{}\n{e}", e.stage()));
+    match ranks.agree(failure) {
+        None => result,
+        Some((rank, said)) => Err(match result {
+            Err(e) => e,
+            Ok(_) => RunError::on_rank(rank, &said),
+        }),
     }
 }
 
@@ -146,10 +172,14 @@ struct Runner<'a> {
     grips: Grips,
     drive: Drive,
     explicit: Explicit,
-    states: Vec<PointState>,
+    /// This rank's quadrature points, and what it knows of the others'.
+    points: Points,
+    ranks: &'a dyn Ranks,
     /// What changes from step to step.
     s: LoopState,
-    files: RunFiles,
+    /// The run's files (rank 0 only).
+    files: Option<RunFiles>,
+    out: PathBuf,
     progress: Progress,
     /// The loading program, taken by `run`.
     program: Option<Program>,
@@ -174,30 +204,38 @@ impl<'a> Runner<'a> {
         scene_path: &Path,
         library: &Library,
         options: &RunOptions,
-        lock: FolderLock,
+        lock: Option<FolderLock>,
+        ranks: &'a dyn Ranks,
     ) -> Result<Self, RunError> {
         let mesh = build_mesh(scene, scene_path)?;
-        let states = assign_cells(scene, library, mesh.element_count())?;
+        let choices = cell_choices(scene, library, mesh.element_count())?;
+        let cells: Vec<usize> = choices.iter().map(|c| c.0).collect();
         let cells_used = {
-            let mut ids: Vec<usize> = states.iter().map(|s| s.cell_id).collect();
+            let mut ids = cells.clone();
             ids.sort_unstable();
             ids.dedup();
             ids.len()
         };
-        let (model, dt, dt_stable) = model_and_time_step(scene, library, mesh, &states)?;
-        check_memory(scene, &states, options.allow_memory)?;
+        let resume = options.resume.as_deref();
+        let partition = partition(scene, &cells, ranks, resume)?;
+        let local: Vec<PointState> = partition.owned[ranks.rank()]
+            .iter()
+            .map(|&e| PointState::new(e, &library.cells[cells[e]], choices[e].1))
+            .collect();
+        let (model, dt, dt_stable) = model_and_time_step(scene, library, mesh, &choices)?;
+        check_memory(scene, &local, options.allow_memory, ranks)?;
         let grips = grips(scene, &model.mesh)?;
         let (speed, rate) = scene.loading.speed_and_rate(grips.gauge)?;
-        let resume = options.resume.as_deref();
         let out = &options.out_dir;
-        let files = match resume {
-            None => {
+        let files = match (resume, lock) {
+            (_, None) => None,
+            (None, Some(lock)) => {
                 let scene_json = serde_json::to_vec(scene).expect("a scene serialises");
                 let identity =
                     RunIdentity::new(crc32fast::hash(&scene_json), library.fingerprint());
-                RunFiles::create(out, lock, identity)?
+                Some(RunFiles::create(out, lock, identity)?)
             }
-            Some(ck) => RunFiles::resume(out, lock, &ck.files)?,
+            (Some(ck), Some(lock)) => Some(RunFiles::resume(out, lock, &ck.files)?),
         };
         let program = match resume {
             Some(ck) => ck.program.clone(),
@@ -208,11 +246,18 @@ impl<'a> Runner<'a> {
         let estimate = ((program.strain_path_length() / rate + program.hold_time() + ramps) / dt)
             .ceil()
             .min(scene.time.max_steps as f64) as u64;
-        let diagnostics = diagnostics(scene, library, &states, resume)?;
+        if ranks.size() > 1 && scene.diagnostics.is_some() {
+            return Err(SetupError::NotOnRanks {
+                what: "[diagnostics] (the cluster report)",
+                hint: ", or leave [diagnostics] out",
+            }
+            .into());
+        }
+        let diagnostics = diagnostics(scene, library, &local, resume)?;
         let mut runner = Self {
             scene,
             scene_path: scene_path.to_path_buf(),
-            s: LoopState::at_rest(model.nodes(), model.elements()),
+            s: LoopState::at_rest(model.nodes(), model.elements(), local.len()),
             model,
             grips,
             drive: Drive {
@@ -223,9 +268,14 @@ impl<'a> Runner<'a> {
                 dt,
                 damping: scene.time.damping,
             },
-            states,
+            points: Points::new(local, partition, cells, ranks),
+            ranks,
             files,
-            progress: Progress::new(options.progress && scene.output.progress, estimate),
+            out: out.clone(),
+            progress: Progress::new(
+                options.progress && scene.output.progress && ranks.is_root(),
+                estimate,
+            ),
             program: Some(program),
             diagnostics,
             rate,
@@ -246,92 +296,6 @@ impl<'a> Runner<'a> {
         Ok(runner)
     }
 
-    /// Puts a checkpoint's state in place (after `new` built the mesh and model).
-    fn restore(&mut self, ck: &Checkpoint) -> Result<(), SetupError> {
-        if ck.library_crc != self.library_crc {
-            return Err(SetupError::ForeignLibrary);
-        }
-        if ck.points.len() != self.states.len() || ck.state.kin.u.len() != self.model.nodes() {
-            return Err(SetupError::CheckpointMismatch {
-                points: ck.points.len(),
-                nodes: ck.state.kin.u.len(),
-                elements: self.states.len(),
-                mesh_nodes: self.model.nodes(),
-            });
-        }
-        self.states = ck.points.clone();
-        self.s = ck.state.clone();
-        // (a checkpoint written before the factor budget kept no record of it)
-        let n = self.states.len();
-        let f = &mut self.s.factors;
-        if f.last_relaxed.len() != n || f.dropped.len() != n {
-            f.last_relaxed = vec![0; n];
-            f.dropped = vec![false; n];
-        }
-        self.resumed_from = Some(self.s.step);
-        self.last_checkpoint_step = Some(self.s.step);
-        self.progress.set_position(self.s.step);
-        if ck.factors_dropped {
-            self.progress.say(
-                "note: the checkpoint holds no newton Hessian factors (over checkpoint.max_factor_mb): the resumed run refactorises and may differ from an uninterrupted one within the relaxation tolerance".into(),
-            );
-        }
-        Ok(())
-    }
-
-    /// The points as a checkpoint keeps them: without their `newton` factors when these
-    /// exceed `checkpoint.max_factor_mb` (warned once). Also says whether they were dropped.
-    fn checkpoint_points(&mut self) -> (Vec<PointState>, bool) {
-        let factor_bytes: usize = self
-            .states
-            .iter()
-            .map(|s| s.slots.relax.factor_bytes())
-            .sum();
-        let drop_factors = factor_bytes as f64 > self.scene.checkpoint.max_factor_mb * 1e6;
-        if drop_factors && !self.factors_warned {
-            self.factors_warned = true;
-            self.progress.say(format!(
-                "warning: the newton Hessian factors ({:.0} MB) exceed checkpoint.max_factor_mb and are left out of checkpoints: a resumed run would refactorise",
-                factor_bytes as f64 / 1e6
-            ));
-        }
-        let mut points = self.states.clone();
-        if drop_factors {
-            points.iter_mut().for_each(|p| p.slots.relax.factor = None);
-        }
-        (points, drop_factors)
-    }
-
-    /// Writes `checkpoint.mstzckpt` for the state at the end of the current step.
-    fn write_checkpoint(
-        &mut self,
-        program: &Program,
-        service: &dyn RunService,
-    ) -> Result<(), RunError> {
-        let start = Instant::now();
-        let (points, factors_dropped) = self.checkpoint_points();
-        let mut state = self.s.clone();
-        state.wall_seconds += self.session_start.elapsed().as_secs_f64();
-        let ck = Checkpoint {
-            written_by: env!("CARGO_PKG_VERSION").into(),
-            scene: self.scene.clone(),
-            scene_path: self.scene_path.clone(),
-            library_crc: self.library_crc,
-            state,
-            files: self.files.state(),
-            points,
-            program: program.clone(),
-            service: service.checkpoint(),
-            recorder: self.diagnostics.as_ref().map(|(r, _)| r.clone()),
-            factors_dropped,
-        };
-        ck.save(self.files.dir()).map_err(RunError::Checkpoint)?;
-        self.last_checkpoint = Instant::now();
-        self.last_checkpoint_step = Some(self.s.step);
-        self.s.phases.output += start.elapsed().as_secs_f64();
-        Ok(())
-    }
-
     /// Whether a checkpoint is due after this step.
     fn checkpoint_due(&self) -> bool {
         let c = &self.scene.checkpoint;
@@ -343,16 +307,10 @@ impl<'a> Runner<'a> {
     fn run(&mut self, service: &dyn RunService) -> Result<(), RunError> {
         let mut program = self.program.take().expect("the program is built in new()");
         if self.resumed_from.is_none() {
-            self.write_row()?;
+            let first = self.write_row();
+            agreed(self.ranks, first)?;
         }
         while !program.finished() {
-            if stop_requested() {
-                self.write_checkpoint(&program, service)?;
-                return Err(RunError::Interrupted {
-                    step: self.s.step,
-                    dir: self.files.dir().display().to_string(),
-                });
-            }
             if self.s.step >= self.scene.time.max_steps {
                 self.progress.say(format!(
                     "stopping at time.max_steps = {} before the loading program ended",
@@ -382,9 +340,20 @@ impl<'a> Runner<'a> {
             );
             let previous = self.s.strain;
             self.step(service)?;
-            self.after_step(&mut program, previous)?;
-            if !program.finished() && self.checkpoint_due() {
+            let outputs = self.after_step(&mut program, previous);
+            agreed(self.ranks, outputs)?;
+            // rank 0's clock decides when a checkpoint is due; a signal to any rank stops all
+            let due = !program.finished() && self.ranks.is_root() && self.checkpoint_due();
+            let stop = stop_requested();
+            let decided = self.ranks.sum(&[u64::from(due), u64::from(stop)]);
+            if decided[0] > 0 || decided[1] > 0 {
                 self.write_checkpoint(&program, service)?;
+            }
+            if decided[1] > 0 {
+                return Err(RunError::Interrupted {
+                    step: self.s.step,
+                    dir: self.out.display().to_string(),
+                });
             }
             let s = &self.s;
             self.progress
@@ -413,26 +382,24 @@ impl<'a> Runner<'a> {
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
 
         let relax_start = Instant::now();
-        let results = service.evaluate_batch(&mut self.states, &s.f);
+        let answers = self
+            .points
+            .evaluate(service, &s.f, s.step, self.ranks, &mut s.ranks)?;
         s.phases.relaxation += relax_start.elapsed().as_secs_f64();
-        s.relaxation_times
-            .add_step(&results, rayon::current_num_threads());
+        let cores = rayon::current_num_threads() * self.ranks.size();
+        s.relaxation_times.add_times(&answers.times, cores);
 
         let fe_start = Instant::now();
-        let mut p = Vec::with_capacity(results.len());
-        for (element, r) in results.into_iter().enumerate() {
-            let r = r.map_err(|source| RunError::Stress {
-                step: s.step,
-                element,
-                source,
-            })?;
-            if r.provenance.is_relaxed() {
-                s.exact += 1;
-                s.factors.last_relaxed[element] = s.step;
+        for (i, &element) in self.points.owned().iter().enumerate() {
+            if answers.relaxed[element] {
+                s.factors.last_relaxed[i] = s.step;
             }
-            s.force_evals += r.relax.evaluations as u64;
-            p.push(r.p * self.stress_pa);
-            s.sigma[element] = r.sigma * self.stress_pa;
+        }
+        s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
+        s.force_evals += answers.force_evals;
+        let p: Vec<_> = answers.p.iter().map(|p| p * self.stress_pa).collect();
+        for (sigma, a) in s.sigma.iter_mut().zip(&answers.sigma) {
+            *sigma = a * self.stress_pa;
         }
         let damped = self.scene.time.damping != 0.0
             && self.scene.time.damping_reference != DampingReference::Rest;
@@ -457,7 +424,7 @@ impl<'a> Runner<'a> {
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
         if self.scene.relaxation.minimiser == MinimiserKind::Newton {
             let budget = self.scene.relaxation.factor_memory_mb * 1e6;
-            self.s.factors.keep_budget(&mut self.states, budget);
+            self.s.factors.keep_budget(&mut self.points.local, budget);
         }
         Ok(())
     }
@@ -496,9 +463,10 @@ impl<'a> Runner<'a> {
         if !maps.is_empty() {
             let (plastic, cells) = self.point_fields();
             let snapshot = snapshot(&self.s, &self.model, &plastic, &cells);
-            for at in maps {
-                self.files
-                    .write_map(&self.scene.title, at, self.s.strain, &snapshot)?;
+            if let Some(files) = &mut self.files {
+                for at in maps {
+                    files.write_map(&self.scene.title, at, self.s.strain, &snapshot)?;
+                }
             }
         }
         self.s.phases.output += out_start.elapsed().as_secs_f64();
@@ -506,13 +474,21 @@ impl<'a> Runner<'a> {
             && recorder.crosses(previous, now)
         {
             let start = Instant::now();
-            recorder.record(self.s.step, self.s.strain, &self.states, Some(&self.s.f));
+            recorder.record(
+                self.s.step,
+                self.s.strain,
+                &self.points.local,
+                Some(&self.s.f),
+            );
             self.s.phases.diagnostics += start.elapsed().as_secs_f64();
         }
         Ok(())
     }
 
     fn write_row(&mut self) -> Result<(), RunError> {
+        let Some(files) = &mut self.files else {
+            return Ok(());
+        };
         let s = &self.s;
         let row = Row {
             step: s.step,
@@ -521,179 +497,66 @@ impl<'a> Runner<'a> {
             stress_mpa: s.stress_mpa,
             minus_stress_mpa: self.grips.minus_reaction(&s.f_int) / self.grips.area / 1e6,
             kinetic_energy: self.model.kinetic_energy(&s.kin.v),
-            plastic_events: self.states.iter().map(|p| p.counters.plastic_events).sum(),
+            plastic_events: self.points.plastic_events.iter().sum(),
             force_evaluations: s.force_evals,
             leg: s.leg,
         };
-        Ok(self.files.write_row(&row)?)
+        Ok(files.write_row(&row)?)
     }
 
     /// The points' plastic events and library cells, as the field files hold them.
     fn point_fields(&self) -> (Vec<i32>, Vec<i32>) {
         let int = |v: u64| i32::try_from(v).unwrap_or(i32::MAX);
-        self.states
+        let p = &self.points;
+        p.plastic_events
             .iter()
-            .map(|p| (int(p.counters.plastic_events), int(p.cell_id as u64)))
+            .zip(&p.cells)
+            .map(|(&e, &c)| (int(e), int(c as u64)))
             .unzip()
     }
 
     fn write_fields(&mut self) -> Result<(), RunError> {
+        if self.files.is_none() {
+            return Ok(());
+        }
         let (plastic, cells) = self.point_fields();
         let snapshot = snapshot(&self.s, &self.model, &plastic, &cells);
-        Ok(self
-            .files
-            .write_fields(&snapshot, self.scene.output.vtu_encoding)?)
+        let files = self.files.as_mut().expect("rank 0 holds the files");
+        Ok(files.write_fields(&snapshot, self.scene.output.vtu_encoding)?)
     }
+}
 
-    /// Chooses the followed cells, saves their snapshots and writes the cluster report.
-    fn write_diagnostics(&mut self) -> Result<(), RunError> {
-        let Some((recorder, exact)) = self.diagnostics.take() else {
-            return Ok(());
-        };
-        let start = Instant::now();
-        let scene = self.scene;
-        let step = self.s.step;
-        let snapshots = recorder
-            .finish(
-                &self.states,
-                &exact,
-                &scene.title,
-                scene.units.sigma_angstrom,
-                scene.loading.axis != scene.loading.component,
-            )
-            .map_err(|source| RunError::Diagnostics { step, source })?;
-        let dir = self.files.dir().to_path_buf();
-        let path = dir.join("clusters").join("snapshots.mstzsnap");
-        snapshots.save(&path).map_err(|e| RunError::Diagnostics {
-            step,
-            source: e.into(),
-        })?;
-        self.files.listed("clusters/snapshots.mstzsnap".into());
-        self.progress.say(format!(
-            "diagnostics: analysing {} cells, {} recorded states",
-            snapshots.cells.len(),
-            snapshots
-                .cells
-                .iter()
-                .map(|c| c.frames.len())
-                .sum::<usize>()
-        ));
-        let report = write_report(&snapshots, &dir)
-            .map_err(|source| RunError::Diagnostics { step, source })?;
-        self.files.listed("clusters.csv".into());
-        self.files.listed("clusters/index.html".into());
-        self.files.listed(format!(
-            "clusters/img/ and clusters/dumps/ ({} files)",
-            report.files.len().saturating_sub(2)
-        ));
-        self.s.phases.diagnostics += start.elapsed().as_secs_f64();
-        Ok(())
-    }
-
-    /// The final outputs of a run that ended (not one interrupted: the session that resumes
-    /// it writes them): the last fields, the final stresses, the diagnostics. Returns the
-    /// first error, having tried them all.
-    fn write_final_outputs(&mut self) -> Option<RunError> {
-        let mut first_error = None;
-        if self.scene.output.final_fields
-            && self.s.step > 0
-            && let Err(e) = self.write_fields()
-        {
-            first_error.get_or_insert(e);
+/// The partition of the points over the ranks: a resumed run's as its checkpoint keeps it;
+/// else by library cell with the cache (a cell's branches stay on one rank), by point
+/// without.
+fn partition(
+    scene: &Scene,
+    cells: &[usize],
+    ranks: &dyn Ranks,
+    resume: Option<&Checkpoint>,
+) -> Result<Partition, SetupError> {
+    if let Some(ck) = resume {
+        let written = ck.ranks.as_ref().map_or(1, |r| r.partition.ranks());
+        if written != ranks.size() {
+            return Err(SetupError::RankCount {
+                written,
+                ranks: ranks.size(),
+            });
         }
-        if let Err(e) = self.files.write_final_stress(&self.s.sigma) {
-            first_error.get_or_insert(e.into());
-        }
-        if let Err(e) = self.write_diagnostics() {
-            first_error.get_or_insert(e);
-        }
-        first_error
-    }
-
-    fn finish(
-        &mut self,
-        status: Status,
-        message: Option<String>,
-        wall: Duration,
-        cache: Option<CacheReport>,
-    ) -> Result<Summary, RunError> {
-        let out_start = Instant::now();
-        self.progress.finish();
-        let mut first_error = None;
-        if status != Status::Interrupted {
-            first_error = self.write_final_outputs();
-        }
-        let scene = self.scene;
-        let shear = scene.loading.axis != scene.loading.component;
-        if let Err(e) = self.files.write_plot(&scene.title, shear, &self.s.curve) {
-            first_error.get_or_insert(e.into());
-        }
-        self.s.phases.output += out_start.elapsed().as_secs_f64();
-        let summary = self.summary(status, message, wall + out_start.elapsed(), cache);
-        summary.write(self.files.dir())?;
-        match first_error {
-            Some(e) => Err(e),
-            None => Ok(summary),
+        if let Some(r) = &ck.ranks {
+            return Ok(r.partition.clone());
         }
     }
-
-    fn summary(
-        &self,
-        status: Status,
-        message: Option<String>,
-        wall: Duration,
-        cache: Option<CacheReport>,
-    ) -> Summary {
-        let s = &self.s;
-        let total = |f: fn(&PointState) -> u64| self.states.iter().map(f).sum::<u64>();
-        let mut outputs = self.files.outputs().to_vec();
-        outputs.push("summary.json".into());
-        Summary {
-            title: self.scene.title.clone(),
-            status,
-            message,
-            stage: None,
-            elements: self.model.elements(),
-            nodes: self.model.nodes(),
-            quadrature_points: self.states.len(),
-            atoms_total: self.states.iter().map(|p| p.types.len()).sum(),
-            steps: s.step,
-            dt_seconds: self.explicit.dt,
-            dt_stable_seconds: self.dt_stable,
-            simulated_seconds: s.time,
-            wall_seconds: s.wall_seconds + wall.as_secs_f64(),
-            exact_relaxations: s.exact,
-            substeps: total(|p| p.counters.substeps),
-            cached_answers: (s.step * self.model.elements()) as u64 - s.exact,
-            force_evaluations: s.force_evals,
-            factorisations: total(|p| p.counters.factorisations),
-            failed_factorisations: total(|p| p.counters.failed_factorisations),
-            plastic_events: total(|p| p.counters.plastic_events),
-            final_nominal_strain: s.strain,
-            peak_nominal_stress_mpa: s.peak,
-            min_nominal_stress_mpa: s.trough,
-            nominal_strain_rate_per_second: self.rate,
-            grip_speed_m_per_s: self.drive.speed,
-            gauge_length_m: self.grips.gauge,
-            loaded_area_m2: self.grips.area,
-            library_cells_used: self.cells_used,
-            threads: rayon::current_num_threads(),
-            phases_seconds: s.phases,
-            relaxation_times: s.relaxation_times,
-            outputs,
-            cache,
-            resumed_from_step: self.resumed_from,
-            last_checkpoint_step: self.last_checkpoint_step,
-            peak_rss_mb: crate::output::summary::peak_rss_mb(),
-            factors: FactorCounts {
-                kept: self
-                    .states
-                    .iter()
-                    .filter(|p| p.slots.relax.factor.is_some())
-                    .count() as u64,
-                dropped: s.factors.dropped_total,
-                rebuilt: s.factors.rebuilt_total,
-            },
-        }
-    }
+    let by_cell = scene.cache.enabled;
+    let group: Vec<usize> = if by_cell {
+        cells.to_vec()
+    } else {
+        (0..cells.len()).collect()
+    };
+    Ok(Partition::new(
+        &group,
+        &vec![1.0; cells.len()],
+        ranks.size(),
+        by_cell,
+    )?)
 }

@@ -1,0 +1,211 @@
+//! The end of a run: the final outputs, the diagnostics' report and the summary.
+
+use std::time::{Duration, Instant};
+
+use super::Runner;
+use crate::diagnostics::report::write_report;
+use crate::output::summary::{FactorCounts, RanksSummary, Status, Summary, peak_rss_mb};
+use crate::scene::error::RunError;
+use crate::stress::cache::{CacheReport, CacheStats};
+use crate::stress::{PointState, RunService};
+
+impl Runner<'_> {
+    /// Chooses the followed cells, saves their snapshots and writes the cluster report.
+    fn write_diagnostics(&mut self) -> Result<(), RunError> {
+        // (diagnostics run on one rank only, which holds every point and the files)
+        let (Some((recorder, exact)), Some(files)) = (self.diagnostics.take(), &mut self.files)
+        else {
+            return Ok(());
+        };
+        let start = Instant::now();
+        let scene = self.scene;
+        let step = self.s.step;
+        let snapshots = recorder
+            .finish(
+                &self.points.local,
+                &exact,
+                &scene.title,
+                scene.units.sigma_angstrom,
+                scene.loading.axis != scene.loading.component,
+            )
+            .map_err(|source| RunError::Diagnostics { step, source })?;
+        let dir = files.dir().to_path_buf();
+        let path = dir.join("clusters").join("snapshots.mstzsnap");
+        snapshots.save(&path).map_err(|e| RunError::Diagnostics {
+            step,
+            source: e.into(),
+        })?;
+        files.listed("clusters/snapshots.mstzsnap".into());
+        self.progress.say(format!(
+            "diagnostics: analysing {} cells, {} recorded states",
+            snapshots.cells.len(),
+            snapshots
+                .cells
+                .iter()
+                .map(|c| c.frames.len())
+                .sum::<usize>()
+        ));
+        let report = write_report(&snapshots, &dir)
+            .map_err(|source| RunError::Diagnostics { step, source })?;
+        files.listed("clusters.csv".into());
+        files.listed("clusters/index.html".into());
+        files.listed(format!(
+            "clusters/img/ and clusters/dumps/ ({} files)",
+            report.files.len().saturating_sub(2)
+        ));
+        self.s.phases.diagnostics += start.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// The final outputs of a run that ended (not one interrupted: the session that resumes
+    /// it writes them): the last fields, the final stresses, the diagnostics. Returns the
+    /// first error, having tried them all.
+    pub(super) fn write_final_outputs(&mut self) -> Option<RunError> {
+        let mut first_error = None;
+        if self.scene.output.final_fields
+            && self.s.step > 0
+            && let Err(e) = self.write_fields()
+        {
+            first_error.get_or_insert(e);
+        }
+        if let Some(files) = &mut self.files
+            && let Err(e) = files.write_final_stress(&self.s.sigma)
+        {
+            first_error.get_or_insert(e.into());
+        }
+        if let Err(e) = self.write_diagnostics() {
+            first_error.get_or_insert(e);
+        }
+        first_error
+    }
+
+    pub(super) fn finish(
+        &mut self,
+        status: Status,
+        message: Option<String>,
+        wall: Duration,
+        service: &dyn RunService,
+    ) -> Result<Summary, RunError> {
+        let out_start = Instant::now();
+        self.progress.finish();
+        let mut first_error = None;
+        if status != Status::Interrupted {
+            first_error = self.write_final_outputs();
+        }
+        let scene = self.scene;
+        let shear = scene.loading.axis != scene.loading.component;
+        if let Some(files) = &mut self.files
+            && let Err(e) = files.write_plot(&scene.title, shear, &self.s.curve)
+        {
+            first_error.get_or_insert(e.into());
+        }
+        self.s.phases.output += out_start.elapsed().as_secs_f64();
+        let summary = self.summary(status, message, wall + out_start.elapsed(), service);
+        if let Some(files) = &self.files {
+            summary.write(files.dir())?;
+        }
+        match first_error {
+            Some(e) => Err(e),
+            None => Ok(summary),
+        }
+    }
+
+    /// The run's summary, its counts summed over the ranks (every rank takes part; rank 0
+    /// writes it).
+    fn summary(
+        &self,
+        status: Status,
+        message: Option<String>,
+        wall: Duration,
+        service: &dyn RunService,
+    ) -> Summary {
+        let s = &self.s;
+        let ranks = self.ranks;
+        let local = &self.points.local;
+        let count = |f: fn(&PointState) -> u64| local.iter().map(f).sum::<u64>();
+        let totals = ranks.sum(&[
+            count(|p| p.counters.substeps),
+            count(|p| p.counters.factorisations),
+            count(|p| p.counters.failed_factorisations),
+            count(|p| p.counters.plastic_events),
+            count(|p| p.types.len() as u64),
+            count(|p| u64::from(p.slots.relax.factor.is_some())),
+            s.factors.dropped_total,
+            s.factors.rebuilt_total,
+        ]);
+        let cache = service.cache_parts().map(|mine| {
+            let bytes = rmp_serde::to_vec(&mine).expect("cache counters serialise");
+            let parts: Vec<(CacheStats, Vec<f64>)> = ranks
+                .gather_bytes(&bytes)
+                .unwrap_or_default()
+                .iter()
+                .filter_map(|b| rmp_serde::from_slice(b).ok())
+                .collect();
+            CacheReport::merged(&parts)
+        });
+        let rss = ranks.all_gather(&[peak_rss_mb()]);
+        let rss: Vec<f64> = rss.iter().map(|r| r[0]).collect();
+        let mut outputs = self
+            .files
+            .as_ref()
+            .map(|f| f.outputs().to_vec())
+            .unwrap_or_default();
+        outputs.push("summary.json".into());
+        let record = &s.ranks;
+        Summary {
+            title: self.scene.title.clone(),
+            status,
+            message,
+            stage: None,
+            elements: self.model.elements(),
+            nodes: self.model.nodes(),
+            quadrature_points: self.points.cells.len(),
+            atoms_total: totals[4] as usize,
+            steps: s.step,
+            dt_seconds: self.explicit.dt,
+            dt_stable_seconds: self.dt_stable,
+            simulated_seconds: s.time,
+            wall_seconds: s.wall_seconds + wall.as_secs_f64(),
+            exact_relaxations: s.exact,
+            substeps: totals[0],
+            cached_answers: (s.step * self.model.elements()) as u64 - s.exact,
+            force_evaluations: s.force_evals,
+            factorisations: totals[1],
+            failed_factorisations: totals[2],
+            plastic_events: totals[3],
+            final_nominal_strain: s.strain,
+            peak_nominal_stress_mpa: s.peak,
+            min_nominal_stress_mpa: s.trough,
+            nominal_strain_rate_per_second: self.rate,
+            grip_speed_m_per_s: self.drive.speed,
+            gauge_length_m: self.grips.gauge,
+            loaded_area_m2: self.grips.area,
+            library_cells_used: self.cells_used,
+            threads: rayon::current_num_threads(),
+            phases_seconds: s.phases,
+            relaxation_times: s.relaxation_times,
+            outputs,
+            cache,
+            resumed_from_step: self.resumed_from,
+            last_checkpoint_step: self.last_checkpoint_step,
+            peak_rss_mb: rss.iter().copied().fold(0.0, f64::max),
+            factors: FactorCounts {
+                kept: totals[5],
+                dropped: totals[6],
+                rebuilt: totals[7],
+            },
+            ranks: RanksSummary {
+                ranks: ranks.size(),
+                points_owned: self.points.partition.owned.iter().map(Vec::len).collect(),
+                busy_seconds: record.busy_seconds.clone(),
+                peak_rss_mb: rss,
+                migrations: 0,
+                imbalance_mean: record.mean_imbalance(),
+                imbalance_max: record.imbalance_max,
+                imbalance_weighted: record.weighted_imbalance(),
+                bytes_exchanged_per_step: record.bytes_exchanged as f64
+                    / record.steps.max(1) as f64,
+            },
+        }
+    }
+}
