@@ -1,6 +1,7 @@
 //! Runs on several MPI ranks, as a cluster user starts them (`mpirun -np N mstz run …`):
 //! bitwise the same on 1, 2 and 3 ranks with the cache off and on, on the 48-element cube
-//! and the 720-element bar; a checkpoint of 2 ranks resumes bitwise on 2 and is refused on 3;
+//! and the 720-element bar, with points (and their cache branches) moving between the ranks
+//! every 5 steps; a checkpoint of 2 ranks resumes bitwise on 2 and is refused on 3;
 //! a point failing on one rank stops every rank naming it; too many ranks, and a rank that
 //! dies, end in a clear error rather than a hang.
 //!
@@ -18,6 +19,8 @@ use common::scratch;
 
 /// The default library, built once for these tests (ranks would otherwise race to build it).
 fn library() -> PathBuf {
+    static BUILDING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = BUILDING.lock().unwrap_or_else(|e| e.into_inner());
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/mpi-test-library.mstzlib");
     if mstz::rs_cell::Library::load(&path).is_err() {
         let spec = mstz::rs_cell::LibrarySpec::default();
@@ -27,10 +30,12 @@ fn library() -> PathBuf {
     path
 }
 
-/// `mpirun -np ranks mstz ARGS`, to be run in the repository.
-fn command(ranks: usize, args: &[&str]) -> Command {
+/// `mpirun OPTIONS -np ranks mstz ARGS`, to be run in the repository.
+fn command(options: &[&str], ranks: usize, args: &[&str]) -> Command {
     let mut c = Command::new("mpirun");
-    c.args(["--allow-run-as-root", "--oversubscribe", "-np"])
+    c.args(["--allow-run-as-root", "--oversubscribe"])
+        .args(options)
+        .arg("-np")
         .arg(ranks.to_string())
         .arg(env!("CARGO_BIN_EXE_mstz"))
         .args(args)
@@ -40,7 +45,7 @@ fn command(ranks: usize, args: &[&str]) -> Command {
 
 /// Runs `mpirun -np ranks mstz ARGS`: (success, stdout and stderr together).
 fn mpirun(ranks: usize, args: &[&str]) -> (bool, String) {
-    let out = command(ranks, args)
+    let out = command(&[], ranks, args)
         .output()
         .expect("mpirun runs (install openmpi-bin)");
     let text =
@@ -48,9 +53,9 @@ fn mpirun(ranks: usize, args: &[&str]) -> (bool, String) {
     (out.status.success(), text)
 }
 
-/// Starts `mpirun -np ranks mstz ARGS`, stdout dropped.
-fn spawn(ranks: usize, args: &[&str], stderr: Stdio) -> std::process::Child {
-    command(ranks, args)
+/// Starts `mpirun OPTIONS -np ranks mstz ARGS`, stdout dropped.
+fn spawn(options: &[&str], ranks: usize, args: &[&str], stderr: Stdio) -> std::process::Child {
+    command(options, ranks, args)
         .stdout(Stdio::null())
         .stderr(stderr)
         .spawn()
@@ -77,8 +82,11 @@ fn summary(dir: &Path) -> serde_json::Value {
 }
 
 const CUBE: &str = "configs/cube-uniaxial.toml";
+/// Balancing every 5 steps whenever it helps at all: points migrate often.
 const CUBE_SETS: &[&str] = &[
     "mesh.divisions=[2,2,2]",
+    "balance.every_steps=5",
+    "balance.min_gain=0",
     "time.max_steps=80",
     "output.fields_at=[]",
     "output.final_fields=false",
@@ -86,6 +94,8 @@ const CUBE_SETS: &[&str] = &[
 const BAR: &str = "configs/notched-bar-generated.toml";
 const BAR_SETS: &[&str] = &[
     "mesh.nx=20",
+    "balance.every_steps=5",
+    "balance.min_gain=0",
     "mesh.nz=6",
     "relaxation.minimiser=\"newton\"",
     "time.max_steps=30",
@@ -117,6 +127,13 @@ fn bitwise_on_1_2_3_ranks(name: &str, scene: &str, sets: &[&str], elements: usiz
                 .map(|v| v.as_u64().expect("a count"))
                 .sum();
             assert_eq!(owned, elements as u64, "every point owned once");
+            if ranks > 1 {
+                let moved = s["ranks"]["migrations"].as_u64().expect("migrations");
+                assert!(
+                    moved > 0,
+                    "{name}, cache {cache}, {ranks} ranks: no point moved"
+                );
+            }
             let csv = read(&out, "stress_strain.csv");
             let stress = read(&out, "final_stress.csv");
             match &first {
@@ -152,6 +169,8 @@ fn the_720_element_bar_is_bitwise_the_same_on_1_2_and_3_ranks() {
 
 /// Starts a 2-rank cube run that checkpoints every 10 steps, waits for its first
 /// checkpoint, and stops it with SIGTERM (as a batch system does at the end of a job).
+/// mpirun forwards the signal and kills the ranks a second later unless told to wait
+/// (`odls_base_sigkill_timeout`, docs/scaling.md); either way a whole checkpoint remains.
 fn interrupted_two_rank_run(out: &Path) {
     let lib = format!("library=\"{}\"", library().display());
     let mut args = vec!["run", CUBE, "--quiet", "--threads", "1", "--overwrite"];
@@ -164,7 +183,8 @@ fn interrupted_two_rank_run(out: &Path) {
     {
         args.extend(["--set", s]);
     }
-    let mut child = spawn(2, &args, Stdio::null());
+    let wait = ["--mca", "odls_base_sigkill_timeout", "60"];
+    let mut child = spawn(&wait, 2, &args, Stdio::null());
     let start = Instant::now();
     while !out.join("checkpoint.mstzckpt").exists() {
         assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
@@ -193,7 +213,9 @@ fn a_two_rank_checkpoint_resumes_bitwise_on_two_ranks_and_is_refused_on_three() 
 
     let out = dir.join("stopped");
     interrupted_two_rank_run(&out);
-    let step = summary(&out)["steps"].as_u64().unwrap_or(0);
+    let s = summary(&out);
+    assert_eq!(s["status"], "interrupted", "{s}");
+    let step = s["steps"].as_u64().expect("steps");
     assert!(
         std::fs::read_dir(out.join("checkpoint.ranks"))
             .expect("the other rank's part")
@@ -235,6 +257,7 @@ fn a_point_that_fails_on_any_rank_stops_every_rank_naming_it() {
         let out = dir.join(format!("ranks-{ranks}"));
         let mut sets = CUBE_SETS.to_vec();
         sets.extend(failing);
+        library();
         let start = Instant::now();
         let (ok, text) = run(ranks, CUBE, &out, &sets);
         assert!(!ok, "{text}");
@@ -286,7 +309,7 @@ fn a_rank_that_dies_ends_the_run_with_an_error_not_a_hang() {
         "--set",
         "mesh.divisions=[2,2,2]",
     ]);
-    let mut child = spawn(2, &args, Stdio::piped());
+    let mut child = spawn(&[], 2, &args, Stdio::piped());
     let start = Instant::now();
     while !out.join("stress_strain.csv").exists() {
         assert!(

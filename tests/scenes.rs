@@ -39,12 +39,34 @@ fn every_shipped_scene_parses_and_builds_its_mesh() {
             continue;
         }
         let scene = Scene::load(&path, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        // (the 100,000-element bar's mesh is made by scripts/make-bar-mesh.sh, not shipped)
+        if name == "notched-bar-100k.toml"
+            && !configs().join("meshes/notched-bar-100k.msh").exists()
+        {
+            continue;
+        }
         let mesh =
             mstz::scene::build::build_mesh(&scene, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(mesh.element_count() > 0);
         count += 1;
     }
     assert!(count >= 8, "found {count} scenes");
+}
+
+#[test]
+#[ignore = "needs configs/meshes/notched-bar-100k.msh: make it with scripts/make-bar-mesh.sh (gmsh from PyPI)"]
+fn the_large_notched_bar_has_about_100000_elements_and_the_bars_volume() {
+    let path = configs().join("notched-bar-100k.toml");
+    let scene = Scene::load(&path, &[]).unwrap();
+    let mesh = mstz::scene::build::build_mesh(&scene, &path).unwrap();
+    let n = mesh.element_count();
+    assert!((95_000..=110_000).contains(&n), "{n} elements");
+    // the bar less its notch: (3 x 1 - 0.8 x 0.6 / 2) x 0.1 mm³ (configs/meshes/README.md)
+    let volume: f64 = (0..n).map(|e| mesh.volume(e)).sum();
+    assert!(
+        (volume / 0.276e-9 - 1.0).abs() < 1e-6,
+        "volume {volume:e} m³"
+    );
 }
 
 #[test]
@@ -471,10 +493,10 @@ fn a_run_too_big_for_the_memory_available_is_refused_unless_allowed() {
     assert!(ok, "{err}");
 }
 
-/// `relaxation.factor_memory_mb` holds the kept `newton` factors within its budget after
-/// every step, the points relaxed longest ago losing theirs first; the run stays the same on
-/// any number of threads and close to the unlimited one (a dropped factor is rebuilt, and
-/// the relaxation converges to the same tolerance).
+/// `relaxation.factor_memory_mb` holds the kept `newton` factors within its budget at every
+/// step, the first included: points the budget has no room for keep no new factor; the run
+/// stays the same on any number of threads and close to the unlimited one (a point without
+/// a factor makes one afresh, and the relaxation converges to the same tolerance).
 #[test]
 fn the_newton_factor_budget_drops_and_rebuilds_factors_deterministically() {
     let dir = common::scratch("scene-factor-budget");
@@ -497,8 +519,9 @@ fn the_newton_factor_budget_drops_and_rebuilds_factors_deterministically() {
     assert_eq!(u["factors"]["dropped"], 0, "{u}");
     assert_eq!(u["factors"]["kept"], 12, "{u}");
     assert!(s["factors"]["kept"].as_u64().unwrap() <= 2, "{s}");
-    assert!(s["factors"]["dropped"].as_u64().unwrap() >= 10, "{s}");
-    assert!(s["factors"]["rebuilt"].as_u64().unwrap() > 0, "{s}");
+    // ten points without room, in each of the two steps
+    assert!(s["factors"]["not_kept"].as_u64().unwrap() >= 20, "{s}");
+    assert_eq!(u["factors"]["not_kept"], 0, "{u}");
     assert!(
         s["factorisations"].as_u64() > u["factorisations"].as_u64(),
         "a dropped factor is made again"

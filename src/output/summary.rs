@@ -191,6 +191,9 @@ pub struct FactorCounts {
     pub kept: u64,
     /// Factors dropped to keep the budget.
     pub dropped: u64,
+    /// Relaxations of points the budget had no room for, whose new factor was not kept.
+    #[serde(default)]
+    pub not_kept: u64,
     /// Dropped factors made again by a later relaxation.
     pub rebuilt: u64,
 }

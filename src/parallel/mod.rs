@@ -38,6 +38,10 @@ pub trait Ranks: Send + Sync {
     /// Every rank's bytes, in rank order, on rank 0 (None on the others).
     fn gather_bytes(&self, local: &[u8]) -> Option<Vec<Vec<u8>>>;
 
+    /// Sends `outgoing[d]` to each rank d (one entry per rank; this rank's own is kept) and
+    /// returns what each rank sent to this one, in rank order.
+    fn exchange_bytes(&self, outgoing: &[Vec<u8>]) -> Vec<Vec<u8>>;
+
     /// `bytes` of rank `from` on every rank (the other ranks' arguments are ignored).
     fn broadcast_bytes(&self, from: usize, bytes: &[u8]) -> Vec<u8>;
 
@@ -89,6 +93,10 @@ impl Ranks for Single {
 
     fn gather_bytes(&self, local: &[u8]) -> Option<Vec<Vec<u8>>> {
         Some(vec![local.to_vec()])
+    }
+
+    fn exchange_bytes(&self, outgoing: &[Vec<u8>]) -> Vec<Vec<u8>> {
+        outgoing.to_vec()
     }
 
     fn broadcast_bytes(&self, _from: usize, bytes: &[u8]) -> Vec<u8> {

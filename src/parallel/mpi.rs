@@ -5,7 +5,7 @@
 //! never communicate), so MPI is initialised at the `Funneled` level.
 
 use mpi::Threading;
-use mpi::datatype::PartitionMut;
+use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 
@@ -122,6 +122,25 @@ impl Ranks for MpiRanks {
             root.gather_varcount_into(local);
             None
         }
+    }
+
+    fn exchange_bytes(&self, outgoing: &[Vec<u8>]) -> Vec<Vec<u8>> {
+        assert_eq!(outgoing.len(), self.size, "one message per rank");
+        let sizes: Vec<u64> = outgoing.iter().map(|m| m.len() as u64).collect();
+        let mut incoming = vec![0u64; self.size];
+        self.world.all_to_all_into(&sizes[..], &mut incoming[..]);
+        let out_counts: Vec<usize> = outgoing.iter().map(Vec::len).collect();
+        let in_counts: Vec<usize> = incoming.iter().map(|&c| c as usize).collect();
+        let (send_counts, send_displs) = counts_and_displacements(&out_counts);
+        let (recv_counts, recv_displs) = counts_and_displacements(&in_counts);
+        let send: Vec<u8> = outgoing.concat();
+        let mut all = vec![0u8; in_counts.iter().sum()];
+        {
+            let send = Partition::new(&send[..], &send_counts[..], &send_displs[..]);
+            let mut recv = PartitionMut::new(&mut all[..], &recv_counts[..], &recv_displs[..]);
+            self.world.all_to_all_varcount_into(&send, &mut recv);
+        }
+        split(&all, &recv_counts)
     }
 
     fn broadcast_bytes(&self, from: usize, bytes: &[u8]) -> Vec<u8> {

@@ -177,10 +177,11 @@ pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
                 2.0 * n * (n + 1.0)
             })
             .sum();
-        // the budget holds them after each step; one step may add a factor per point it
-        // relaxes, so count one point's worth over it
+        // the budget holds them at every step, but for the factors being made at a time:
+        // one per thread (scene/state.rs)
         let one = all / states.len().max(1) as f64;
-        all.min(scene.relaxation.factor_memory_mb * 1e6 + one)
+        let threads = rayon::current_num_threads() as f64;
+        all.min(scene.relaxation.factor_memory_mb * 1e6 + threads * one)
     } else {
         0.0
     };

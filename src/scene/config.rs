@@ -49,6 +49,29 @@ pub struct Scene {
     pub diagnostics: Option<DiagnosticsSpec>,
     #[serde(default)]
     pub checkpoint: CheckpointSpec,
+    /// How the points are balanced between MPI ranks (runs of one process ignore it).
+    #[serde(default)]
+    pub balance: BalanceSpec,
+}
+
+/// Load balance between MPI ranks (docs/scaling.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BalanceSpec {
+    /// Every this many steps, weigh the points by their measured cost over those steps and
+    /// deal them out again when that cuts the slowest rank's load by `min_gain` (0: never).
+    pub every_steps: usize,
+    /// Least cut of the slowest rank's load, as a fraction of it, worth moving points for.
+    pub min_gain: f64,
+}
+
+impl Default for BalanceSpec {
+    fn default() -> Self {
+        Self {
+            every_steps: 25,
+            min_gain: 0.05,
+        }
+    }
 }
 
 /// When the run writes `checkpoint.mstzckpt` (see docs/scenes.md).

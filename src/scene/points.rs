@@ -14,7 +14,9 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::error::RunError;
+use super::state::{FactorRecord, RankRecord};
 use crate::parallel::{Partition, Ranks};
+use crate::stress::cache::CacheCells;
 use crate::stress::{PointState, RunService, StressResult};
 
 /// Numbers per point in a step's exchange.
@@ -24,22 +26,20 @@ const RELAXED: u64 = 1;
 const PLASTIC: u64 = 2;
 const FAILED: u64 = 4;
 
-/// The ranks' record of a run: per-rank busy time, points owned, and the relaxation
-/// phase's imbalance (slowest rank over the mean) summed over the steps.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct RankRecord {
-    pub busy_seconds: Vec<f64>,
-    pub imbalance_sum: f64,
-    pub imbalance_max: f64,
-    /// The steps' slowest-rank and mean-rank busy times, summed (their ratio is the
-    /// imbalance weighted by the steps' cost: what it adds to the wall time).
-    #[serde(default)]
-    pub slowest_sum: f64,
-    #[serde(default)]
-    pub mean_sum: f64,
-    pub steps: u64,
-    /// Bytes each rank received in the steps' exchanges.
-    pub bytes_exchanged: u64,
+/// What the balancing measures between two of its looks: each point's relaxation time and
+/// each rank's busy core time (busy seconds times its threads).
+#[derive(Debug, Clone, Default)]
+struct Window {
+    relaxation: Vec<f64>,
+    core_busy: Vec<f64>,
+}
+
+/// Points on their way to another rank: states with their factor-budget records, and the
+/// cache branches of their cells.
+#[derive(Serialize, Deserialize)]
+struct Migrants {
+    points: Vec<(PointState, usize, bool)>,
+    cache: Option<CacheCells>,
 }
 
 /// What every rank knows of a step's points, in mesh order.
@@ -65,6 +65,7 @@ pub struct Points {
     /// Every point's plastic events so far (as of the last exchange).
     pub plastic_events: Vec<u64>,
     pub rank: usize,
+    window: Window,
 }
 
 impl Points {
@@ -89,6 +90,7 @@ impl Points {
             partition,
             cells,
             rank,
+            window: Window::default(),
         }
     }
 
@@ -139,7 +141,7 @@ impl Points {
                 }
             }
         }
-        packed.push(busy);
+        packed.extend([busy, rayon::current_num_threads() as f64]);
         let all = ranks.all_gather(&packed);
         let n = self.cells.len();
         let mut answers = StepAnswers {
@@ -151,10 +153,14 @@ impl Points {
         };
         let mut failed = None;
         let mut busy_all = Vec::with_capacity(all.len());
+        let w = &mut self.window;
+        w.relaxation.resize(n, 0.0);
+        w.core_busy.resize(all.len(), 0.0);
         for (r, part) in all.iter().enumerate() {
             record.bytes_exchanged += 8 * part.len() as u64;
-            let (records, busy) = part.split_at(part.len() - 1);
-            busy_all.push(busy[0]);
+            let (records, tail) = part.split_at(part.len() - 2);
+            busy_all.push(tail[0]);
+            w.core_busy[r] += tail[0] * tail[1];
             for (&g, x) in self.partition.owned[r].iter().zip(records.chunks(RECORD)) {
                 let flags = x[20] as u64;
                 if flags & FAILED != 0 {
@@ -164,6 +170,7 @@ impl Points {
                 answers.p[g] = Matrix3::from_column_slice(&x[0..9]);
                 answers.sigma[g] = Matrix3::from_column_slice(&x[9..18]);
                 answers.times[g] = (x[18], flags & PLASTIC != 0);
+                w.relaxation[g] += x[18];
                 answers.relaxed[g] = flags & RELAXED != 0;
                 answers.force_evals += x[19] as u64;
                 self.plastic_events[g] = x[21] as u64;
@@ -205,6 +212,107 @@ impl Points {
         }
     }
 
+    /// Deals the points out again by their cost since the last look (their relaxation time,
+    /// plus an even share of the ranks' other busy time), when that cuts the slowest rank's
+    /// load by at least `min_gain`, and moves the points that change rank with their
+    /// factor-budget records (`factors`, this rank's) and their cells' cache branches.
+    /// Every rank decides from the same gathered numbers, so all make the same deal. Returns
+    /// the points moved.
+    pub fn rebalance(
+        &mut self,
+        service: &dyn RunService,
+        ranks: &dyn Ranks,
+        factors: &mut FactorRecord,
+        by_cell: bool,
+        min_gain: f64,
+    ) -> usize {
+        let w = std::mem::take(&mut self.window);
+        let n = self.cells.len();
+        if w.relaxation.len() != n || ranks.size() == 1 {
+            return 0;
+        }
+        let share = ((w.core_busy.iter().sum::<f64>() - w.relaxation.iter().sum::<f64>())
+            / n as f64)
+            .max(0.0);
+        let weight: Vec<f64> = w.relaxation.iter().map(|t| t + share).collect();
+        let group: Vec<usize> = match by_cell {
+            true => self.cells.clone(),
+            false => (0..n).collect(),
+        };
+        let Ok(deal) = Partition::new(&group, &weight, ranks.size(), by_cell) else {
+            return 0;
+        };
+        let slowest = |owner: &[usize]| {
+            let mut load = vec![0.0f64; ranks.size()];
+            for (&r, w) in owner.iter().zip(&weight) {
+                load[r] += w;
+            }
+            load.into_iter().fold(0.0, f64::max)
+        };
+        if !(slowest(&deal.owner) < (1.0 - min_gain) * slowest(&self.partition.owner)) {
+            return 0;
+        }
+        let moved = (0..n)
+            .filter(|&g| deal.owner[g] != self.partition.owner[g])
+            .count();
+        self.migrate(deal, service, ranks, factors);
+        moved
+    }
+
+    /// Moves the points whose owner `deal` changes, and makes `deal` the partition.
+    fn migrate(
+        &mut self,
+        deal: Partition,
+        service: &dyn RunService,
+        ranks: &dyn Ranks,
+        factors: &mut FactorRecord,
+    ) {
+        let me = self.rank;
+        let mut kept = Vec::new();
+        let mut leaving: Vec<Vec<(PointState, usize, bool)>> = vec![Vec::new(); ranks.size()];
+        let local = std::mem::take(&mut self.local);
+        for (i, state) in local.into_iter().enumerate() {
+            let to = deal.owner[state.point];
+            let item = (state, factors.last_relaxed[i], factors.dropped[i]);
+            match to == me {
+                true => kept.push(item),
+                false => leaving[to].push(item),
+            }
+        }
+        let outgoing: Vec<Vec<u8>> = leaving
+            .into_iter()
+            .map(|points| {
+                let mut cells: Vec<usize> = points.iter().map(|p| p.0.cell_id).collect();
+                cells.sort_unstable();
+                cells.dedup();
+                // (a cell's points all move together when the cache groups them by cell)
+                let cache = match cells.is_empty() {
+                    true => None,
+                    false => service.take_cells(&cells),
+                };
+                let batch = Migrants { points, cache };
+                rmp_serde::to_vec(&batch).expect("points serialise")
+            })
+            .collect();
+        for bytes in ranks
+            .exchange_bytes(&outgoing)
+            .iter()
+            .filter(|b| !b.is_empty())
+        {
+            let batch: Migrants = rmp_serde::from_slice(bytes).expect("a rank's own encoding");
+            kept.extend(batch.points);
+            if let Some(cache) = batch.cache {
+                service.put_cells(cache);
+            }
+        }
+        kept.sort_by_key(|p| p.0.point);
+        factors.last_relaxed = kept.iter().map(|p| p.1).collect();
+        factors.dropped = kept.iter().map(|p| p.2).collect();
+        self.local = kept.into_iter().map(|p| p.0).collect();
+        self.partition = deal;
+        assert_eq!(self.local.len(), self.partition.owned[me].len());
+    }
+
     /// The sum over all points of a counter of theirs.
     pub fn total(&self, ranks: &dyn Ranks, counter: fn(&PointState) -> u64) -> u64 {
         let mine: u64 = self.local.iter().map(counter).sum();
@@ -222,60 +330,4 @@ fn pack(out: &mut Vec<f64>, r: &StressResult, plastic_events: f64) {
         u64::from(r.provenance.is_relaxed()) * RELAXED + u64::from(r.plastic_event) * PLASTIC;
     out.push(flags as f64);
     out.push(plastic_events);
-}
-
-impl RankRecord {
-    /// Adds one step's busy times of the ranks' relaxation phases.
-    pub fn add_step(&mut self, busy: &[f64]) {
-        if self.busy_seconds.len() != busy.len() {
-            self.busy_seconds = vec![0.0; busy.len()];
-        }
-        for (t, b) in self.busy_seconds.iter_mut().zip(busy) {
-            *t += b;
-        }
-        let mean = busy.iter().sum::<f64>() / busy.len().max(1) as f64;
-        let max = busy.iter().copied().fold(0.0, f64::max);
-        let imbalance = if mean > 0.0 { max / mean } else { 1.0 };
-        self.imbalance_sum += imbalance;
-        self.slowest_sum += max;
-        self.mean_sum += mean;
-        self.imbalance_max = self.imbalance_max.max(imbalance);
-        self.steps += 1;
-    }
-
-    /// The steps' slowest-rank busy time over their mean-rank busy time, summed over the
-    /// steps: the factor by which waiting for the slowest rank lengthens the relaxations.
-    pub fn weighted_imbalance(&self) -> f64 {
-        if self.mean_sum > 0.0 {
-            self.slowest_sum / self.mean_sum
-        } else {
-            1.0
-        }
-    }
-
-    /// The mean over the steps of the slowest rank's relaxation time over the ranks' mean.
-    pub fn mean_imbalance(&self) -> f64 {
-        if self.steps == 0 {
-            1.0
-        } else {
-            self.imbalance_sum / self.steps as f64
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn imbalance_is_the_slowest_rank_over_the_mean() {
-        let mut r = RankRecord::default();
-        r.add_step(&[3.0, 1.0]);
-        r.add_step(&[1.0, 1.0]);
-        assert_eq!(r.busy_seconds, vec![4.0, 2.0]);
-        assert!((r.mean_imbalance() - 1.25).abs() < 1e-12);
-        assert_eq!(r.imbalance_max, 1.5);
-        // 4 s of slowest-rank time for 3 s of mean-rank time
-        assert!((r.weighted_imbalance() - 4.0 / 3.0).abs() < 1e-12);
-    }
 }

@@ -4,7 +4,6 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::points::RankRecord;
 use crate::fe::dynamics::Kinematics;
 use crate::output::summary::{Phases, RelaxationTimes};
 use crate::stress::PointState;
@@ -56,6 +55,9 @@ pub struct FactorRecord {
     pub dropped: Vec<bool>,
     pub dropped_total: u64,
     pub rebuilt_total: u64,
+    /// Relaxations whose new factor was not kept (no room in the budget).
+    #[serde(default)]
+    pub not_kept_total: u64,
 }
 
 impl LoopState {
@@ -99,11 +101,49 @@ impl LoopState {
     }
 }
 
+/// The share of the factor budget [`FactorRecord::keep_budget`] leaves free after a step,
+/// for the factors the next step's relaxations make.
+pub const FACTOR_RESERVE: f64 = 0.1;
+
 impl FactorRecord {
-    /// Holds the points' kept `newton` factors within `budget` bytes (after a step): those of
-    /// the points relaxed longest ago (then the lowest point index) go first. Sequential and
-    /// in point order, so a run is the same on any number of threads.
+    /// Before a step: which points that hold no `newton` factor may keep the one their next
+    /// relaxation makes. The budget's free room, in factors of the largest cell, goes to the
+    /// points relaxed most recently (then the lowest index): those likely to relax again.
+    /// Decided before the relaxations, in point order, so a run is the same on any number of
+    /// threads, and the factors held never exceed the budget by more than the ones being
+    /// made at a time.
+    pub fn grant_new_factors(&self, states: &mut [PointState], budget: f64) {
+        let held: usize = states.iter().map(|p| p.slots.relax.factor_bytes()).sum();
+        let one = states
+            .iter()
+            .map(|p| {
+                let n = 3.0 * p.types.len() as f64;
+                2.0 * n * (n + 1.0)
+            })
+            .fold(1.0, f64::max);
+        let room = ((budget - held as f64) / one).max(0.0).floor() as usize;
+        let mut order: Vec<usize> = (0..states.len())
+            .filter(|&i| states[i].slots.relax.factor.is_none())
+            .collect();
+        order.sort_by_key(|&i| (std::cmp::Reverse(self.last_relaxed[i]), i));
+        for (j, i) in order.into_iter().enumerate() {
+            states[i].slots.relax.no_new_factor = j >= room;
+        }
+    }
+
+    /// After a step: clears what [`FactorRecord::grant_new_factors`] set.
+    pub fn end_grants(states: &mut [PointState]) {
+        states
+            .iter_mut()
+            .for_each(|p| p.slots.relax.no_new_factor = false);
+    }
+
+    /// Holds the points' kept `newton` factors within `budget` bytes less the reserve
+    /// ([`FACTOR_RESERVE`]) after a step: those of the points relaxed longest ago (then the
+    /// lowest point index) go first. Sequential and in point order, so a run is the same on
+    /// any number of threads.
     pub fn keep_budget(&mut self, states: &mut [PointState], budget: f64) {
+        let budget = budget * (1.0 - FACTOR_RESERVE);
         let mut held = 0usize;
         for (i, p) in states.iter().enumerate() {
             let bytes = p.slots.relax.factor_bytes();
@@ -129,5 +169,82 @@ impl FactorRecord {
             self.dropped[i] = true;
             self.dropped_total += 1;
         }
+    }
+}
+
+/// The ranks' record of a run: per-rank busy time, points owned, and the relaxation
+/// phase's imbalance (slowest rank over the mean) summed over the steps.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RankRecord {
+    pub busy_seconds: Vec<f64>,
+    pub imbalance_sum: f64,
+    pub imbalance_max: f64,
+    /// The steps' slowest-rank and mean-rank busy times, summed (their ratio is the
+    /// imbalance weighted by the steps' cost: what it adds to the wall time).
+    #[serde(default)]
+    pub slowest_sum: f64,
+    #[serde(default)]
+    pub mean_sum: f64,
+    pub steps: u64,
+    /// Bytes each rank received in the steps' exchanges.
+    pub bytes_exchanged: u64,
+    /// Points moved between ranks by the balancing.
+    #[serde(default)]
+    pub migrations: u64,
+}
+
+impl RankRecord {
+    /// Adds one step's busy times of the ranks' relaxation phases.
+    pub fn add_step(&mut self, busy: &[f64]) {
+        if self.busy_seconds.len() != busy.len() {
+            self.busy_seconds = vec![0.0; busy.len()];
+        }
+        for (t, b) in self.busy_seconds.iter_mut().zip(busy) {
+            *t += b;
+        }
+        let mean = busy.iter().sum::<f64>() / busy.len().max(1) as f64;
+        let max = busy.iter().copied().fold(0.0, f64::max);
+        let imbalance = if mean > 0.0 { max / mean } else { 1.0 };
+        self.imbalance_sum += imbalance;
+        self.slowest_sum += max;
+        self.mean_sum += mean;
+        self.imbalance_max = self.imbalance_max.max(imbalance);
+        self.steps += 1;
+    }
+
+    /// The steps' slowest-rank busy time over their mean-rank busy time, summed over the
+    /// steps: the factor by which waiting for the slowest rank lengthens the relaxations.
+    pub fn weighted_imbalance(&self) -> f64 {
+        if self.mean_sum > 0.0 {
+            self.slowest_sum / self.mean_sum
+        } else {
+            1.0
+        }
+    }
+
+    /// The mean over the steps of the slowest rank's relaxation time over the ranks' mean.
+    pub fn mean_imbalance(&self) -> f64 {
+        if self.steps == 0 {
+            1.0
+        } else {
+            self.imbalance_sum / self.steps as f64
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn imbalance_is_the_slowest_rank_over_the_mean() {
+        let mut r = RankRecord::default();
+        r.add_step(&[3.0, 1.0]);
+        r.add_step(&[1.0, 1.0]);
+        assert_eq!(r.busy_seconds, vec![4.0, 2.0]);
+        assert!((r.mean_imbalance() - 1.25).abs() < 1e-12);
+        assert_eq!(r.imbalance_max, 1.5);
+        // 4 s of slowest-rank time for 3 s of mean-rank time
+        assert!((r.weighted_imbalance() - 4.0 / 3.0).abs() < 1e-12);
     }
 }

@@ -76,6 +76,13 @@ impl Scene {
                 ));
             }
         }
+        let gain = self.balance.min_gain;
+        if !((0.0..1.0).contains(&gain)) {
+            return Err(value_error(
+                "balance.min_gain",
+                &format!("must be >= 0 and < 1, found {gain}"),
+            ));
+        }
         if let Some(d) = &self.diagnostics {
             d.validate(None)?;
         }

@@ -5,7 +5,9 @@
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
-use super::cache::{CacheCheckpoint, CacheReport, CacheStats, CachedService, RestoreError};
+use super::cache::{
+    CacheCells, CacheCheckpoint, CacheReport, CacheStats, CachedService, RestoreError,
+};
 use super::check::StressError;
 use super::exact::ExactService;
 use super::point::PointState;
@@ -67,6 +69,15 @@ pub trait RunService: StressService {
         None
     }
 
+    /// Takes what the service keeps of library cells `cells` (a cache's branches), for the
+    /// rank their points move to (none: it keeps nothing per cell).
+    fn take_cells(&self, _cells: &[usize]) -> Option<CacheCells> {
+        None
+    }
+
+    /// Puts in place what another rank's service took of its cells.
+    fn put_cells(&self, _cells: CacheCells) {}
+
     /// The service's own state, for a checkpoint.
     fn checkpoint(&self) -> ServiceState {
         ServiceState::Stateless
@@ -92,6 +103,14 @@ impl RunService for CachedService {
         Some(self.report_parts())
     }
 
+    fn take_cells(&self, cells: &[usize]) -> Option<CacheCells> {
+        Some(CachedService::take_cells(self, cells))
+    }
+
+    fn put_cells(&self, cells: CacheCells) {
+        CachedService::put_cells(self, cells)
+    }
+
     fn checkpoint(&self) -> ServiceState {
         ServiceState::Cached(Box::new(CachedService::checkpoint(self)))
     }
@@ -114,6 +133,16 @@ impl RunService for Service {
 
     fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
         self.cache().map(CachedService::report_parts)
+    }
+
+    fn take_cells(&self, cells: &[usize]) -> Option<CacheCells> {
+        self.cache().map(|c| c.take_cells(cells))
+    }
+
+    fn put_cells(&self, cells: CacheCells) {
+        if let Some(c) = self.cache() {
+            c.put_cells(cells)
+        }
     }
 
     fn checkpoint(&self) -> ServiceState {

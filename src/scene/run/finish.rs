@@ -132,6 +132,7 @@ impl Runner<'_> {
             count(|p| u64::from(p.slots.relax.factor.is_some())),
             s.factors.dropped_total,
             s.factors.rebuilt_total,
+            s.factors.not_kept_total,
         ]);
         let cache = service.cache_parts().map(|mine| {
             let bytes = rmp_serde::to_vec(&mine).expect("cache counters serialise");
@@ -193,13 +194,14 @@ impl Runner<'_> {
                 kept: totals[5],
                 dropped: totals[6],
                 rebuilt: totals[7],
+                not_kept: totals[8],
             },
             ranks: RanksSummary {
                 ranks: ranks.size(),
                 points_owned: self.points.partition.owned.iter().map(Vec::len).collect(),
                 busy_seconds: record.busy_seconds.clone(),
                 peak_rss_mb: rss,
-                migrations: 0,
+                migrations: record.migrations,
                 imbalance_mean: record.mean_imbalance(),
                 imbalance_max: record.imbalance_max,
                 imbalance_weighted: record.weighted_imbalance(),

@@ -24,7 +24,7 @@ use super::checkpoint::Checkpoint;
 pub use super::error::{RunError, SetupError};
 use super::loading::{Leg, Program};
 use super::points::Points;
-use super::state::LoopState;
+use super::state::{FactorRecord, LoopState};
 use super::{DampingReference, Scene};
 use crate::atomistic::minimise::MinimiserKind;
 use crate::diagnostics::snapshots::Recorder;
@@ -381,6 +381,11 @@ impl<'a> Runner<'a> {
         }
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
 
+        let newton = self.scene.relaxation.minimiser == MinimiserKind::Newton;
+        let budget = self.scene.relaxation.factor_memory_mb * 1e6;
+        if newton {
+            s.factors.grant_new_factors(&mut self.points.local, budget);
+        }
         let relax_start = Instant::now();
         let answers = self
             .points
@@ -393,6 +398,8 @@ impl<'a> Runner<'a> {
         for (i, &element) in self.points.owned().iter().enumerate() {
             if answers.relaxed[element] {
                 s.factors.last_relaxed[i] = s.step;
+                let relax = &self.points.local[i].slots.relax;
+                s.factors.not_kept_total += u64::from(relax.no_new_factor);
             }
         }
         s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
@@ -422,9 +429,22 @@ impl<'a> Runner<'a> {
         s.trough = s.trough.min(s.stress_mpa);
         s.curve.push((s.strain, s.stress_mpa));
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
-        if self.scene.relaxation.minimiser == MinimiserKind::Newton {
-            let budget = self.scene.relaxation.factor_memory_mb * 1e6;
+        if newton {
+            FactorRecord::end_grants(&mut self.points.local);
             self.s.factors.keep_budget(&mut self.points.local, budget);
+        }
+        let b = &self.scene.balance;
+        if self.ranks.size() > 1 && b.every_steps > 0 && self.s.step.is_multiple_of(b.every_steps) {
+            let by_cell = self.scene.cache.enabled;
+            let factors = &mut self.s.factors;
+            let moved = (self.points).rebalance(service, self.ranks, factors, by_cell, b.min_gain);
+            if moved > 0 {
+                self.s.ranks.migrations += moved as u64;
+                self.progress.say(format!(
+                    "step {}: {moved} points moved between ranks to balance their load",
+                    self.s.step
+                ));
+            }
         }
         Ok(())
     }

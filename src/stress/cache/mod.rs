@@ -44,7 +44,7 @@ use kiddo::SquaredEuclidean;
 use nalgebra::Matrix3;
 use rayon::prelude::*;
 
-pub use persist::{CacheCheckpoint, CacheFileError, CacheInfo, RestoreError};
+pub use persist::{CacheCells, CacheCheckpoint, CacheFileError, CacheInfo, RestoreError};
 pub use policy::{Decision, Guarded, NearestOnly, PolicyKind, Query, ServePolicy};
 pub use settings::CacheSettings;
 pub use stats::{CacheReport, CacheStats};

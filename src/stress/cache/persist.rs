@@ -194,3 +194,75 @@ impl CachedService {
         Ok(())
     }
 }
+
+/// Library cells' branches as they move from one rank's cache to another's: their entries in
+/// the store's order and their branches' records.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CacheCells {
+    entries: Vec<Entry>,
+    branches: Vec<(BranchKey, BranchInfo)>,
+}
+
+impl CacheCells {
+    /// The number of entries.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Whether there are no entries and no branches.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty() && self.branches.is_empty()
+    }
+}
+
+impl CachedService {
+    /// Takes the branches of library cells `cells` out of the store (for another rank).
+    /// Counters stay: they count what this store did.
+    pub fn take_cells(&self, cells: &[usize]) -> CacheCells {
+        let mut guard = self.store.write().expect("cache lock");
+        let Store {
+            entries,
+            free,
+            order,
+            trees,
+            branches,
+            ..
+        } = &mut *guard;
+        let moving = |k: &BranchKey| cells.contains(&k.0);
+        let taken: Vec<Entry> = order
+            .iter()
+            .filter_map(|&slot| entries[slot].as_ref())
+            .filter(|e| moving(&e.branch))
+            .cloned()
+            .collect();
+        let mut records: Vec<(BranchKey, BranchInfo)> = branches
+            .iter()
+            .filter(|(k, _)| moving(k))
+            .map(|(k, v)| (*k, v.clone()))
+            .collect();
+        records.sort_by_key(|(k, _)| *k);
+        trees.retain(|k, _| !moving(k));
+        branches.retain(|k, _| !moving(k));
+        for (slot, e) in entries.iter_mut().enumerate() {
+            if e.as_ref().is_some_and(|e| moving(&e.branch)) {
+                *e = None;
+                free.push(slot);
+            }
+        }
+        order.retain(|&slot| entries[slot].is_some());
+        CacheCells {
+            entries: taken,
+            branches: records,
+        }
+    }
+
+    /// Puts branches another rank took ([`CachedService::take_cells`]) into the store, the
+    /// entries in the order they were stored there: the kd-trees answer as before.
+    pub fn put_cells(&self, cells: CacheCells) {
+        let mut store = self.store.write().expect("cache lock");
+        for e in cells.entries {
+            store.insert(e, self.settings.capacity);
+        }
+        store.branches.extend(cells.branches);
+    }
+}

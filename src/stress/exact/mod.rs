@@ -156,8 +156,24 @@ impl ExactService {
         }
     }
 
-    /// [`StressService::evaluate`], also estimating the lowest mode as `mode` asks.
+    /// [`StressService::evaluate`], also estimating the lowest mode as `mode` asks. A point
+    /// that held no `newton` factor and is told to make none (`no_new_factor`) drops the one
+    /// its relaxation made, once the evaluation is done.
     pub fn evaluate_with(
+        &self,
+        state: &mut PointState,
+        f: &Matrix3<f64>,
+        mode: LowestMode,
+    ) -> Result<StressResult, StressError> {
+        let had_factor = state.slots.relax.factor.is_some();
+        let result = self.evaluate_keeping(state, f, mode);
+        if !had_factor && state.slots.relax.no_new_factor {
+            state.slots.relax.factor = None;
+        }
+        result
+    }
+
+    fn evaluate_keeping(
         &self,
         state: &mut PointState,
         f: &Matrix3<f64>,

@@ -21,6 +21,10 @@ pub struct RelaxSlot {
     /// bitwise the same relaxation).
     #[serde(skip)]
     pub list: KeptList,
+    /// Set by the run for this step: a point that holds no factor keeps none from its next
+    /// relaxation either (the factor budget has no room for it; scene/state.rs).
+    #[serde(skip)]
+    pub no_new_factor: bool,
 }
 
 impl RelaxSlot {
