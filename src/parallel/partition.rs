@@ -84,6 +84,45 @@ impl Partition {
         Ok(Self::from_owner(owner, ranks))
     }
 
+    /// This partition with whole groups moved from the slowest rank to the least loaded one,
+    /// one at a time, each time the group whose move lowers the larger of the two loads the
+    /// most, while a move lowers it: few points move (a fresh deal would reshuffle most of
+    /// them for the same balance). Deterministic: ties go to the lower group key.
+    pub fn relieved(&self, group: &[usize], weight: &[f64]) -> Self {
+        let ranks = self.ranks();
+        let mut owner = self.owner.clone();
+        let mut groups: std::collections::BTreeMap<usize, (f64, Vec<usize>)> = Default::default();
+        for (p, (&g, &w)) in group.iter().zip(weight).enumerate() {
+            let e = groups.entry(g).or_default();
+            e.0 += w.max(0.0);
+            e.1.push(p);
+        }
+        let mut load = vec![0.0f64; ranks];
+        for (&r, w) in owner.iter().zip(weight) {
+            load[r] += w.max(0.0);
+        }
+        for _ in 0..groups.len() {
+            let by_load = |a: &usize, b: &usize| load[*a].total_cmp(&load[*b]).then(a.cmp(b));
+            let hi = (0..ranks).max_by(by_load).expect("a rank");
+            let lo = (0..ranks).min_by(by_load).expect("a rank");
+            // the larger of the two loads after moving a group of weight w
+            let after = |w: f64| (load[hi] - w).max(load[lo] + w);
+            let best = groups
+                .iter()
+                .filter(|(_, (w, points))| owner[points[0]] == hi && after(*w) < load[hi])
+                .min_by(|a, b| after(a.1.0).total_cmp(&after(b.1.0)).then(a.0.cmp(b.0)));
+            let Some((_, (w, points))) = best else {
+                break;
+            };
+            load[hi] -= w;
+            load[lo] += w;
+            for &p in points {
+                owner[p] = lo;
+            }
+        }
+        Self::from_owner(owner, ranks)
+    }
+
     /// The partition of an owner list.
     pub fn from_owner(owner: Vec<usize>, ranks: usize) -> Self {
         let mut owned = vec![Vec::new(); ranks];
@@ -128,6 +167,17 @@ mod tests {
         assert_eq!(p.owned, vec![vec![0, 1, 2]]);
         let e = Partition::new(&[5, 5, 7], &[1.0; 3], 3, true).unwrap_err();
         assert!(e.to_string().contains("3 ranks for 2 library cells"), "{e}");
+    }
+
+    #[test]
+    fn relieving_moves_few_groups_to_balance() {
+        // rank 0 holds groups of 3 and 1, rank 1 one of 1: moving the 1 balances at 3 / 2
+        let p = Partition::from_owner(vec![0, 0, 1], 2);
+        let r = p.relieved(&[0, 1, 2], &[3.0, 1.0, 1.0]);
+        assert_eq!(r.owner, vec![0, 1, 1]);
+        // balanced already: nothing moves
+        let q = Partition::from_owner(vec![0, 1], 2);
+        assert_eq!(q.relieved(&[0, 1], &[1.0, 1.0]).owner, vec![0, 1]);
     }
 
     #[test]

@@ -212,10 +212,11 @@ impl Points {
         }
     }
 
-    /// Deals the points out again by their cost since the last look (their relaxation time,
-    /// plus an even share of the ranks' other busy time), when that cuts the slowest rank's
-    /// load by at least `min_gain`, and moves the points that change rank with their
-    /// factor-budget records (`factors`, this rank's) and their cells' cache branches.
+    /// Weighs the points by their cost since the last look (their relaxation time, plus an
+    /// even share of the ranks' other busy time), relieves the slowest ranks of whole groups
+    /// ([`Partition::relieved`]) when that cuts the slowest rank's load by at least
+    /// `min_gain`, and moves the points that change rank with their factor-budget records
+    /// (`factors`, this rank's) and their cells' cache branches.
     /// Every rank decides from the same gathered numbers, so all make the same deal. Returns
     /// the points moved.
     pub fn rebalance(
@@ -239,9 +240,7 @@ impl Points {
             true => self.cells.clone(),
             false => (0..n).collect(),
         };
-        let Ok(deal) = Partition::new(&group, &weight, ranks.size(), by_cell) else {
-            return 0;
-        };
+        let deal = self.partition.relieved(&group, &weight);
         let slowest = |owner: &[usize]| {
             let mut load = vec![0.0f64; ranks.size()];
             for (&r, w) in owner.iter().zip(&weight) {
