@@ -32,7 +32,10 @@ SETS=(--set relaxation.guess=extrapolate --set cache.enabled=true --set cache.to
       --set cache.lookahead=0.75 --set cache.lookahead_evaluations=1
       --set cache.lookahead_spacing=4e-3 --set relaxation.refactor_contraction=0.95
       --set time.max_steps="$STEPS" --set output.fields_at=[] --set output.maps_at=[]
-      --set output.final_fields=false)
+      --set output.final_fields=false --set relaxation.factor_memory_mb=inf)
+# (the factor budget is per process: at its default one rank of the coarse bar runs over it
+# at the first step and two ranks do not, so their work would differ; unlimited, every
+# layout does the same work, bit for bit, and holds about 1.2 GB of factors in all)
 LAYOUTS=("1 1" "2 1" "1 2")
 for rep in $(seq 1 "$REPEATS"); do
     for layout in "${LAYOUTS[@]}"; do

@@ -59,7 +59,9 @@ pub struct Scene {
 #[serde(deny_unknown_fields, default)]
 pub struct BalanceSpec {
     /// Every this many steps, weigh the points by their measured cost over those steps and
-    /// deal them out again when that cuts the slowest rank's load by `min_gain` (0: never).
+    /// move whole groups off the slowest rank when that cuts its load by `min_gain` (0, the
+    /// default: never; on the coarse bar the moves cost more than they gained,
+    /// docs/scaling.md).
     pub every_steps: usize,
     /// Least cut of the slowest rank's load, as a fraction of it, worth moving points for.
     pub min_gain: f64,
@@ -68,7 +70,7 @@ pub struct BalanceSpec {
 impl Default for BalanceSpec {
     fn default() -> Self {
         Self {
-            every_steps: 25,
+            every_steps: 0,
             min_gain: 0.05,
         }
     }

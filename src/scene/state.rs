@@ -106,13 +106,12 @@ impl LoopState {
 pub const FACTOR_RESERVE: f64 = 0.1;
 
 impl FactorRecord {
-    /// Before a step: which points that hold no `newton` factor may keep the one their next
-    /// relaxation makes. The budget's free room, in factors of the largest cell, goes to the
-    /// points relaxed most recently (then the lowest index): those likely to relax again.
-    /// Decided before the relaxations, in point order, so a run is the same on any number of
-    /// threads, and the factors held never exceed the budget by more than the ones being
-    /// made at a time.
-    pub fn grant_new_factors(&self, states: &mut [PointState], budget: f64) {
+    /// Before a step: how many new `newton` factors the budget has room for, in factors of
+    /// the largest cell. The service keeps the first ones its relaxations make, in its order
+    /// of relaxation, and drops the rest ([`crate::stress::ExactService::relax_batch`]), so a
+    /// run is the same on any number of threads and the factors held never exceed the budget
+    /// by more than a chunk's.
+    pub fn factor_room(states: &[PointState], budget: f64) -> usize {
         let held: usize = states.iter().map(|p| p.slots.relax.factor_bytes()).sum();
         let one = states
             .iter()
@@ -121,17 +120,15 @@ impl FactorRecord {
                 2.0 * n * (n + 1.0)
             })
             .fold(1.0, f64::max);
-        let room = ((budget - held as f64) / one).max(0.0).floor() as usize;
-        let mut order: Vec<usize> = (0..states.len())
-            .filter(|&i| states[i].slots.relax.factor.is_none())
-            .collect();
-        order.sort_by_key(|&i| (std::cmp::Reverse(self.last_relaxed[i]), i));
-        for (j, i) in order.into_iter().enumerate() {
-            states[i].slots.relax.no_new_factor = j >= room;
+        let room = ((budget - held as f64) / one).max(0.0).floor();
+        if room >= usize::MAX as f64 {
+            usize::MAX
+        } else {
+            room as usize
         }
     }
 
-    /// After a step: clears what [`FactorRecord::grant_new_factors`] set.
+    /// After a step: clears the marks of the factors the service dropped.
     pub fn end_grants(states: &mut [PointState]) {
         states
             .iter_mut()

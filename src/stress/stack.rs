@@ -69,6 +69,12 @@ pub trait RunService: StressService {
         None
     }
 
+    /// Lets at most `room` points without a `newton` factor keep a new one in the next
+    /// batch ([`ExactService::set_factor_room`]).
+    fn set_factor_room(&self, room: usize) {
+        let _ = room;
+    }
+
     /// Takes what the service keeps of library cells `cells` (a cache's branches), for the
     /// rank their points move to (none: it keeps nothing per cell).
     fn take_cells(&self, _cells: &[usize]) -> Option<CacheCells> {
@@ -90,7 +96,11 @@ pub trait RunService: StressService {
     }
 }
 
-impl RunService for ExactService {}
+impl RunService for ExactService {
+    fn set_factor_room(&self, room: usize) {
+        ExactService::set_factor_room(self, room)
+    }
+}
 
 impl RunService for CachedService {
     fn report(&self) -> ServiceReport {
@@ -101,6 +111,10 @@ impl RunService for CachedService {
 
     fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
         Some(self.report_parts())
+    }
+
+    fn set_factor_room(&self, room: usize) {
+        self.exact.set_factor_room(room)
     }
 
     fn take_cells(&self, cells: &[usize]) -> Option<CacheCells> {
@@ -133,6 +147,10 @@ impl RunService for Service {
 
     fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
         self.cache().map(CachedService::report_parts)
+    }
+
+    fn set_factor_room(&self, room: usize) {
+        self.exact().set_factor_room(room)
     }
 
     fn take_cells(&self, cells: &[usize]) -> Option<CacheCells> {

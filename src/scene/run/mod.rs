@@ -384,7 +384,7 @@ impl<'a> Runner<'a> {
         let newton = self.scene.relaxation.minimiser == MinimiserKind::Newton;
         let budget = self.scene.relaxation.factor_memory_mb * 1e6;
         if newton {
-            s.factors.grant_new_factors(&mut self.points.local, budget);
+            service.set_factor_room(FactorRecord::factor_room(&self.points.local, budget));
         }
         let relax_start = Instant::now();
         let answers = self
@@ -395,11 +395,15 @@ impl<'a> Runner<'a> {
         s.relaxation_times.add_times(&answers.times, cores);
 
         let fe_start = Instant::now();
-        for (i, &element) in self.points.owned().iter().enumerate() {
+        let points = &mut self.points;
+        for (i, &element) in points.partition.owned[points.rank].iter().enumerate() {
+            let relax = &mut points.local[i].slots.relax;
             if answers.relaxed[element] {
                 s.factors.last_relaxed[i] = s.step;
-                let relax = &self.points.local[i].slots.relax;
                 s.factors.not_kept_total += u64::from(relax.no_new_factor);
+            } else {
+                // (a served point keeps no neighbour list: it may not relax again for long)
+                relax.list.0 = None;
             }
         }
         s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;

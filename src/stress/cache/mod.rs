@@ -321,34 +321,26 @@ impl CachedService {
             .map(|(i, s)| ((fs[i] - s.last_f).abs().max(), i, s))
             .collect();
         pending.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        let relaxed: Vec<(usize, Result<StressResult, StressError>)> = pending
-            .into_par_iter()
-            .with_max_len(1)
-            .map(|(_, i, s)| {
-                let l = &lookups[i];
-                let why = l.fallback().unwrap_or(Fallback::NoEntry);
-                let mode = match self.settings.lowest_mode() {
-                    LowestMode::Estimate { evaluations }
-                        if lookahead::estimate_recent(
-                            &self.settings,
-                            &s.slots.cache,
-                            &l.e,
-                            why,
-                        ) =>
-                    {
-                        LowestMode::OnPlasticEvent { evaluations }
-                    }
-                    mode => mode,
+        let pending: Vec<(usize, &mut PointState)> =
+            pending.into_iter().map(|(_, i, s)| (i, s)).collect();
+        let relaxed = self.exact.relax_batch(pending, |i, s| {
+            let l = &lookups[i];
+            let why = l.fallback().unwrap_or(Fallback::NoEntry);
+            let mode = match self.settings.lowest_mode() {
+                LowestMode::Estimate { evaluations }
+                    if lookahead::estimate_recent(&self.settings, &s.slots.cache, &l.e, why) =>
+                {
+                    LowestMode::OnPlasticEvent { evaluations }
+                }
+                mode => mode,
+            };
+            self.exact.evaluate_with(s, &fs[i], mode).map(|mut r| {
+                r.provenance = Provenance::Relaxed {
+                    fallback: Some(why),
                 };
-                let r = self.exact.evaluate_with(s, &fs[i], mode).map(|mut r| {
-                    r.provenance = Provenance::Relaxed {
-                        fallback: Some(why),
-                    };
-                    r
-                });
-                (i, r)
+                r
             })
-            .collect();
+        });
         for (i, r) in relaxed {
             results[i] = Some(r);
         }

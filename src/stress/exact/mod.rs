@@ -14,12 +14,13 @@ mod mode;
 pub mod slot;
 
 use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::check::{MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
 use super::result::{Provenance, StressResult};
-use super::service::StressService;
+use super::service::{BATCH_GRAIN, StressService};
 use crate::atomistic::minimise::{
     MinimiseReport, MinimiseSettings, MinimiserKind, StaleNewton, StopReason,
 };
@@ -123,14 +124,53 @@ impl LowestMode {
     }
 }
 
+/// Points relaxed at a time when the `newton` factor room is short
+/// ([`ExactService::relax_batch`]): enough to keep every thread of a node busy, few enough that
+/// their factors (1.1 MB each for 250 atoms) stay small beside the budget.
+pub const FACTOR_CHUNK: usize = 128;
+
 /// Exact relaxation of every request.
 #[derive(Debug, Clone)]
 pub struct ExactService {
     pub potential: LennardJones,
     pub settings: ServiceSettings,
+    /// How many points without a `newton` factor may keep the one their relaxation makes in
+    /// the next batch ([`ExactService::set_factor_room`]).
+    factor_room: FactorRoom,
+}
+
+/// A count the run sets between batches (atomic only so the service stays `Sync`).
+#[derive(Debug, Default)]
+struct FactorRoom(std::sync::atomic::AtomicUsize);
+
+impl Clone for FactorRoom {
+    fn clone(&self) -> Self {
+        Self(self.0.load(std::sync::atomic::Ordering::Relaxed).into())
+    }
 }
 
 impl StressService for ExactService {
+    fn evaluate_batch(
+        &self,
+        states: &mut [PointState],
+        fs: &[Matrix3<f64>],
+    ) -> Vec<Result<StressResult, StressError>> {
+        assert_eq!(states.len(), fs.len(), "one F per point");
+        if self.factor_room() == usize::MAX {
+            return states
+                .par_iter_mut()
+                .zip(fs.par_iter())
+                .with_max_len(BATCH_GRAIN)
+                .map(|(s, f)| self.evaluate(s, f))
+                .collect();
+        }
+        let items: Vec<(usize, &mut PointState)> = states.iter_mut().enumerate().collect();
+        self.relax_batch(items, |i, s| self.evaluate(s, &fs[i]))
+            .into_iter()
+            .map(|(_, r)| r)
+            .collect()
+    }
+
     fn evaluate(
         &self,
         state: &mut PointState,
@@ -153,27 +193,82 @@ impl ExactService {
         Self {
             potential,
             settings,
+            factor_room: FactorRoom(usize::MAX.into()),
         }
     }
 
-    /// [`StressService::evaluate`], also estimating the lowest mode as `mode` asks. A point
-    /// that held no `newton` factor and is told to make none (`no_new_factor`) drops the one
-    /// its relaxation made, once the evaluation is done.
-    pub fn evaluate_with(
+    /// Lets at most `room` points that hold no `newton` factor keep the one their relaxation
+    /// makes, in each batch from now on (the run's factor budget; unlimited by default).
+    pub fn set_factor_room(&self, room: usize) {
+        (self.factor_room.0).store(room, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    fn factor_room(&self) -> usize {
+        self.factor_room
+            .0
+            .load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Relaxes `items` (point index and state), one rayon job each, and returns the results
+    /// in the items' order. Within the factor room, all at once. Otherwise in chunks of
+    /// [`FACTOR_CHUNK`], in the items' order: after each chunk the new `newton` factors are
+    /// kept in that order while the room lasts, and the others dropped (the point's
+    /// `no_new_factor` says so). At most a chunk's factors are ever held beyond the room, and
+    /// which are kept does not depend on the threads.
+    pub fn relax_batch<R: Send>(
         &self,
-        state: &mut PointState,
-        f: &Matrix3<f64>,
-        mode: LowestMode,
-    ) -> Result<StressResult, StressError> {
-        let had_factor = state.slots.relax.factor.is_some();
-        let result = self.evaluate_keeping(state, f, mode);
-        if !had_factor && state.slots.relax.no_new_factor {
-            state.slots.relax.factor = None;
+        items: Vec<(usize, &mut PointState)>,
+        relax: impl Fn(usize, &mut PointState) -> R + Sync,
+    ) -> Vec<(usize, R)> {
+        let room = self.factor_room();
+        let factorless = items
+            .iter()
+            .filter(|(_, s)| s.slots.relax.factor.is_none())
+            .count();
+        if factorless <= room {
+            return items
+                .into_par_iter()
+                .with_max_len(1)
+                .map(|(i, s)| (i, relax(i, s)))
+                .collect();
         }
-        result
+        let mut out = Vec::with_capacity(items.len());
+        let mut kept = 0usize;
+        let mut rest = items.into_iter();
+        loop {
+            let chunk: Vec<(usize, &mut PointState)> = rest.by_ref().take(FACTOR_CHUNK).collect();
+            if chunk.is_empty() {
+                return out;
+            }
+            let had: Vec<bool> = chunk
+                .iter()
+                .map(|(_, s)| s.slots.relax.factor.is_some())
+                .collect();
+            let done: Vec<(usize, R, &mut PointState)> = chunk
+                .into_par_iter()
+                .with_max_len(1)
+                .map(|(i, s)| {
+                    let r = relax(i, s);
+                    (i, r, s)
+                })
+                .collect();
+            for ((i, r, s), had) in done.into_iter().zip(had) {
+                let slot = &mut s.slots.relax;
+                if !had && slot.factor.is_some() {
+                    if kept < room {
+                        kept += 1;
+                    } else {
+                        slot.factor = None;
+                        slot.no_new_factor = true;
+                    }
+                }
+                out.push((i, r));
+            }
+        }
     }
 
-    fn evaluate_keeping(
+    /// [`StressService::evaluate`], also estimating the lowest mode as `mode` asks.
+    pub fn evaluate_with(
         &self,
         state: &mut PointState,
         f: &Matrix3<f64>,
@@ -253,7 +348,12 @@ impl ExactService {
             Some(budget) => self.estimate_mode(state, &system, &mut ws, &relaxed.forces, budget),
             None => (None, 0),
         };
-        state.slots.relax.list.0 = Some(ws);
+        // (a list is kept for the point's next relaxation, but not after its first: on a large
+        // mesh every point relaxes at the first step and most are then served by the cache;
+        // a list is 50–100 kB, and a rebuilt one relaxes bitwise the same)
+        if state.counters.evaluations > 1 {
+            state.slots.relax.list.0 = Some(ws);
+        }
         self.store_history(state, &system, f, &relaxed, plastic);
         let n = system.len() as f64;
         Ok(StressResult {

@@ -21,8 +21,8 @@ pub struct RelaxSlot {
     /// bitwise the same relaxation).
     #[serde(skip)]
     pub list: KeptList,
-    /// Set by the run for this step: a point that holds no factor keeps none from its next
-    /// relaxation either (the factor budget has no room for it; scene/state.rs).
+    /// Set by the service when this point's relaxation made a factor the budget had no room
+    /// for, which it dropped (counted and cleared by the run after each step; scene/state.rs).
     #[serde(skip)]
     pub no_new_factor: bool,
 }
