@@ -30,12 +30,21 @@ pub trait StressService: Send + Sync {
         states: &mut [PointState],
         fs: &[Matrix3<f64>],
     ) -> Vec<Result<StressResult, StressError>> {
-        assert_eq!(states.len(), fs.len(), "one F per point");
-        states
-            .par_iter_mut()
-            .zip(fs.par_iter())
-            .with_max_len(BATCH_GRAIN)
-            .map(|(s, f)| self.evaluate(s, f))
-            .collect()
+        each_point(self, states, fs)
     }
+}
+
+/// Evaluates each point with `service.evaluate`, in parallel pieces of [`BATCH_GRAIN`].
+pub(crate) fn each_point<S: StressService + ?Sized>(
+    service: &S,
+    states: &mut [PointState],
+    fs: &[Matrix3<f64>],
+) -> Vec<Result<StressResult, StressError>> {
+    assert_eq!(states.len(), fs.len(), "one F per point");
+    states
+        .par_iter_mut()
+        .zip(fs.par_iter())
+        .with_max_len(BATCH_GRAIN)
+        .map(|(s, f)| service.evaluate(s, f))
+        .collect()
 }

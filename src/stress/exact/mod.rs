@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use super::check::{MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
 use super::result::{Provenance, StressResult};
-use super::service::{BATCH_GRAIN, StressService};
+use super::service::{StressService, each_point};
 use crate::atomistic::minimise::{
     MinimiseReport, MinimiseSettings, MinimiserKind, StaleNewton, StopReason,
 };
@@ -155,15 +155,10 @@ impl StressService for ExactService {
         states: &mut [PointState],
         fs: &[Matrix3<f64>],
     ) -> Vec<Result<StressResult, StressError>> {
-        assert_eq!(states.len(), fs.len(), "one F per point");
         if self.factor_room() == usize::MAX {
-            return states
-                .par_iter_mut()
-                .zip(fs.par_iter())
-                .with_max_len(BATCH_GRAIN)
-                .map(|(s, f)| self.evaluate(s, f))
-                .collect();
+            return each_point(self, states, fs);
         }
+        assert_eq!(states.len(), fs.len(), "one F per point");
         let items: Vec<(usize, &mut PointState)> = states.iter_mut().enumerate().collect();
         self.relax_batch(items, |i, s| self.evaluate(s, &fs[i]))
             .into_iter()
