@@ -38,13 +38,15 @@ fn every_shipped_scene_parses_and_builds_its_mesh() {
             }
             continue;
         }
-        let scene = Scene::load(&path, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
-        // (the 100,000-element bar's mesh is made by scripts/make-bar-mesh.sh, not shipped)
-        if name == "notched-bar-100k.toml"
-            && !configs().join("meshes/notched-bar-100k.msh").exists()
-        {
+        // (the 100,000-element bar's mesh is made by scripts/make-bar-mesh.sh, not shipped:
+        // without it the scene is refused, naming the file)
+        let made = configs().join("meshes/notched-bar-100k.msh");
+        if name == "notched-bar-100k.toml" && !made.exists() {
+            let e = Scene::load(&path, &[]).expect_err("a scene whose mesh is missing");
+            assert!(e.to_string().contains("notched-bar-100k.msh"), "{e}");
             continue;
         }
+        let scene = Scene::load(&path, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
         let mesh =
             mstz::scene::build::build_mesh(&scene, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(mesh.element_count() > 0);
