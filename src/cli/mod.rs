@@ -13,7 +13,7 @@ mod stress_test;
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use mstz::atomistic::minimise::MinimiserKind;
@@ -169,15 +169,8 @@ impl MinimiserArgs {
     }
 
     pub fn settings(&self) -> Result<mstz::atomistic::minimise::MinimiseSettings> {
-        if !(self.ftol.is_finite() && self.ftol > 0.0) {
-            bail!("--ftol must be finite and > 0, found {}", self.ftol);
-        }
-        Ok(mstz::atomistic::minimise::MinimiseSettings {
-            ftol: self.ftol,
-            max_iterations: self.max_iterations,
-            max_evaluations: 2 * self.max_iterations + 100,
-            ..Default::default()
-        })
+        mstz::atomistic::minimise::MinimiseSettings::for_tolerance(self.ftol, self.max_iterations)
+            .map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))
     }
 }
 

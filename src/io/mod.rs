@@ -6,6 +6,7 @@ pub mod gmsh;
 pub mod lammps_data;
 pub mod lammps_dump;
 pub mod vtu;
+pub mod vtu_read;
 
 use std::io::Write;
 use std::path::Path;

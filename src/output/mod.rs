@@ -4,4 +4,5 @@ pub mod markdown;
 pub mod plots;
 pub mod progress;
 pub mod run_files;
+pub mod run_folder;
 pub mod summary;

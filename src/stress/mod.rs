@@ -12,7 +12,8 @@
 //! - [`cache`]: the history-aware cache in front of it (docs/cache.md);
 //! - [`stack`]: the [`Service`] a run builds from its scene, with its report and its
 //!   checkpoint state;
-//! - [`check`]: the checks of a request and the errors.
+//! - [`check`]: the checks of a request and the errors;
+//! - [`aqs`]: athermal quasi-static deformation of one cell through a service.
 //!
 //! To add a service, implement [`StressService`] (a batch runs with rayon over points by
 //! default) and, for a run to build it, add a [`Service`] variant.
@@ -20,6 +21,7 @@
 //! Batches run with rayon over points; each point is computed on one thread with no shared
 //! mutable state, so the results are bitwise identical for any thread count.
 
+pub mod aqs;
 pub mod cache;
 pub mod check;
 pub mod exact;

@@ -110,6 +110,29 @@ impl Default for MinimiseSettings {
     }
 }
 
+impl MinimiseSettings {
+    /// The settings of one relaxation to `ftol` in at most `max_iterations` iterations (and
+    /// twice as many force evaluations, plus 100), as `mstz point` and `mstz aqs` take them;
+    /// `ftol` must be finite and > 0.
+    pub fn for_tolerance(ftol: f64, max_iterations: usize) -> Result<Self, ConfigError> {
+        if !(ftol.is_finite() && ftol > 0.0) {
+            return Err(ConfigError::value(
+                "ftol",
+                format!("must be finite and > 0, found {ftol}"),
+            ));
+        }
+        if max_iterations == 0 {
+            return Err(ConfigError::value("max_iterations", "must be >= 1"));
+        }
+        Ok(Self {
+            ftol,
+            max_iterations,
+            max_evaluations: 2 * max_iterations + 100,
+            ..Default::default()
+        })
+    }
+}
+
 /// What one minimisation did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MinimiseReport {
