@@ -279,6 +279,7 @@ impl ArrayReader<'_> {
         let name = node.attribute("Name").unwrap_or("").to_string();
         let label = if name.is_empty() { "Points" } else { &name };
         let fail = |message: String| format_error(self.path, format!("array '{label}': {message}"));
+        let decode = |e: DecodeError| fail(e.to_string());
         let components = match node.attribute("NumberOfComponents") {
             None => 1,
             Some(c) => c
@@ -289,7 +290,7 @@ impl ArrayReader<'_> {
         };
         let kind = node.attribute("type").unwrap_or("");
         let values = match node.attribute("format") {
-            Some("ascii") => parse_ascii(kind, node.text().unwrap_or("")).map_err(fail)?,
+            Some("ascii") => parse_ascii(kind, node.text().unwrap_or("")).map_err(decode)?,
             Some("appended") => {
                 let offset = node
                     .attribute("offset")
@@ -303,8 +304,8 @@ impl ArrayReader<'_> {
                 } else {
                     decode_raw(block, offset)
                 }
-                .map_err(fail)?;
-                from_bytes(kind, &bytes).map_err(fail)?
+                .map_err(decode)?;
+                from_bytes(kind, &bytes).map_err(decode)?
             }
             other => return Err(fail(format!("format {other:?} is not read"))),
         };
@@ -322,10 +323,32 @@ impl ArrayReader<'_> {
     }
 }
 
-fn parse_ascii(kind: &str, text: &str) -> Result<VtuValues, String> {
-    fn all<T: std::str::FromStr>(text: &str) -> Result<Vec<T>, String> {
+/// What is wrong with one array's data.
+#[derive(Debug, Error)]
+enum DecodeError {
+    #[error("'{0}' is not a number")]
+    NotANumber(String),
+    #[error("type '{0}' is not read")]
+    Type(String),
+    #[error("{bytes} bytes are not whole {size}-byte values")]
+    Ragged { bytes: usize, size: usize },
+    #[error("the appended data ends before {0} bytes from offset {1}")]
+    Truncated(usize, usize),
+    #[error("bad base64 at offset {at}: {message}")]
+    Base64 { at: usize, message: String },
+    #[error("a header gives {0} compressed blocks, more than the file holds")]
+    Blocks(u64),
+    #[error("compressed block {block}: {message}")]
+    Inflate { block: usize, message: String },
+}
+
+fn parse_ascii(kind: &str, text: &str) -> Result<VtuValues, DecodeError> {
+    fn all<T: std::str::FromStr>(text: &str) -> Result<Vec<T>, DecodeError> {
         text.split_whitespace()
-            .map(|w| w.parse::<T>().map_err(|_| format!("'{w}' is not a number")))
+            .map(|w| {
+                w.parse::<T>()
+                    .map_err(|_| DecodeError::NotANumber(w.into()))
+            })
             .collect()
     }
     Ok(match kind {
@@ -333,18 +356,18 @@ fn parse_ascii(kind: &str, text: &str) -> Result<VtuValues, String> {
         "Int64" => VtuValues::Int64(all(text)?),
         "Int32" => VtuValues::Int32(all(text)?),
         "UInt8" => VtuValues::UInt8(all(text)?),
-        other => return Err(format!("type '{other}' is not read")),
+        other => return Err(DecodeError::Type(other.into())),
     })
 }
 
-fn from_bytes(kind: &str, bytes: &[u8]) -> Result<VtuValues, String> {
-    fn words<const N: usize, T>(bytes: &[u8], f: fn([u8; N]) -> T) -> Result<Vec<T>, String> {
+fn from_bytes(kind: &str, bytes: &[u8]) -> Result<VtuValues, DecodeError> {
+    fn words<const N: usize, T>(bytes: &[u8], f: fn([u8; N]) -> T) -> Result<Vec<T>, DecodeError> {
         let (chunks, rest) = bytes.as_chunks::<N>();
         if !rest.is_empty() {
-            return Err(format!(
-                "{} bytes are not whole {N}-byte values",
-                bytes.len()
-            ));
+            return Err(DecodeError::Ragged {
+                bytes: bytes.len(),
+                size: N,
+            });
         }
         Ok(chunks.iter().map(|c| f(*c)).collect())
     }
@@ -353,24 +376,32 @@ fn from_bytes(kind: &str, bytes: &[u8]) -> Result<VtuValues, String> {
         "Int64" => VtuValues::Int64(words(bytes, i64::from_le_bytes)?),
         "Int32" => VtuValues::Int32(words(bytes, i32::from_le_bytes)?),
         "UInt8" => VtuValues::UInt8(bytes.to_vec()),
-        other => return Err(format!("type '{other}' is not read")),
+        other => return Err(DecodeError::Type(other.into())),
     })
 }
 
-/// The base64 text of `bytes` bytes starting at character `at` of `block`, decoded.
-fn decode_at(block: &str, at: usize, bytes: usize) -> Result<Vec<u8>, String> {
-    let chars = bytes.div_ceil(3) * 4;
-    let text = block
-        .get(at..at + chars)
-        .ok_or_else(|| format!("the appended data ends before offset {}", at + chars))?;
+/// The base64 text of `bytes` bytes (a count read from the file, so any size) starting at
+/// character `at` of `block`, decoded.
+fn decode_at(block: &str, at: usize, bytes: u64) -> Result<Vec<u8>, DecodeError> {
+    let truncated = || DecodeError::Truncated(bytes as usize, at);
+    let chars = bytes
+        .div_ceil(3)
+        .checked_mul(4)
+        .and_then(|c| usize::try_from(c).ok())
+        .ok_or_else(truncated)?;
+    let text = at
+        .checked_add(chars)
+        .and_then(|end| block.get(at..end))
+        .ok_or_else(truncated)?;
     let mut out = base64::engine::general_purpose::STANDARD
         .decode(text)
-        .map_err(|e| format!("bad base64 at offset {at}: {e}"))?;
+        .map_err(|e| DecodeError::Base64 {
+            at,
+            message: e.to_string(),
+        })?;
+    let bytes = bytes as usize; // fits: `chars` did
     if out.len() < bytes {
-        return Err(format!(
-            "{} bytes at offset {at}, expected {bytes}",
-            out.len()
-        ));
+        return Err(truncated());
     }
     out.truncate(bytes);
     Ok(out)
@@ -381,35 +412,37 @@ fn u64_at(bytes: &[u8], k: usize) -> u64 {
 }
 
 /// An uncompressed appended array: one UInt64 byte count and the data, encoded together.
-fn decode_raw(block: &str, offset: usize) -> Result<Vec<u8>, String> {
+fn decode_raw(block: &str, offset: usize) -> Result<Vec<u8>, DecodeError> {
     let head = decode_at(block, offset, 8)?;
-    let n = usize::try_from(u64_at(&head, 0)).map_err(|_| "byte count overflows".to_string())?;
-    let mut all = decode_at(block, offset, 8 + n)?;
+    let n = u64_at(&head, 0).saturating_add(8);
+    let mut all = decode_at(block, offset, n)?;
     Ok(all.split_off(8))
 }
 
 /// VTK's compressed layout: a header [blocks, block size, last block's size, each block's
 /// compressed size] encoded on its own, then the compressed blocks encoded together.
-fn decode_compressed(block: &str, offset: usize) -> Result<Vec<u8>, String> {
+fn decode_compressed(block: &str, offset: usize) -> Result<Vec<u8>, DecodeError> {
     let first = decode_at(block, offset, 24)?;
-    let blocks = usize::try_from(u64_at(&first, 0)).map_err(|_| "block count overflows")?;
-    if blocks > block.len() {
-        return Err(format!("{blocks} compressed blocks in a smaller file"));
+    let blocks = u64_at(&first, 0);
+    if blocks > block.len() as u64 {
+        return Err(DecodeError::Blocks(blocks));
     }
+    let blocks = blocks as usize;
     let header_bytes = 8 * (3 + blocks);
-    let header = decode_at(block, offset, header_bytes)?;
-    let sizes: Vec<usize> = (0..blocks)
-        .map(|k| u64_at(&header, 3 + k) as usize)
-        .collect();
-    let total: usize = sizes.iter().sum();
+    let header = decode_at(block, offset, header_bytes as u64)?;
+    let sizes: Vec<u64> = (0..blocks).map(|k| u64_at(&header, 3 + k)).collect();
+    let total = sizes.iter().fold(0u64, |a, &s| a.saturating_add(s));
     let data_at = offset + header_bytes.div_ceil(3) * 4;
     let data = decode_at(block, data_at, total)?;
     let mut out = Vec::new();
     let mut start = 0;
     for (k, &size) in sizes.iter().enumerate() {
+        let size = size as usize; // their sum fits: `data` holds them
         let mut z = flate2::read::ZlibDecoder::new(&data[start..start + size]);
-        z.read_to_end(&mut out)
-            .map_err(|e| format!("compressed block {k}: {e}"))?;
+        z.read_to_end(&mut out).map_err(|e| DecodeError::Inflate {
+            block: k,
+            message: e.to_string(),
+        })?;
         start += size;
     }
     Ok(out)
@@ -417,6 +450,7 @@ fn decode_compressed(block: &str, offset: usize) -> Result<Vec<u8>, String> {
 
 #[cfg(test)]
 mod tests {
+    use base64::Engine as _;
     use nalgebra::Vector3;
 
     use super::*;
@@ -508,6 +542,33 @@ mod tests {
         std::fs::write(&path, text.replace("Float64", "Float16")).unwrap();
         let err = read_vtu(&path).unwrap_err().to_string();
         assert!(err.contains("Float16") && err.contains("'F'"), "{err}");
+    }
+
+    #[test]
+    fn hostile_headers_are_refused_not_trusted() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("hostile.vtu");
+        let points: Vec<Vector3<f64>> = (0..4).map(|k| Vector3::new(k as f64, 0.0, 0.0)).collect();
+        let f = vec![1.0; 9];
+        for encoding in [VtuEncoding::Zlib, VtuEncoding::Binary] {
+            write_vtu(
+                &path,
+                &points,
+                &[[0, 1, 2, 3]],
+                &[],
+                &[VtuField::float("F", 9, &f)],
+                encoding,
+            )
+            .unwrap();
+            let text = std::fs::read_to_string(&path).unwrap();
+            let at = text.find("   _").unwrap() + 4;
+            // a first header word of u64::MAX: a byte or block count no file can hold
+            let huge = base64::engine::general_purpose::STANDARD.encode([0xffu8; 24]);
+            let damaged = format!("{}{}{}", &text[..at], huge, &text[at + huge.len()..]);
+            std::fs::write(&path, damaged).unwrap();
+            let err = read_vtu(&path).unwrap_err().to_string();
+            assert!(err.contains("hostile.vtu") && err.contains("'F'"), "{err}");
+        }
     }
 
     #[test]
