@@ -46,11 +46,11 @@ echo "[test.sh] $(cargo --version)"
 cargo build --release --all-targets
 # benchmarks once each, as a smoke test (criterion's test mode; no timing)
 cargo test --release --benches "$@"
-# the tests proper; their summary closes the output
+# the tests proper (every test binary, also after one fails); their summary closes the output
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 set +e
-cargo test --release --lib --bins --tests "$@" 2>&1 | tee "$log"
+cargo test --release --lib --bins --tests --no-fail-fast "$@" 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 set -e
 # The Python module (python/): built by maturin into the virtual environment, then its

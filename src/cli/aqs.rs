@@ -1,9 +1,8 @@
 //! `mstz aqs`: athermal quasi-static homogeneous deformation of one cell.
 
 use std::io::Write;
-use std::path::PathBuf;
-
 use std::ops::ControlFlow;
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
