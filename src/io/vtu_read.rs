@@ -520,22 +520,20 @@ mod tests {
         assert_eq!(grid.cell_array("F").unwrap().values, VtuValues::Float64(f));
     }
 
+    /// One tetrahedron with a 9-component cell array `F`, written to `path`; the file's text.
+    fn one_tetrahedron(path: &Path, encoding: VtuEncoding) -> String {
+        let points: Vec<Vector3<f64>> = (0..4).map(|k| Vector3::new(k as f64, 0.0, 0.0)).collect();
+        let f = vec![1.0; 9];
+        let fields = [VtuField::float("F", 9, &f)];
+        write_vtu(path, &points, &[[0, 1, 2, 3]], &[], &fields, encoding).unwrap();
+        std::fs::read_to_string(path).unwrap()
+    }
+
     #[test]
     fn damaged_files_are_refused_naming_the_file() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("cut.vtu");
-        let points: Vec<Vector3<f64>> = (0..4).map(|k| Vector3::new(k as f64, 0.0, 0.0)).collect();
-        let f = vec![1.0; 9];
-        write_vtu(
-            &path,
-            &points,
-            &[[0, 1, 2, 3]],
-            &[],
-            &[VtuField::float("F", 9, &f)],
-            VtuEncoding::Zlib,
-        )
-        .unwrap();
-        let text = std::fs::read_to_string(&path).unwrap();
+        let text = one_tetrahedron(&path, VtuEncoding::Zlib);
         std::fs::write(&path, &text[..text.len() / 2]).unwrap();
         let err = read_vtu(&path).unwrap_err().to_string();
         assert!(err.contains("cut.vtu"), "{err}");
@@ -548,19 +546,8 @@ mod tests {
     fn hostile_headers_are_refused_not_trusted() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("hostile.vtu");
-        let points: Vec<Vector3<f64>> = (0..4).map(|k| Vector3::new(k as f64, 0.0, 0.0)).collect();
-        let f = vec![1.0; 9];
         for encoding in [VtuEncoding::Zlib, VtuEncoding::Binary] {
-            write_vtu(
-                &path,
-                &points,
-                &[[0, 1, 2, 3]],
-                &[],
-                &[VtuField::float("F", 9, &f)],
-                encoding,
-            )
-            .unwrap();
-            let text = std::fs::read_to_string(&path).unwrap();
+            let text = one_tetrahedron(&path, encoding);
             let at = text.find("   _").unwrap() + 4;
             // a first header word of u64::MAX: a byte or block count no file can hold
             let huge = base64::engine::general_purpose::STANDARD.encode([0xffu8; 24]);
