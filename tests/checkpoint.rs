@@ -45,11 +45,17 @@ enabled = CACHE
 "#;
 
 fn scene(dir: &Path, minimiser: &str, cache: bool) -> PathBuf {
+    scene_with(dir, minimiser, cache, "")
+}
+
+/// The scene with `extra` TOML tables appended.
+fn scene_with(dir: &Path, minimiser: &str, cache: bool, extra: &str) -> PathBuf {
     let lib = save_library(&common::reference_library(), dir);
     let text = SCENE
         .replace("LIB", &lib.display().to_string())
         .replace("MINIMISER", minimiser)
-        .replace("CACHE", if cache { "true" } else { "false" });
+        .replace("CACHE", if cache { "true" } else { "false" })
+        + extra;
     let path = dir.join("scene.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -179,6 +185,45 @@ fn sigkill_at_an_arbitrary_moment_then_resume_is_bitwise_identical() {
         assert_eq!(s["status"], "completed");
         assert_same(&reference, &out);
     }
+}
+
+#[test]
+fn a_quasi_static_run_killed_and_resumed_is_bitwise_identical() {
+    let dir = scratch("checkpoint-kill-quasi-static");
+    let solver = "[solver]\nkind = \"quasi-static\"\nstrain_step = 2e-3\n";
+    let scene = scene_with(&dir, "newton", true, solver);
+    let reference = reference_run(&scene, &dir);
+    let steps = summary(&reference)["steps"].as_u64().unwrap();
+    assert!(steps > 10, "{steps} load steps");
+    let out = dir.join("killed");
+    let mut child = spawn(&scene, &out);
+    wait_for_checkpoint(&mut child, &out);
+    std::thread::sleep(Duration::from_millis(200));
+    child.kill().unwrap(); // SIGKILL
+    assert!(
+        !child.wait().unwrap().success(),
+        "the run finished before it was killed"
+    );
+    let s = resume(&out);
+    assert!(s["resumed_from_step"].as_u64().unwrap() >= 2);
+    assert_eq!(s["status"], "completed");
+    assert_same(&reference, &out);
+    let log = |d: &Path| std::fs::read(d.join("solver.csv")).unwrap();
+    let (a, b) = (summary(&reference), s);
+    assert_eq!(
+        a["solver"]["newton_iterations"],
+        b["solver"]["newton_iterations"]
+    );
+    assert_eq!(a["solver"]["evaluations"], b["solver"]["evaluations"]);
+    // (the log's last column is wall time: compare the rest)
+    let strip = |bytes: Vec<u8>| -> Vec<String> {
+        String::from_utf8(bytes)
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    };
+    assert_eq!(strip(log(&reference)), strip(log(&out)));
 }
 
 #[test]

@@ -162,6 +162,24 @@ fn the_cube_is_bitwise_the_same_on_1_2_and_3_ranks() {
     bitwise_on_1_2_3_ranks("mpi-cube", CUBE, CUBE_SETS, 48);
 }
 
+/// The quasi-static solver: every rank assembles and solves the same system from the same
+/// gathered stresses and tangents.
+const QUASI_STATIC_SETS: &[&str] = &[
+    "mesh.divisions=[1,1,2]",
+    "solver.kind=quasi-static",
+    "solver.strain_step=2e-3",
+    "balance.every_steps=2",
+    "balance.min_gain=0",
+    "time.max_steps=6",
+    "output.fields_at=[]",
+    "output.final_fields=false",
+];
+
+#[test]
+fn the_quasi_static_cube_is_bitwise_the_same_on_1_2_and_3_ranks() {
+    bitwise_on_1_2_3_ranks("mpi-quasi-static", CUBE, QUASI_STATIC_SETS, 12);
+}
+
 #[test]
 fn the_720_element_bar_is_bitwise_the_same_on_1_2_and_3_ranks() {
     bitwise_on_1_2_3_ranks("mpi-bar", BAR, BAR_SETS, 720);

@@ -554,3 +554,65 @@ fn the_lowest_mode_estimate_is_counted_and_leaves_the_minimum_alone() {
         "{c_plain:?} against {c_with:?}"
     );
 }
+
+#[test]
+fn tangent_from_the_kept_newton_factor_is_the_factorised_one() {
+    use mstz::atomistic::elastic::{TangentSolve, relaxed_tangent_kept};
+    use mstz::atomistic::minimise::MinimiserKind;
+    let glass = reference_glass();
+    let svc = ExactService::new(
+        LennardJones::kob_andersen_smooth(),
+        ServiceSettings {
+            minimiser: MinimiserKind::Newton,
+            ..Default::default()
+        },
+    );
+    let mut point = PointState::from_system(0, 0, &glass);
+    svc.evaluate(&mut point, &Matrix3::identity()).unwrap();
+    // two elastic steps on: the kept factor is of an earlier configuration
+    for g in [0.002, 0.004] {
+        svc.evaluate(&mut point, &shear(g)).unwrap();
+    }
+    let f = shear(0.004);
+    let system = point.system_at(&f).unwrap();
+    let reference = relaxed_tangent(&svc.potential, &system, &f).unwrap();
+    let factor = point
+        .slots
+        .relax
+        .factor
+        .as_ref()
+        .expect("newton keeps a factor");
+    let t0 = std::time::Instant::now();
+    let (kept, how) = relaxed_tangent_kept(&svc.potential, &system, &f, Some(&factor.0)).unwrap();
+    let t_kept = t0.elapsed();
+    let t0 = std::time::Instant::now();
+    let (fresh, how_fresh) = relaxed_tangent_kept(&svc.potential, &system, &f, None).unwrap();
+    let t_fresh = t0.elapsed();
+    eprintln!("kept factor: {how:?} in {t_kept:?}; factorised: {t_fresh:?}");
+    assert!(
+        matches!(how, TangentSolve::Preconditioned(i) if i < 60),
+        "{how:?}"
+    );
+    assert_eq!(how_fresh, TangentSolve::Factorised);
+    let scale = reference
+        .relaxed
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for p in 0..9 {
+        for q in 0..9 {
+            let r = reference.relaxed[p][q];
+            assert!(
+                (kept.relaxed[p][q] - r).abs() < 1e-7 * scale,
+                "{p}{q}: {} vs {r}",
+                kept.relaxed[p][q]
+            );
+            assert!(
+                (fresh.relaxed[p][q] - r).abs() < 1e-9 * scale,
+                "{p}{q}: {} vs {r}",
+                fresh.relaxed[p][q]
+            );
+            assert_eq!(kept.born[p][q], reference.born[p][q]);
+        }
+    }
+}

@@ -14,7 +14,10 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-pub use super::hessian::{lifted_hessian, lifted_hessian_lower_f32, lifted_hessian_with_list};
+pub use super::hessian::{
+    PairHessian, lifted_hessian, lifted_hessian_lower_f32, lifted_hessian_with_list,
+};
+use super::minimise::LowerFactor;
 use super::neighbour::NeighbourList;
 use super::potential::PairPotential;
 use super::system::System;
@@ -62,6 +65,155 @@ pub fn relaxed_tangent<P: PairPotential>(
     system: &System,
     f: &Matrix3<f64>,
 ) -> Result<ElasticTangent, AtomisticError> {
+    let (born, xi, omega0) = born_and_xi(potential, system, f)?;
+    // H + λ·P_t (translations lifted) is positive definite at a stable minimum.
+    let hess = lifted_hessian(potential, &system.cell, &system.types, &system.positions);
+    let chol = hess.cholesky().ok_or_else(not_a_minimum)?;
+    let y = chol.solve(&xi);
+    Ok(tangent_of(born, &xi, &y, omega0))
+}
+
+fn not_a_minimum() -> AtomisticError {
+    AtomisticError::NonFinite {
+        what: "tangent: the Hessian is not positive definite (the cell is not at a stable minimum)"
+            .into(),
+    }
+}
+
+/// `born/Ω0` and `born/Ω0 − Ξᵀ·y/Ω0` with `y = H⁺·Ξ`.
+fn tangent_of(
+    mut born: [[f64; 9]; 9],
+    xi: &DMatrix<f64>,
+    y: &DMatrix<f64>,
+    omega0: f64,
+) -> ElasticTangent {
+    let corr = xi.transpose() * y;
+    let mut relaxed = [[0.0; 9]; 9];
+    for p in 0..9 {
+        for q in 0..9 {
+            born[p][q] /= omega0;
+            relaxed[p][q] = born[p][q] - corr[(p, q)] / omega0;
+        }
+    }
+    ElasticTangent { born, relaxed }
+}
+
+/// How [`relaxed_tangent_kept`] solved `H·y = Ξ`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TangentSolve {
+    /// Conjugate gradients preconditioned by the kept factor, in this many iterations.
+    Preconditioned(usize),
+    /// A new double-precision Cholesky factorisation of the dense Hessian.
+    Factorised,
+}
+
+/// Relative residual at which the preconditioned solve of [`relaxed_tangent_kept`] stops:
+/// far below the relaxation's own error in the stress, so the tangent is the factorised one to
+/// about eight digits.
+pub const KEPT_TANGENT_RTOL: f64 = 1e-9;
+
+/// The relaxed tangent as [`relaxed_tangent`] defines it, solving `H·y = Ξ` by conjugate
+/// gradients on the pair Hessian preconditioned by `kept`, a Cholesky factor of a Hessian
+/// near this one (the `newton` minimiser's: single precision, perhaps a few steps stale).
+/// Nine columns of a few iterations each cost a few triangular solves, against a new
+/// factorisation (docs/solver.md). Without a factor, or if the iteration stalls, the dense
+/// Hessian is factorised in double precision.
+pub fn relaxed_tangent_kept<P: PairPotential>(
+    potential: &P,
+    system: &System,
+    f: &Matrix3<f64>,
+    kept: Option<&LowerFactor>,
+) -> Result<(ElasticTangent, TangentSolve), AtomisticError> {
+    let (born, xi, omega0) = born_and_xi(potential, system, f)?;
+    if let Some(factor) = kept.filter(|l| l.order() == xi.nrows()) {
+        let h = PairHessian::new(potential, &system.cell, &system.types, &system.positions);
+        if let Some((y, iterations)) = preconditioned_solve(&h, factor, &xi, 60) {
+            let t = tangent_of(born, &xi, &y, omega0);
+            return Ok((t, TangentSolve::Preconditioned(iterations)));
+        }
+    }
+    let hess = lifted_hessian(potential, &system.cell, &system.types, &system.positions);
+    let n = hess.nrows();
+    let a = faer::Mat::<f64>::from_fn(n, n, |i, j| hess[(i, j)]);
+    let llt = a.llt(faer::Side::Lower).map_err(|_| not_a_minimum())?;
+    let mut rhs = faer::Mat::<f64>::from_fn(n, 9, |i, j| xi[(i, j)]);
+    {
+        use faer::linalg::solvers::Solve;
+        llt.solve_in_place(rhs.as_mut());
+    }
+    let y = DMatrix::from_fn(n, 9, |i, j| rhs[(i, j)]);
+    Ok((tangent_of(born, &xi, &y, omega0), TangentSolve::Factorised))
+}
+
+/// Preconditioned conjugate gradients for the nine columns of `H·y = Ξ`; the largest number
+/// of iterations a column took, or none when a column misses [`KEPT_TANGENT_RTOL`] within
+/// `max_iterations` (or the preconditioner is not positive on it).
+fn preconditioned_solve(
+    h: &PairHessian,
+    m: &LowerFactor,
+    xi: &DMatrix<f64>,
+    max_iterations: usize,
+) -> Option<(DMatrix<f64>, usize)> {
+    let n = xi.nrows();
+    let mut y = DMatrix::<f64>::zeros(n, 9);
+    let mut most = 0;
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    for c in 0..9 {
+        let b: Vec<f64> = xi.column(c).iter().copied().collect();
+        let b_norm = dot(&b, &b).sqrt();
+        if b_norm == 0.0 {
+            continue;
+        }
+        let mut x = vec![0.0; n];
+        let mut r = b.clone();
+        let mut z = r.clone();
+        m.solve_in_place(&mut z);
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let mut hp = vec![0.0; n];
+        let mut done = false;
+        for it in 1..=max_iterations {
+            h.apply(&p, &mut hp);
+            let php = dot(&p, &hp);
+            if !(php > 0.0 && rz > 0.0) {
+                return None;
+            }
+            let alpha = rz / php;
+            for i in 0..n {
+                x[i] += alpha * p[i];
+                r[i] -= alpha * hp[i];
+            }
+            if dot(&r, &r).sqrt() <= KEPT_TANGENT_RTOL * b_norm {
+                most = most.max(it);
+                done = true;
+                break;
+            }
+            z.copy_from_slice(&r);
+            m.solve_in_place(&mut z);
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for i in 0..n {
+                p[i] = z[i] + beta * p[i];
+            }
+        }
+        if !done {
+            return None;
+        }
+        y.column_mut(c).copy_from_slice(&x);
+    }
+    Some((y, most))
+}
+
+/// The unscaled Born tangent, Ξ and the reference volume.
+type BornAndXi = ([[f64; 9]; 9], DMatrix<f64>, f64);
+
+/// The unscaled Born tangent `∂²E/∂F∂F`, Ξ `= ∂²E/∂x∂F` (3N×9) and the reference volume.
+fn born_and_xi<P: PairPotential>(
+    potential: &P,
+    system: &System,
+    f: &Matrix3<f64>,
+) -> Result<BornAndXi, AtomisticError> {
     let n = system.len();
     let f_inv = f.try_inverse().ok_or(AtomisticError::InvertedDeformation {
         det: f.determinant(),
@@ -126,20 +278,5 @@ pub fn relaxed_tangent<P: PairPotential>(
             }
         }
     }
-    // H + λ·P_t (translations lifted) is positive definite at a stable minimum.
-    let hess = lifted_hessian(potential, &system.cell, &system.types, &system.positions);
-    let chol = hess.cholesky().ok_or_else(|| AtomisticError::NonFinite {
-        what: "tangent: the Hessian is not positive definite (the cell is not at a stable minimum)"
-            .into(),
-    })?;
-    let y = chol.solve(&xi);
-    let corr = xi.transpose() * y;
-    let mut relaxed = [[0.0; 9]; 9];
-    for p in 0..9 {
-        for q in 0..9 {
-            born[p][q] /= omega0;
-            relaxed[p][q] = born[p][q] - corr[(p, q)] / omega0;
-        }
-    }
-    Ok(ElasticTangent { born, relaxed })
+    Ok((born, xi, omega0))
 }

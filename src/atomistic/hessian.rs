@@ -99,6 +99,74 @@ pub fn lifted_hessian_lower_f32<P: PairPotential>(
     hess
 }
 
+/// The lifted Hessian as an operator: the pairs' 3×3 blocks, applied without forming the
+/// 3N×3N matrix (a few hundred kB for 250 atoms against 4.5 MB dense), for iterative solves.
+#[derive(Debug, Clone)]
+pub struct PairHessian {
+    /// `(a, b, k)`: the pair's block `k`; it adds `k` to the `(a, a)` and `(b, b)` blocks
+    /// and `−k` to `(a, b)` and `(b, a)`.
+    pairs: Vec<(u32, u32, [[f64; 3]; 3])>,
+    atoms: usize,
+    /// The translations' lift, as in [`lifted_hessian`] (λ the mean diagonal).
+    lambda: f64,
+}
+
+impl PairHessian {
+    /// The operator of `lifted_hessian(potential, cell, types, positions)`.
+    pub fn new<P: PairPotential>(
+        potential: &P,
+        cell: &super::Cell,
+        types: &[u8],
+        positions: &[[f64; 3]],
+    ) -> Self {
+        let mut list = NeighbourList::new(potential.cutoff(), 0.0);
+        list.build(cell, positions);
+        let mut shifts = Vec::new();
+        list.populate_shifts(cell, &mut shifts);
+        let mut pairs = Vec::new();
+        let mut trace = 0.0;
+        for_each_pair_block(potential, &list, &shifts, types, positions, |a, b, k| {
+            trace += 2.0 * (k[0][0] + k[1][1] + k[2][2]);
+            pairs.push((a as u32, b as u32, *k));
+        });
+        let atoms = positions.len();
+        let lambda = (trace / (3 * atoms).max(1) as f64).abs().max(1.0);
+        Self {
+            pairs,
+            atoms,
+            lambda,
+        }
+    }
+
+    /// `y = (H + λ·P_t)·x` for vectors of length 3N.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let n = self.atoms;
+        assert!(x.len() == 3 * n && y.len() == 3 * n, "vectors of length 3N");
+        let mut mean = [0.0; 3];
+        for a in 0..n {
+            for p in 0..3 {
+                mean[p] += x[3 * a + p];
+            }
+        }
+        for ya in y.chunks_exact_mut(3) {
+            for p in 0..3 {
+                ya[p] = self.lambda / n as f64 * mean[p];
+            }
+        }
+        for (a, b, k) in &self.pairs {
+            let (a, b) = (3 * *a as usize, 3 * *b as usize);
+            for p in 0..3 {
+                let mut d = 0.0;
+                for q in 0..3 {
+                    d += k[p][q] * (x[a + q] - x[b + q]);
+                }
+                y[a + p] += d;
+                y[b + p] -= d;
+            }
+        }
+    }
+}
+
 /// Calls `f(a, b, k)` for every pair of the list within the cutoff, `k` the pair's 3×3
 /// Hessian block `∂²V/∂r_a∂r_a` (the `(a, b)` block is `−k`).
 fn for_each_pair_block<P: PairPotential>(

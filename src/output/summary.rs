@@ -19,6 +19,14 @@ pub struct Phases {
     pub output: f64,
     /// Recording and analysing the `[diagnostics]` cells (0 without the table).
     pub diagnostics: f64,
+    /// The quasi-static solver's relaxed tangents of the points (left out of an explicit
+    /// run's summary, which computes none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tangents: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Where the relaxation phase's time went, from each exact relaxation's own wall time on its
@@ -164,6 +172,27 @@ pub struct Summary {
     /// The ranks the points were spread over (one for a run of one process).
     #[serde(default)]
     pub ranks: RanksSummary,
+    /// The quasi-static solver's totals (none: explicit dynamics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverSummary>,
+}
+
+/// What the quasi-static solver did over a run (load step by load step in `solver.csv`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSummary {
+    pub load_steps: usize,
+    /// Converged increments (a cut load step takes several).
+    pub increments: usize,
+    /// Increments that failed and were halved.
+    pub cuts: usize,
+    pub newton_iterations: usize,
+    /// Evaluations of every point (Newton iterations and line-search trials).
+    pub evaluations: usize,
+    /// The largest final residual over the reactions of any increment.
+    pub max_residual: f64,
+    /// Rigid motions the grips left free, held at single degrees of freedom.
+    pub rigid_motions_held: usize,
 }
 
 /// What a run's ranks did: each rank's points, relaxation busy time and peak resident
@@ -296,6 +325,7 @@ impl Summary {
             peak_rss_mb: peak_rss_mb(),
             factors: FactorCounts::default(),
             ranks: RanksSummary::default(),
+            solver: None,
         }
     }
 

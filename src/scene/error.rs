@@ -87,6 +87,18 @@ pub enum RunError {
         #[source]
         source: StressError,
     },
+    #[error(
+        "step {step}: no equilibrium on the way from strain {from:.6} to {to:.6} (reached {reached:.6}; the increment was cut {cuts} times, to {smallest:.3e} strain): {reason}. Try a smaller solver.strain_step or solver.min_strain_step, a larger solver.max_iterations, or the explicit solver"
+    )]
+    NoEquilibrium {
+        step: usize,
+        from: f64,
+        to: f64,
+        reached: f64,
+        smallest: f64,
+        cuts: usize,
+        reason: String,
+    },
     #[error("step {step}: diagnostics: {source}")]
     Diagnostics {
         step: usize,
@@ -160,7 +172,10 @@ impl RunError {
             Self::Output(_) | Self::Summary(_) => "outputs",
             Self::Checkpoint(_) => "checkpoint",
             Self::Diagnostics { .. } => "diagnostics",
-            Self::Inverted { .. } | Self::Stress { .. } | Self::Interrupted { .. } => "step",
+            Self::Inverted { .. }
+            | Self::Stress { .. }
+            | Self::NoEquilibrium { .. }
+            | Self::Interrupted { .. } => "step",
         }
     }
 }

@@ -5,6 +5,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::fe::dynamics::Kinematics;
+use crate::fe::implicit::Equilibrium;
 use crate::output::summary::{Phases, RelaxationTimes};
 use crate::stress::PointState;
 
@@ -46,6 +47,63 @@ pub struct LoopState {
     /// The ranks' busy times and imbalance.
     #[serde(default)]
     pub ranks: RankRecord,
+    /// The quasi-static solver's state and record (none in an explicit run).
+    #[serde(default)]
+    pub quasi: Option<QuasiRecord>,
+}
+
+/// What a quasi-static run keeps from load step to load step (scene/run/quasi_static.rs).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct QuasiRecord {
+    /// The last converged equilibrium (none before the first).
+    pub equilibrium: Option<Equilibrium>,
+    /// The largest reaction norm so far (N): the scale of the convergence test.
+    pub reference_force: f64,
+    /// The F at which each point's tangent was computed.
+    pub tangent_at: Vec<Matrix3<f64>>,
+    /// Point evaluations (every trial of every point), for the cache's share.
+    pub point_evaluations: u64,
+    /// One line per load step (`solver.csv`).
+    pub log: Vec<LoadStepLog>,
+}
+
+/// A load step's record.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoadStepLog {
+    pub step: usize,
+    pub strain: f64,
+    pub stress_mpa: f64,
+    pub strain_step: f64,
+    pub increments: usize,
+    pub cuts: usize,
+    pub iterations: usize,
+    pub evaluations: usize,
+    /// The last increment's residual over the reactions.
+    pub residual: f64,
+    /// Exact relaxations the step took (all its trials).
+    pub exact: u64,
+    pub seconds: f64,
+}
+
+impl LoadStepLog {
+    pub const HEADER: &str = "step,strain,stress_mpa,strain_step,increments,cuts,iterations,evaluations,residual,exact_relaxations,seconds";
+
+    pub fn csv_line(&self) -> String {
+        format!(
+            "{},{:.9e},{:.9e},{:.6e},{},{},{},{},{:.3e},{},{:.3}",
+            self.step,
+            self.strain,
+            self.stress_mpa,
+            self.strain_step,
+            self.increments,
+            self.cuts,
+            self.iterations,
+            self.evaluations,
+            self.residual,
+            self.exact,
+            self.seconds
+        )
+    }
 }
 
 /// What the `newton` factor budget keeps track of ([`FactorRecord::keep_budget`]).
@@ -89,6 +147,7 @@ impl LoopState {
                 ..FactorRecord::default()
             },
             ranks: RankRecord::default(),
+            quasi: None,
         }
     }
 

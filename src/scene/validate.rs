@@ -55,6 +55,7 @@ impl Scene {
             }
             MeshSpec::Gmsh { scale, .. } => positive("mesh.scale", *scale)?,
         }
+        self.solver.validate()?;
         if let Some(dt) = self.time.dt {
             positive("time.dt", dt)?;
         }

@@ -84,6 +84,14 @@ pub trait RunService: StressService {
     /// Puts in place what another rank's service took of its cells.
     fn put_cells(&self, _cells: CacheCells) {}
 
+    /// The relaxed tangent `dP/dF` (reduced units, row-major `iJ = 3i + J`) of a point just
+    /// relaxed at `f`, from its kept `newton` factor where it has one (none: the service gives
+    /// no tangents, or the cell is not at a stable minimum).
+    fn point_tangent(&self, state: &PointState, f: &Matrix3<f64>) -> Option<[[f64; 9]; 9]> {
+        let _ = (state, f);
+        None
+    }
+
     /// The service's own state, for a checkpoint.
     fn checkpoint(&self) -> ServiceState {
         ServiceState::Stateless
@@ -100,6 +108,10 @@ impl RunService for ExactService {
     fn set_factor_room(&self, room: usize) {
         ExactService::set_factor_room(self, room)
     }
+
+    fn point_tangent(&self, state: &PointState, f: &Matrix3<f64>) -> Option<[[f64; 9]; 9]> {
+        self.tangent(state, f)
+    }
 }
 
 impl RunService for CachedService {
@@ -115,6 +127,10 @@ impl RunService for CachedService {
 
     fn set_factor_room(&self, room: usize) {
         self.exact.set_factor_room(room)
+    }
+
+    fn point_tangent(&self, state: &PointState, f: &Matrix3<f64>) -> Option<[[f64; 9]; 9]> {
+        self.exact.tangent(state, f)
     }
 
     fn take_cells(&self, cells: &[usize]) -> Option<CacheCells> {
@@ -161,6 +177,10 @@ impl RunService for Service {
         if let Some(c) = self.cache() {
             c.put_cells(cells)
         }
+    }
+
+    fn point_tangent(&self, state: &PointState, f: &Matrix3<f64>) -> Option<[[f64; 9]; 9]> {
+        self.exact().tangent(state, f)
     }
 
     fn checkpoint(&self) -> ServiceState {

@@ -67,6 +67,11 @@ impl LowerFactor {
         f.l.iter().all(|v| v.is_finite()).then_some(f)
     }
 
+    /// The order of the factorised matrix.
+    pub fn order(&self) -> usize {
+        self.n
+    }
+
     fn column(&self, j: usize) -> &[f32] {
         let a = packed_offset(self.n, j);
         &self.l[a..a + self.n - j]

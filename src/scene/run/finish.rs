@@ -4,8 +4,12 @@ use std::time::{Duration, Instant};
 
 use super::Runner;
 use crate::diagnostics::report::write_report;
-use crate::output::summary::{FactorCounts, RanksSummary, Status, Summary, peak_rss_mb};
+use crate::output::run_files::OutputError;
+use crate::output::summary::{
+    FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
+};
 use crate::scene::error::RunError;
+use crate::scene::state::LoadStepLog;
 use crate::stress::cache::{CacheReport, CacheStats};
 use crate::stress::{PointState, RunService};
 
@@ -99,6 +103,9 @@ impl Runner<'_> {
         {
             first_error.get_or_insert(e.into());
         }
+        if let Err(e) = self.write_solver_log() {
+            first_error.get_or_insert(e);
+        }
         self.s.phases.output += out_start.elapsed().as_secs_f64();
         let summary = self.summary(status, message, wall + out_start.elapsed(), service);
         if let Some(files) = &self.files {
@@ -169,7 +176,7 @@ impl Runner<'_> {
             wall_seconds: s.wall_seconds + wall.as_secs_f64(),
             exact_relaxations: s.exact,
             substeps: totals[0],
-            cached_answers: (s.step * self.model.elements()) as u64 - s.exact,
+            cached_answers: self.point_evaluations() - s.exact,
             force_evaluations: s.force_evals,
             factorisations: totals[1],
             failed_factorisations: totals[2],
@@ -208,6 +215,49 @@ impl Runner<'_> {
                 bytes_exchanged_per_step: record.bytes_exchanged as f64
                     / record.steps.max(1) as f64,
             },
+            solver: s.quasi.as_ref().map(|q| SolverSummary {
+                load_steps: q.log.len(),
+                increments: q.log.iter().map(|l| l.increments).sum(),
+                cuts: q.log.iter().map(|l| l.cuts).sum(),
+                newton_iterations: q.log.iter().map(|l| l.iterations).sum(),
+                evaluations: q.log.iter().map(|l| l.evaluations).sum(),
+                max_residual: q.log.iter().map(|l| l.residual).fold(0.0, f64::max),
+                rigid_motions_held: self.pinned,
+            }),
         }
     }
+
+    /// Evaluations of every point over the run: one per step in an explicit run, one per
+    /// trial in a quasi-static one.
+    fn point_evaluations(&self) -> u64 {
+        match &self.s.quasi {
+            Some(q) => q.point_evaluations,
+            None => (self.s.step * self.model.elements()) as u64,
+        }
+    }
+
+    /// `solver.csv`: the quasi-static solver's record, one line per load step.
+    pub(super) fn write_solver_log(&mut self) -> Result<(), RunError> {
+        let (Some(q), Some(files)) = (&self.s.quasi, &mut self.files) else {
+            return Ok(());
+        };
+        let mut text = String::from(LoadStepLog::HEADER);
+        text.push('\n');
+        for line in &q.log {
+            text.push_str(&line.csv_line());
+            text.push('\n');
+        }
+        let path = files.dir().join(SOLVER_LOG);
+        crate::io::write_atomically(&path, text.as_bytes()).map_err(|source| OutputError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        if !files.outputs().iter().any(|o| o == SOLVER_LOG) {
+            files.listed(SOLVER_LOG.into());
+        }
+        Ok(())
+    }
 }
+
+/// The quasi-static solver's record in a run folder.
+pub const SOLVER_LOG: &str = "solver.csv";

@@ -10,6 +10,7 @@
 //! one [`LoopState`] (scene/state.rs), which a checkpoint saves whole.
 
 mod finish;
+mod quasi_static;
 mod resume;
 
 use std::path::{Path, PathBuf};
@@ -31,6 +32,8 @@ use crate::diagnostics::snapshots::Recorder;
 use crate::fe::dynamics::Model;
 use crate::fe::explicit::{Explicit, Inverted};
 use crate::fe::grips::{Drive, Grips};
+use crate::fe::implicit::QuasiStatic;
+use crate::fe::supports::hold_rigid_motions;
 use crate::output::progress::Progress;
 use crate::output::run_files::{
     FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, take_folder,
@@ -196,6 +199,9 @@ struct Runner<'a> {
     resumed_from: Option<usize>,
     session_start: Instant,
     factors_warned: bool,
+    /// The quasi-static solver (none: explicit dynamics), and the rigid motions it holds.
+    quasi: Option<QuasiStatic>,
+    pinned: usize,
 }
 
 impl<'a> Runner<'a> {
@@ -243,9 +249,18 @@ impl<'a> Runner<'a> {
         };
         // each moving leg costs about one ramp time, the last one half (no slowing down)
         let ramps = scene.loading.ramp_seconds * (program.moving_legs() as f64 - 0.5).max(0.0);
-        let estimate = ((program.strain_path_length() / rate + program.hold_time() + ramps) / dt)
-            .ceil()
-            .min(scene.time.max_steps as f64) as u64;
+        let estimate = if scene.solver.is_quasi_static() {
+            program.strain_path_length() / scene.solver.strain_step
+        } else {
+            (program.strain_path_length() / rate + program.hold_time() + ramps) / dt
+        };
+        let estimate = estimate.ceil().min(scene.time.max_steps as f64) as u64;
+        let mut pinned = Vec::new();
+        let quasi = scene.solver.is_quasi_static().then(|| {
+            let mut dofs = grips.dofs.clone();
+            pinned = hold_rigid_motions(&model.mesh, &mut dofs, &grips.minus);
+            QuasiStatic::new(&dofs, scene.solver.newton())
+        });
         if ranks.size() > 1 && scene.diagnostics.is_some() {
             return Err(SetupError::NotOnRanks {
                 what: "[diagnostics] (the cluster report)",
@@ -289,7 +304,20 @@ impl<'a> Runner<'a> {
             resumed_from: None,
             session_start: Instant::now(),
             factors_warned: false,
+            quasi,
+            pinned: pinned.len(),
         };
+        if !pinned.is_empty() {
+            let held: Vec<String> = pinned
+                .iter()
+                .map(|(n, c)| format!("node {n} {}", ["x", "y", "z"][*c]))
+                .collect();
+            runner.progress.say(format!(
+                "quasi-static: the grips leave {} rigid motion(s) free; held: {}",
+                pinned.len(),
+                held.join(", ")
+            ));
+        }
         if let Some(ck) = resume {
             runner.restore(ck)?;
         }
@@ -307,6 +335,9 @@ impl<'a> Runner<'a> {
     fn run(&mut self, service: &dyn RunService) -> Result<(), RunError> {
         let mut program = self.program.take().expect("the program is built in new()");
         if self.resumed_from.is_none() {
+            if self.quasi.is_some() {
+                self.quasi_start(service)?;
+            }
             let first = self.write_row();
             agreed(self.ranks, first)?;
         }
@@ -322,6 +353,19 @@ impl<'a> Runner<'a> {
             let direction = program.velocity_factor(self.s.strain, self.s.stress_mpa);
             if program.finished() {
                 break;
+            }
+            if self.quasi.is_some() {
+                let previous = self.s.strain;
+                if let Some(Leg::Hold { hold_seconds }) = program.current() {
+                    // (a quasi-static state has no time to spend: the hold ends at once)
+                    program.advance(self.s.strain, self.s.stress_mpa, hold_seconds);
+                    continue;
+                }
+                self.load_step(service, &program, direction)?;
+                let outputs = self.after_step(&mut program, previous);
+                agreed(self.ranks, outputs)?;
+                self.between_steps(&program, service)?;
+                continue;
             }
             // The grips slow onto a strain target only where another leg follows; the last
             // leg ends at full speed, as a constant-speed pull does (slowing onto it would
@@ -342,23 +386,35 @@ impl<'a> Runner<'a> {
             self.step(service)?;
             let outputs = self.after_step(&mut program, previous);
             agreed(self.ranks, outputs)?;
-            // rank 0's clock decides when a checkpoint is due; a signal to any rank stops all
-            let due = !program.finished() && self.ranks.is_root() && self.checkpoint_due();
-            let stop = stop_requested();
-            let decided = self.ranks.sum(&[u64::from(due), u64::from(stop)]);
-            if decided[0] > 0 || decided[1] > 0 {
-                self.write_checkpoint(&program, service)?;
-            }
-            if decided[1] > 0 {
-                return Err(RunError::Interrupted {
-                    step: self.s.step,
-                    dir: self.out.display().to_string(),
-                });
-            }
-            let s = &self.s;
-            self.progress
-                .tick(s.step, &s.phases, s.strain, s.stress_mpa);
+            self.between_steps(&program, service)?;
         }
+        Ok(())
+    }
+
+    /// After a step's outputs: a checkpoint when one is due or a stop was asked for (then
+    /// the interruption), and the progress bar.
+    fn between_steps(
+        &mut self,
+        program: &Program,
+        service: &dyn RunService,
+    ) -> Result<(), RunError> {
+        // rank 0's clock decides when a checkpoint is due; a signal to any rank stops all
+        let due = !program.finished() && self.ranks.is_root() && self.checkpoint_due();
+        let stop = stop_requested();
+        let decided = self.ranks.sum(&[u64::from(due), u64::from(stop)]);
+        if decided[0] > 0 || decided[1] > 0 {
+            self.write_checkpoint(program, service)?;
+            self.write_solver_log()?;
+        }
+        if decided[1] > 0 {
+            return Err(RunError::Interrupted {
+                step: self.s.step,
+                dir: self.out.display().to_string(),
+            });
+        }
+        let s = &self.s;
+        self.progress
+            .tick(s.step, &s.phases, s.strain, s.stress_mpa);
         Ok(())
     }
 
@@ -435,6 +491,16 @@ impl<'a> Runner<'a> {
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
         if newton {
             FactorRecord::end_grants(&mut self.points.local);
+        }
+        self.after_equilibrium(service);
+        Ok(())
+    }
+
+    /// After a step's stresses are in: the `newton` factor budget, and the balance of the
+    /// ranks when due.
+    fn after_equilibrium(&mut self, service: &dyn RunService) {
+        if self.scene.relaxation.minimiser == MinimiserKind::Newton {
+            let budget = self.scene.relaxation.factor_memory_mb * 1e6;
             self.s.factors.keep_budget(&mut self.points.local, budget);
         }
         let b = &self.scene.balance;
@@ -450,7 +516,6 @@ impl<'a> Runner<'a> {
                 ));
             }
         }
-        Ok(())
     }
 
     /// After a step: the loading program, the outputs due, the diagnostics' records.

@@ -21,6 +21,7 @@ use super::check::{MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
 use super::result::{Provenance, StressResult};
 use super::service::{StressService, each_point};
+use crate::atomistic::elastic::relaxed_tangent_kept;
 use crate::atomistic::minimise::{
     MinimiseReport, MinimiseSettings, MinimiserKind, StaleNewton, StopReason,
 };
@@ -260,6 +261,17 @@ impl ExactService {
                 out.push((i, r));
             }
         }
+    }
+
+    /// The relaxed tangent `dP/dF` of `state` as last relaxed, at `f` (its last F), solved with
+    /// its kept `newton` factor where it has one (atomistic/elastic.rs); none where the cell is
+    /// not at a stable minimum.
+    pub fn tangent(&self, state: &PointState, f: &Matrix3<f64>) -> Option<[[f64; 9]; 9]> {
+        let system = state.system_at(f)?;
+        let kept = state.slots.relax.factor.as_ref().map(|h| &*h.0);
+        relaxed_tangent_kept(&self.potential, &system, f, kept)
+            .ok()
+            .map(|(t, _)| t.relaxed)
     }
 
     /// [`StressService::evaluate`], also estimating the lowest mode as `mode` asks.

@@ -1,0 +1,467 @@
+//! Quasi-static equilibrium of the mesh: Newton–Raphson on the nodal force balance
+//! `f_int(u) = 0` at the free degrees of freedom, with the prescribed ones held at
+//! `weight × load` (the grips' [`Dof::Driven`] weights, [`Dof::Fixed`] at zero).
+//!
+//! Each iteration assembles the tangent stiffness `K = Σ_e V0·Bᵀ·(dP/dF)·B` from every
+//! element's tangent, solves `K_ff·δu_f = −r_f − K_fp·δu_p` with faer's sparse Cholesky
+//! (sparse LU where the tangent is not positive definite, after a plastic event), and
+//! evaluates the material at the new F. The prescribed increment goes in whole at the first
+//! iteration, as its tangent predictor; later iterations are damped by a backtracking line
+//! search on the residual norm. An increment converges when `‖r_f‖ ≤ tolerance·max(‖r_p‖,
+//! reference)`: the residual over the reactions, the reference being the largest reaction
+//! the run has met (so an increment near zero load is judged on the run's scale). One that
+//! does not is cut in half, down to `min_fraction` of the load step ([`QuasiStatic::advance`]).
+//!
+//! The material is evaluated from its committed state at every trial
+//! ([`Material::trial`]), and only a converged increment is committed: the answer at a load
+//! does not depend on the iterates that led there, and a cut increment leaves no trace.
+//! Every loop runs in mesh order, so the result does not depend on the thread count.
+
+use faer::Side;
+use faer::linalg::solvers::Solve;
+use faer::sparse::{SparseColMat, Triplet};
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::{Dof, Model};
+use super::mesh::TetGeometry;
+
+/// `dP_iJ/dF_kL`, row-major `iJ = 3i + J` (Pa).
+pub type Tangent = [[f64; 9]; 9];
+
+/// What a material returns for every element at a trial F.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Response {
+    /// First Piola–Kirchhoff stress (Pa).
+    pub p: Vec<Matrix3<f64>>,
+    pub tangent: Vec<Tangent>,
+}
+
+/// The elements' material: trial evaluations from a committed state.
+pub trait Material {
+    type Error: std::fmt::Display;
+    /// Every element's P and tangent at `f`, each from the committed state.
+    fn trial(&mut self, f: &[Matrix3<f64>]) -> Result<Response, Self::Error>;
+    /// Makes the last trial the committed state.
+    fn commit(&mut self);
+}
+
+/// The Newton–Raphson settings (the scene's `[solver]` table).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NewtonSettings {
+    /// Residual force over the reactions at which an increment has converged.
+    pub tolerance: f64,
+    pub max_iterations: usize,
+    /// Backtrack along a Newton direction that does not lower the residual.
+    pub line_search: bool,
+    /// Smallest increment, as a fraction of the load step, before the step fails.
+    pub min_fraction: f64,
+}
+
+/// A committed equilibrium: displacements (m), every element's F, P (Pa) and tangent, at
+/// prescribed displacements `weight × load`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Equilibrium {
+    pub u: Vec<Vector3<f64>>,
+    pub f: Vec<Matrix3<f64>>,
+    pub p: Vec<Matrix3<f64>>,
+    pub tangent: Vec<Tangent>,
+    pub load: f64,
+}
+
+/// Why an increment failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IncrementFailure<E> {
+    /// The material could not answer (a relaxation failed).
+    Material(E),
+    /// An iterate inverted an element.
+    Inverted { element: usize, det: f64 },
+    /// The tangent stiffness could not be factorised.
+    Singular,
+    /// The residual still exceeded the tolerance after the last iteration.
+    NotConverged { iterations: usize, residual: f64 },
+}
+
+impl<E: std::fmt::Display> std::fmt::Display for IncrementFailure<E> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Material(e) => write!(f, "{e}"),
+            Self::Inverted { element, det } => {
+                write!(
+                    f,
+                    "an iterate inverted element {element} (det F = {det:.3e})"
+                )
+            }
+            Self::Singular => f.write_str("the tangent stiffness is singular"),
+            Self::NotConverged {
+                iterations,
+                residual,
+            } => write!(
+                f,
+                "the residual was {residual:.3e} of the reactions after {iterations} iterations"
+            ),
+        }
+    }
+}
+
+/// One converged increment.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct IncrementReport {
+    /// Newton iterations (each a material evaluation, besides those of the line search).
+    pub iterations: usize,
+    /// Material evaluations, line-search trials included.
+    pub evaluations: usize,
+    /// The residual over the reactions after each iteration.
+    pub residuals: Vec<f64>,
+}
+
+/// A load step: the increments it took.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepReport {
+    pub increments: Vec<IncrementReport>,
+    /// Increments that failed and were halved.
+    pub cuts: usize,
+}
+
+impl StepReport {
+    pub fn iterations(&self) -> usize {
+        self.increments.iter().map(|i| i.iterations).sum()
+    }
+
+    pub fn evaluations(&self) -> usize {
+        self.increments.iter().map(|i| i.evaluations).sum()
+    }
+
+    /// The last increment's final residual over the reactions.
+    pub fn residual(&self) -> f64 {
+        self.increments
+            .last()
+            .and_then(|i| i.residuals.last().copied())
+            .unwrap_or(0.0)
+    }
+}
+
+/// A load step that failed: the load reached (committed), the smallest increment tried and
+/// why it failed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepFailure<E> {
+    pub reached: f64,
+    pub smallest: f64,
+    pub cuts: usize,
+    pub last: IncrementFailure<E>,
+}
+
+/// The quasi-static solver of a mesh with fixed prescribed degrees of freedom.
+#[derive(Debug, Clone)]
+pub struct QuasiStatic {
+    pub settings: NewtonSettings,
+    /// Every degree of freedom `3·node + c`: its index among the free ones, or none.
+    free: Vec<Option<usize>>,
+    /// The prescribed degrees of freedom and their weights.
+    prescribed: Vec<(usize, f64)>,
+    free_count: usize,
+}
+
+impl QuasiStatic {
+    pub fn new(dofs: &[[Dof; 3]], settings: NewtonSettings) -> Self {
+        let mut free = Vec::with_capacity(3 * dofs.len());
+        let mut prescribed = Vec::new();
+        let mut free_count = 0;
+        for (n, d) in dofs.iter().enumerate() {
+            for (c, dof) in d.iter().enumerate() {
+                match dof {
+                    Dof::Free => {
+                        free.push(Some(free_count));
+                        free_count += 1;
+                    }
+                    Dof::Fixed => {
+                        free.push(None);
+                        prescribed.push((3 * n + c, 0.0));
+                    }
+                    Dof::Driven(w) => {
+                        free.push(None);
+                        prescribed.push((3 * n + c, *w));
+                    }
+                }
+            }
+        }
+        Self {
+            settings,
+            free,
+            prescribed,
+            free_count,
+        }
+    }
+
+    /// Takes `eq` from its load to `load`: in one increment, or, where one fails, in halves
+    /// (committing each that converges, and doubling again after two that converge in at
+    /// most a third of the iterations allowed). `reference` is the largest reaction norm of
+    /// the run so far (N), raised as reactions grow.
+    pub fn advance<M: Material>(
+        &self,
+        model: &Model,
+        eq: &mut Equilibrium,
+        load: f64,
+        material: &mut M,
+        reference: &mut f64,
+    ) -> Result<StepReport, StepFailure<M::Error>> {
+        let full = load - eq.load;
+        let smallest = full.abs() * self.settings.min_fraction;
+        let mut report = StepReport::default();
+        let mut h = full;
+        let mut easy = 0;
+        while eq.load != load {
+            let remaining = load - eq.load;
+            let target = if h.abs() >= remaining.abs() {
+                load
+            } else {
+                eq.load + h
+            };
+            match self.increment(model, eq, target, material, reference) {
+                Ok((next, inc)) => {
+                    material.commit();
+                    *eq = next;
+                    if inc.iterations * 3 <= self.settings.max_iterations {
+                        easy += 1;
+                    } else {
+                        easy = 0;
+                    }
+                    if easy >= 2 && h.abs() < full.abs() {
+                        h = (2.0 * h).clamp(-full.abs(), full.abs());
+                        easy = 0;
+                    }
+                    report.increments.push(inc);
+                }
+                Err(last) => {
+                    h *= 0.5;
+                    report.cuts += 1;
+                    easy = 0;
+                    if h.abs() < smallest * (1.0 - 1e-12) {
+                        return Err(StepFailure {
+                            reached: eq.load,
+                            smallest: 2.0 * h.abs(),
+                            cuts: report.cuts,
+                            last,
+                        });
+                    }
+                }
+            }
+        }
+        Ok(report)
+    }
+
+    /// One increment from `eq` to `load` by Newton–Raphson; the material is not committed.
+    pub fn increment<M: Material>(
+        &self,
+        model: &Model,
+        eq: &Equilibrium,
+        load: f64,
+        material: &mut M,
+        reference: &mut f64,
+    ) -> Result<(Equilibrium, IncrementReport), IncrementFailure<M::Error>> {
+        let s = &self.settings;
+        let mut report = IncrementReport::default();
+        let mut u = eq.u.clone();
+        let (mut p, mut tangent) = (eq.p.clone(), eq.tangent.clone());
+        let mut f: Vec<Matrix3<f64>>;
+        let mut forces = vec![Vector3::zeros(); model.nodes()];
+        model.internal_forces(&p, &mut forces);
+        let mut residual = self.residual(&forces);
+        for iteration in 1..=s.max_iterations {
+            // the prescribed values still to apply (all of the increment's, at the first)
+            let delta_p: Vec<f64> = self
+                .prescribed
+                .iter()
+                .map(|&(d, w)| w * load - u[d / 3][d % 3])
+                .collect();
+            let direction = self.newton_direction(model, &tangent, &residual.free, &delta_p)?;
+            let merit0 = residual.free_norm;
+            let mut alpha = 1.0;
+            let searching = s.line_search && iteration > 1;
+            loop {
+                let trial = self.moved(&u, &direction, &delta_p, alpha);
+                let f_trial = model.deformation_gradients(&trial);
+                report.evaluations += 1;
+                let outcome = match first_inverted(&f_trial) {
+                    Some((element, det)) => Err(IncrementFailure::Inverted { element, det }),
+                    None => material.trial(&f_trial).map_err(IncrementFailure::Material),
+                };
+                let accept = match &outcome {
+                    Ok(r) => {
+                        model.internal_forces(&r.p, &mut forces);
+                        let next = self.residual(&forces);
+                        let better = next.free_norm <= (1.0 - 1e-4 * alpha) * merit0;
+                        if !searching || better || alpha <= 0.125 {
+                            residual = next;
+                            true
+                        } else {
+                            false
+                        }
+                    }
+                    Err(_) if searching && alpha > 0.125 => false,
+                    Err(_) => true,
+                };
+                if accept {
+                    let r = outcome?;
+                    (u, f, p, tangent) = (trial, f_trial, r.p, r.tangent);
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            *reference = reference.max(residual.reaction_norm);
+            let relative = residual.free_norm / reference.max(f64::MIN_POSITIVE);
+            report.iterations = iteration;
+            report.residuals.push(relative);
+            if relative <= s.tolerance {
+                let eq = Equilibrium {
+                    u,
+                    f,
+                    p,
+                    tangent,
+                    load,
+                };
+                return Ok((eq, report));
+            }
+        }
+        Err(IncrementFailure::NotConverged {
+            iterations: s.max_iterations,
+            residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
+        })
+    }
+
+    /// `u` moved by `alpha` times the free direction and the prescribed increment.
+    fn moved(
+        &self,
+        u: &[Vector3<f64>],
+        direction: &[f64],
+        delta_p: &[f64],
+        alpha: f64,
+    ) -> Vec<Vector3<f64>> {
+        let mut out = u.to_vec();
+        for (d, slot) in self.free.iter().enumerate() {
+            if let Some(i) = slot {
+                out[d / 3][d % 3] += alpha * direction[*i];
+            }
+        }
+        for (&(d, _), dp) in self.prescribed.iter().zip(delta_p) {
+            out[d / 3][d % 3] += alpha * dp;
+        }
+        out
+    }
+
+    /// The residual at the free degrees of freedom and the norms of it and of the reactions.
+    fn residual(&self, forces: &[Vector3<f64>]) -> Residual {
+        let mut free = vec![0.0; self.free_count];
+        for (d, slot) in self.free.iter().enumerate() {
+            if let Some(i) = slot {
+                free[*i] = forces[d / 3][d % 3];
+            }
+        }
+        let reaction_norm = self
+            .prescribed
+            .iter()
+            .map(|&(d, _)| forces[d / 3][d % 3].powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let free_norm = free.iter().map(|x| x * x).sum::<f64>().sqrt();
+        Residual {
+            free,
+            free_norm,
+            reaction_norm,
+        }
+    }
+
+    /// Solves `K_ff·δu_f = −r_f − K_fp·δu_p` with the tangent stiffness of `tangent`.
+    fn newton_direction<E>(
+        &self,
+        model: &Model,
+        tangent: &[Tangent],
+        r_free: &[f64],
+        delta_p: &[f64],
+    ) -> Result<Vec<f64>, IncrementFailure<E>> {
+        let mut rhs: Vec<f64> = r_free.iter().map(|r| -r).collect();
+        let mut value_p = vec![0.0; self.free.len()];
+        for (&(d, _), dp) in self.prescribed.iter().zip(delta_p) {
+            value_p[d] = *dp;
+        }
+        let mut triplets = Vec::with_capacity(144 * model.elements());
+        for (e, tet) in model.mesh.tets.iter().enumerate() {
+            let k = element_stiffness(&model.geometry[e], &tangent[e]);
+            let dof = |a: usize, i: usize| 3 * tet[a] as usize + i;
+            for a in 0..4 {
+                for i in 0..3 {
+                    let Some(row) = self.free[dof(a, i)] else {
+                        continue;
+                    };
+                    for b in 0..4 {
+                        for kk in 0..3 {
+                            let v = k[3 * a + i][3 * b + kk];
+                            match self.free[dof(b, kk)] {
+                                Some(col) => triplets.push(Triplet::new(row, col, v)),
+                                None => rhs[row] -= v * value_p[dof(b, kk)],
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let n = self.free_count;
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
+            .map_err(|_| IncrementFailure::Singular)?;
+        let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| rhs[i]);
+        if let Ok(llt) = k.sp_cholesky(Side::Lower) {
+            llt.solve_in_place(x.as_mut());
+        } else {
+            let lu = k.sp_lu().map_err(|_| IncrementFailure::Singular)?;
+            lu.solve_in_place(x.as_mut());
+        }
+        let out: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(out)
+        } else {
+            Err(IncrementFailure::Singular)
+        }
+    }
+}
+
+struct Residual {
+    free: Vec<f64>,
+    free_norm: f64,
+    reaction_norm: f64,
+}
+
+/// The first element whose F is inverted, degenerate or not finite.
+fn first_inverted(f: &[Matrix3<f64>]) -> Option<(usize, f64)> {
+    f.iter().enumerate().find_map(|(e, f)| {
+        let det = f.determinant();
+        (!f.iter().all(|x| x.is_finite()) || !(det > 0.0)).then_some((e, det))
+    })
+}
+
+/// The element stiffness `K_(a,i)(b,k) = V0·Σ_JL C_iJkL·∇N_a,J·∇N_b,L` (12×12, row `3a + i`).
+pub fn element_stiffness(g: &TetGeometry, c: &Tangent) -> [[f64; 12]; 12] {
+    let mut k = [[0.0; 12]; 12];
+    for a in 0..4 {
+        for b in 0..4 {
+            let (ga, gb) = (g.grad[a], g.grad[b]);
+            for i in 0..3 {
+                for kk in 0..3 {
+                    let mut v = 0.0;
+                    for jj in 0..3 {
+                        for l in 0..3 {
+                            v += c[3 * i + jj][3 * kk + l] * ga[jj] * gb[l];
+                        }
+                    }
+                    k[3 * a + i][3 * b + kk] = g.volume * v;
+                }
+            }
+        }
+    }
+    k
+}
+
+#[cfg(test)]
+mod tests;

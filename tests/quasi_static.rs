@@ -1,0 +1,206 @@
+//! The quasi-static solver as a user runs it (`[solver] kind = "quasi-static"`): every load
+//! step converged within the tolerance and logged; the elastic response independent of the
+//! load step; a step that does not converge cut in halves, and one that cannot stops the run
+//! naming the step; bad `[solver]` keys refused by name. The solver's own identities (the
+//! patch test, quadratic convergence, step cutting against an uncut run) are the unit tests
+//! of src/fe/implicit/tests.rs; resume and MPI are in tests/checkpoint.rs and tests/mpi.rs.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::{mstz, save_library, scratch};
+
+const SCENE: &str = r#"
+title = "quasi-static test"
+library = "LIB"
+[mesh]
+kind = "box"
+size = [1e-7, 1e-7, 1e-7]
+divisions = [1, 1, 2]
+[cells]
+assignment = "single"
+orientation = "random"
+seed = 5
+[relaxation]
+minimiser = "newton"
+[loading]
+axis = "z"
+component = "COMPONENT"
+ends = "one"
+grips = "GRIPS"
+rate = 1e8
+program = [{ strain = MAX }]
+[output]
+progress = false
+[solver]
+kind = "quasi-static"
+"#;
+
+fn scene(dir: &Path, name: &str, component: &str, grips: &str, max: f64) -> PathBuf {
+    let lib = save_library(&common::reference_library(), dir);
+    let text = SCENE
+        .replace("LIB", &lib.display().to_string())
+        .replace("COMPONENT", component)
+        .replace("GRIPS", grips)
+        .replace("MAX", &max.to_string());
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn run(scene: &Path, out: &Path, sets: &[&str]) -> (bool, String) {
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--overwrite",
+    ];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let (ok, so, se) = mstz(&args);
+    (ok, format!("{so}\n{se}"))
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// `solver.csv` as (strain, stress, cuts, residual) rows.
+fn solver_log(dir: &Path) -> Vec<(f64, f64, usize, f64)> {
+    let text = std::fs::read_to_string(dir.join("solver.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (e, s, c, r) = (
+        col("strain"),
+        col("stress_mpa"),
+        col("cuts"),
+        col("residual"),
+    );
+    lines
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (
+                v[e].parse().unwrap(),
+                v[s].parse().unwrap(),
+                v[c].parse().unwrap(),
+                v[r].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn every_load_step_converges_and_the_elastic_response_does_not_depend_on_the_step() {
+    let dir = scratch("qs-elastic");
+    let path = scene(&dir, "uniaxial", "z", "free", 0.004);
+    let coarse = dir.join("coarse");
+    let fine = dir.join("fine");
+    let (ok, msg) = run(&path, &coarse, &["solver.strain_step=2e-3"]);
+    assert!(ok, "{msg}");
+    let (ok, msg) = run(&path, &fine, &["solver.strain_step=1e-3"]);
+    assert!(ok, "{msg}");
+    let s = summary(&coarse);
+    assert_eq!(s["status"], "completed");
+    // free grips leave the body free to slide across them and spin about z: three holds
+    assert_eq!(s["solver"]["rigid_motions_held"], 3);
+    assert_eq!(s["solver"]["load_steps"], 2);
+    assert!(s["solver"]["max_residual"].as_f64().unwrap() <= 1e-4);
+    assert!(
+        s["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|o| o == "solver.csv")
+    );
+    let a = solver_log(&coarse);
+    let b = solver_log(&fine);
+    assert_eq!((a.len(), b.len()), (2, 4));
+    for (k, row) in a.iter().enumerate() {
+        assert!(row.3 <= 1e-4, "{row:?}");
+        let other = b[2 * k + 1];
+        assert!((row.0 - other.0).abs() < 1e-12, "{row:?} vs {other:?}");
+        // at a relaxation tolerance of 1e-8 the stresses agree to a few parts in 10^5
+        let rel = (row.1 - other.1).abs() / other.1.abs();
+        assert!(rel < 1e-3, "{row:?} vs {other:?}: {rel}");
+        assert!(row.1 > 0.0, "tension gives positive stress: {row:?}");
+    }
+    // the stress–strain table holds the same steps (and step 0)
+    let table = std::fs::read_to_string(coarse.join("stress_strain.csv")).unwrap();
+    assert_eq!(table.lines().count(), 1 + 1 + 2);
+}
+
+#[test]
+fn a_step_that_does_not_converge_is_cut_and_one_that_cannot_stops_naming_it() {
+    let dir = scratch("qs-cut");
+    let path = scene(&dir, "shear", "x", "clamped", 0.006);
+    // One Newton iteration allowed: the tangent predictor's residual grows with the
+    // increment, so the whole step misses the tolerance in it and its halves meet it.
+    let out = dir.join("cut");
+    let (ok, msg) = run(
+        &path,
+        &out,
+        &[
+            "solver.strain_step=6e-3",
+            "solver.max_iterations=1",
+            "solver.tolerance=3e-3",
+        ],
+    );
+    assert!(ok, "{msg}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    let cuts = s["solver"]["cuts"].as_u64().unwrap();
+    assert!(cuts >= 1, "{}", s["solver"]);
+    assert!(s["solver"]["increments"].as_u64().unwrap() >= 2);
+    assert!((s["final_nominal_strain"].as_f64().unwrap() - 0.006).abs() < 1e-12);
+    // and ends where the same step converged fully ends, within the looser tolerance
+    let full = dir.join("full");
+    let (ok, msg) = run(&path, &full, &["solver.strain_step=6e-3"]);
+    assert!(ok, "{msg}");
+    let (a, b) = (solver_log(&out), solver_log(&full));
+    assert_eq!(b[0].2, 0, "the fully converged step needs no cut");
+    let rel = (a[0].1 - b[0].1).abs() / b[0].1.abs();
+    assert!(rel < 1e-2, "cut {:?} vs uncut {:?}", a[0], b[0]);
+    // the same without cuts: the run stops at step 1
+    let out = dir.join("stopped");
+    let (ok, msg) = run(
+        &path,
+        &out,
+        &[
+            "solver.strain_step=6e-3",
+            "solver.min_strain_step=6e-3",
+            "solver.max_iterations=1",
+            "solver.tolerance=3e-3",
+        ],
+    );
+    assert!(!ok);
+    assert!(msg.contains("step 1: no equilibrium"), "{msg}");
+    assert!(msg.contains("solver.strain_step"), "{msg}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "failed");
+    assert_eq!(s["steps"], 1);
+}
+
+#[test]
+fn bad_solver_keys_are_refused_by_name() {
+    let dir = scratch("qs-keys");
+    let path = scene(&dir, "keys", "z", "free", 0.004);
+    for (set, named) in [
+        ("solver.strain_step=0", "solver.strain_step"),
+        ("solver.strain_step=0.5", "solver.strain_step"),
+        ("solver.min_strain_step=1", "solver.min_strain_step"),
+        ("solver.tolerance=2", "solver.tolerance"),
+        ("solver.max_iterations=0", "solver.max_iterations"),
+        ("solver.tangent_drift=-1", "solver.tangent_drift"),
+        ("solver.kind=implicit", "solver.kind"),
+        ("solver.step=1e-3", "step"),
+    ] {
+        let (ok, msg) = run(&path, &dir.join("out"), &[set]);
+        assert!(!ok, "{set} was accepted");
+        assert!(msg.contains(named), "{set}: {msg}");
+    }
+}
