@@ -204,3 +204,42 @@ fn bad_solver_keys_are_refused_by_name() {
         assert!(msg.contains(named), "{set}: {msg}");
     }
 }
+
+#[test]
+fn shear_through_yield_and_back_leaves_a_residual_strain() {
+    // Past yield the cells' plastic events are jumps in their stresses: each is kept once
+    // found in a trial (docs/solver.md), and the load steps go on through them.
+    let dir = scratch("qs-yield");
+    let path = scene(&dir, "yield", "x", "clamped", 0.12);
+    let out = dir.join("out");
+    let (ok, msg) = run(
+        &path,
+        &out,
+        &[
+            "loading.program=[{strain=0.12},{stress_mpa=0.0}]",
+            "solver.strain_step=2e-3",
+        ],
+    );
+    assert!(ok, "{msg}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert!(
+        s["plastic_events"].as_u64().unwrap() > 10,
+        "{}",
+        s["plastic_events"]
+    );
+    // unloaded to zero stress at a strain well above zero: plastic flow, no constitutive law
+    let residual = s["final_nominal_strain"].as_f64().unwrap();
+    assert!(
+        residual > 0.01 && residual < 0.12,
+        "residual strain {residual}"
+    );
+    let log = solver_log(&out);
+    assert!(log.iter().all(|r| r.3 <= 1e-4), "every step converged");
+    let peak = log.iter().map(|r| r.1).fold(f64::MIN, f64::max);
+    let last = log.last().unwrap().1;
+    assert!(
+        last.abs() < 0.05 * peak,
+        "unloaded to about zero: {last} of peak {peak}"
+    );
+}

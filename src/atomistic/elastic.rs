@@ -107,10 +107,11 @@ pub enum TangentSolve {
     Factorised,
 }
 
-/// Relative residual at which the preconditioned solve of [`relaxed_tangent_kept`] stops:
-/// far below the relaxation's own error in the stress, so the tangent is the factorised one to
-/// about eight digits.
-pub const KEPT_TANGENT_RTOL: f64 = 1e-9;
+/// Relative residual at which the preconditioned solve of [`relaxed_tangent_kept`] stops.
+/// The tangent then matches the factorised one to about seven digits
+/// (tests/stress.rs), far more than Newton's iterations need; 1e-9 took 10 iterations
+/// against 7.
+pub const KEPT_TANGENT_RTOL: f64 = 1e-6;
 
 /// The relaxed tangent as [`relaxed_tangent`] defines it, solving `H·y = Ξ` by conjugate
 /// gradients on the pair Hessian preconditioned by `kept`, a Cholesky factor of a Hessian

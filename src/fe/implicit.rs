@@ -78,8 +78,13 @@ pub enum IncrementFailure<E> {
     Inverted { element: usize, det: f64 },
     /// The tangent stiffness could not be factorised.
     Singular,
-    /// The residual still exceeded the tolerance after the last iteration.
-    NotConverged { iterations: usize, residual: f64 },
+    /// The residual still exceeded the tolerance after the last iteration (`history`: the
+    /// residual over the reactions after each iteration).
+    NotConverged {
+        iterations: usize,
+        residual: f64,
+        history: Vec<f64>,
+    },
 }
 
 impl<E: std::fmt::Display> std::fmt::Display for IncrementFailure<E> {
@@ -96,10 +101,15 @@ impl<E: std::fmt::Display> std::fmt::Display for IncrementFailure<E> {
             Self::NotConverged {
                 iterations,
                 residual,
-            } => write!(
-                f,
-                "the residual was {residual:.3e} of the reactions after {iterations} iterations"
-            ),
+                history,
+            } => {
+                let h: Vec<String> = history.iter().map(|r| format!("{r:.2e}")).collect();
+                write!(
+                    f,
+                    "the residual was {residual:.3e} of the reactions after {iterations} iterations ({})",
+                    h.join(", ")
+                )
+            }
         }
     }
 }
@@ -326,6 +336,7 @@ impl QuasiStatic {
         Err(IncrementFailure::NotConverged {
             iterations: s.max_iterations,
             residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
+            history: report.residuals,
         })
     }
 

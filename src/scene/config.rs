@@ -100,7 +100,7 @@ impl Default for SolverSpec {
             tolerance: 1e-4,
             max_iterations: 12,
             line_search: true,
-            tangent_drift: 0.0,
+            tangent_drift: 1e-2,
         }
     }
 }

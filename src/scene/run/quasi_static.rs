@@ -4,7 +4,8 @@
 //!
 //! The material ([`Cells`]) evaluates every point from its state at the last converged load
 //! (a copy of it, so an iterate that overshoots, or an increment that is cut, leaves no trace
-//! in the points' histories), through the run's stress service (the cache serves here as in an
+//! in the histories of the points that stay elastic; a plastic event, once found, is kept:
+//! [`Cells::keep_events`]), through the run's stress service (the cache serves here as in an
 //! explicit run), and gives each point relaxed exactly its relaxed tangent from its kept
 //! `newton` factor; a served point keeps the tangent of its last relaxation. Every rank solves
 //! the same assembled system from the same gathered numbers, so a run is bitwise the same on
@@ -111,6 +112,30 @@ impl<'r> Cells<'r> {
     }
 }
 
+impl Cells<'_> {
+    /// A cell that found a plastic event in a trial stays in its new basin for the rest of the
+    /// load step: its post-event state becomes the state its later trials start from, with its
+    /// new tangent. Events are irreversible. Evaluated from its old state, a cell at its
+    /// instability jumps at one iterate and not at the next, and Newton swings between the
+    /// two branches without end (residuals 1.6e-4, 6.7e-2, … 9.9e-4, 6.7e-2 on the shear cube,
+    /// docs/solver.md).
+    fn keep_events(&mut self, answers: &StepAnswers) {
+        let points = &mut *self.points;
+        for (i, &g) in points.partition.owned[points.rank].iter().enumerate() {
+            if answers.times[g].1 {
+                self.committed[i].clone_from(&points.local[i]);
+            }
+        }
+        for (g, t) in answers.times.iter().enumerate() {
+            if t.1 {
+                self.committed_events[g] = points.plastic_events[g];
+                self.tangents[g] = self.trial_tangents[g];
+                self.tangent_at[g] = self.trial_tangent_at[g];
+            }
+        }
+    }
+}
+
 impl Material for Cells<'_> {
     type Error = RunError;
 
@@ -139,6 +164,7 @@ impl Material for Cells<'_> {
         let start = Instant::now();
         self.gather_tangents(f, &answers);
         self.s.phases.tangents += start.elapsed().as_secs_f64();
+        self.keep_events(&answers);
         self.trial_sigma = answers.sigma.iter().map(|a| a * self.stress_pa).collect();
         self.trial_relaxed = answers.relaxed;
         Ok(Response {
