@@ -105,8 +105,13 @@ const BAR_SETS: &[&str] = &[
 ];
 
 /// Runs `scene` on 1, 2 and 3 ranks, cache off and on, and checks the curves and final
-/// stresses are the same bytes, and the counts the same numbers.
+/// stresses are the same bytes, and the counts the same numbers; with `migrating`, also that
+/// the balancing moved points on several ranks.
 fn bitwise_on_1_2_3_ranks(name: &str, scene: &str, sets: &[&str], elements: usize) {
+    bitwise_on_ranks(name, scene, sets, elements, true)
+}
+
+fn bitwise_on_ranks(name: &str, scene: &str, sets: &[&str], elements: usize, migrating: bool) {
     let dir = scratch(name);
     for cache in ["false", "true"] {
         let cache_set = format!("cache.enabled={cache}");
@@ -127,7 +132,7 @@ fn bitwise_on_1_2_3_ranks(name: &str, scene: &str, sets: &[&str], elements: usiz
                 .map(|v| v.as_u64().expect("a count"))
                 .sum();
             assert_eq!(owned, elements as u64, "every point owned once");
-            if ranks > 1 {
+            if ranks > 1 && migrating {
                 let moved = s["ranks"]["migrations"].as_u64().expect("migrations");
                 assert!(
                     moved > 0,
@@ -177,7 +182,9 @@ const QUASI_STATIC_SETS: &[&str] = &[
 
 #[test]
 fn the_quasi_static_cube_is_bitwise_the_same_on_1_2_and_3_ranks() {
-    bitwise_on_1_2_3_ranks("mpi-quasi-static", CUBE, QUASI_STATIC_SETS, 12);
+    // (whether the balancing finds a move worth making depends on the measured times, which
+    // on 12 points are noise: the curves must agree either way)
+    bitwise_on_ranks("mpi-quasi-static", CUBE, QUASI_STATIC_SETS, 12, false);
 }
 
 #[test]
