@@ -6,8 +6,9 @@
 //! (a copy of it, so an iterate that overshoots, or an increment that is cut, leaves no trace
 //! in the histories of the points that stay elastic; a plastic event, once found, is kept:
 //! [`Cells::keep_events`]), through the run's stress service (the cache serves here as in an
-//! explicit run), and gives each point relaxed exactly its relaxed tangent from its kept
-//! `newton` factor; a served point keeps the tangent of its last relaxation. Every rank solves
+//! explicit run). A point relaxed exactly gets a new relaxed tangent, from its kept `newton`
+//! factor, when its F has drifted past `solver.tangent_drift` or it had a plastic event; any
+//! other point keeps the tangent it has. Every rank solves
 //! the same assembled system from the same gathered numbers, so a run is bitwise the same on
 //! any number of ranks.
 
