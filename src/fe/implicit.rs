@@ -24,6 +24,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::dynamics::{Dof, Model};
+use super::explicit::{Explicit, Inverted};
 use super::mesh::TetGeometry;
 
 /// `dP_iJ/dF_kL`, row-major `iJ = 3i + J` (Pa).
@@ -292,8 +293,10 @@ impl QuasiStatic {
                 let trial = self.moved(&u, &direction, &delta_p, alpha);
                 let f_trial = model.deformation_gradients(&trial);
                 report.evaluations += 1;
-                let outcome = match first_inverted(&f_trial) {
-                    Some((element, det)) => Err(IncrementFailure::Inverted { element, det }),
+                let outcome = match Explicit::first_inverted(&f_trial) {
+                    Some(Inverted { element, det }) => {
+                        Err(IncrementFailure::Inverted { element, det })
+                    }
                     None => material.trial(&f_trial).map_err(IncrementFailure::Material),
                 };
                 let accept = match &outcome {
@@ -442,14 +445,6 @@ struct Residual {
     free: Vec<f64>,
     free_norm: f64,
     reaction_norm: f64,
-}
-
-/// The first element whose F is inverted, degenerate or not finite.
-fn first_inverted(f: &[Matrix3<f64>]) -> Option<(usize, f64)> {
-    f.iter().enumerate().find_map(|(e, f)| {
-        let det = f.determinant();
-        (!f.iter().all(|x| x.is_finite()) || !(det > 0.0)).then_some((e, det))
-    })
 }
 
 /// The element stiffness `K_(a,i)(b,k) = V0·Σ_JL C_iJkL·∇N_a,J·∇N_b,L` (12×12, row `3a + i`).
