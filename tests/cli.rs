@@ -226,7 +226,8 @@ fn mixture_from_a_config_file_and_aqs_csv() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "step,strain,energy_per_atom,sxx,syy,szz,syz,sxz,sxy,force_evals,plastic_event"
+        "step,strain,energy_per_atom,sxx,syy,szz,syz,sxz,sxy,force_evals,plastic_event,\
+         dissipation_per_atom,displacement_event,dissipation_event,stress_drop_event"
     );
     let strains: Vec<f64> = lines
         .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
@@ -256,18 +257,18 @@ fn relaxing_commands_default_to_newton_and_reach_lbfgs_minima() {
         args.extend_from_slice(extra);
         let (ok, _, err) = mstz(&args);
         assert!(ok, "{err}");
-        let rows: Vec<Vec<f64>> = std::fs::read_to_string(&csv)
-            .unwrap()
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let rows: Vec<Vec<f64>> = text
             .lines()
             .skip(1)
             .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
             .collect();
-        rows
+        (rows, text)
     };
-    let default = run(&[]);
-    let lbfgs = run(&["--minimiser", "lbfgs"]);
-    let newton = run(&["--minimizer", "newton"]);
-    assert_eq!(default, newton, "the default is not newton");
+    let (default, default_text) = run(&[]);
+    let (lbfgs, _) = run(&["--minimiser", "lbfgs"]);
+    let (_, newton_text) = run(&["--minimizer", "newton"]);
+    assert_eq!(default_text, newton_text, "the default is not newton");
     assert_eq!(default.len(), lbfgs.len());
     for (a, b) in default.iter().zip(&lbfgs) {
         for c in 3..9 {

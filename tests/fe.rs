@@ -44,6 +44,8 @@ impl StressService for Svk {
             provenance: Provenance::EXACT,
             relax: MinimiseReport::not_run(),
             plastic_event: false,
+            events: Default::default(),
+            dissipation_per_atom: 0.0,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,

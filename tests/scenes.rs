@@ -341,12 +341,31 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
         .collect();
     assert_eq!(rows.len(), 4);
     let by = |name: &str| rows.iter().find(|r| r[0] == name).unwrap().clone();
-    // Two noise-floor runs: the floor is the larger of their errors, measure by measure.
     let column = |name: &str, c: usize| by(name)[c].parse::<f64>().unwrap();
-    for (error, floor) in [(5, 7), (11, 12)] {
-        let largest = column("noise", error).max(column("noise2", error));
-        assert_eq!(column("cached", floor), largest, "{csv}");
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let at = |col: &str| header.iter().position(|h| *h == col).unwrap();
+    // Three exact runs, three pairs: the floor is their largest pairwise difference, so at
+    // least each noise run's error against the reference, and every exact run is within it.
+    assert_eq!(column("cached", at("exact_runs")), 3.0, "{csv}");
+    for (error, floor, own) in [
+        ("curve_error", "noise_floor", "largest_from_exact"),
+        (
+            "curve_error_to_peak",
+            "noise_floor_to_peak",
+            "largest_from_exact_to_peak",
+        ),
+    ] {
+        let largest = column("noise", at(error)).max(column("noise2", at(error)));
+        let floor_value = column("cached", at(floor));
+        assert!(floor_value >= largest, "{floor}: {csv}");
+        for exact in ["exact", "noise", "noise2"] {
+            assert!(
+                column(exact, at(own)) <= floor_value,
+                "{exact} {own}: {csv}"
+            );
+        }
     }
+    assert!(column("cached", at("noise_floor_min")) <= column("cached", at("noise_floor")));
     // The reference against itself has zero error; the cached run served some answers.
     assert_eq!(by("exact")[5].parse::<f64>().unwrap(), 0.0);
     assert!(by("cached")[4].parse::<f64>().unwrap() > 0.0, "{csv}");
@@ -360,8 +379,6 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
     );
     // Where the time went: the speed-up ceiling is the reference's wall time over the
     // variant's schedule bound, which no run beats (the bound is at most its own wall time).
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    let at = |col: &str| header.iter().position(|h| *h == col).unwrap();
     for name in ["exact", "cached"] {
         let (speedup, ceiling) = (
             column(name, at("speedup")),
@@ -375,6 +392,8 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
     }
     let md = std::fs::read_to_string(out.join("ablation.md")).unwrap();
     assert!(md.contains("### Where the relaxation time went"), "{md}");
+    assert!(md.contains("### Plastic events and the cache"), "{md}");
+    assert!(md.contains("sampled from 3 exact runs"), "{md}");
     // A mistake in a variant's overrides is named before anything runs.
     std::fs::write(
         &file,

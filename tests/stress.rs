@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{lammps_binary, lammps_pair_lines, mat, reference_glass, scratch};
+use common::{mat, reference_glass, scratch};
 use nalgebra::Matrix3;
 use rand::SeedableRng;
 
@@ -126,60 +126,32 @@ fn min_cutoff_gap(pot: &LennardJones, sys: &mstz::atomistic::System) -> f64 {
     gap
 }
 
-/// LAMMPS runs the same path: change_box xz delta (remap) + minimize at every step.
-fn lammps_aqs(steps: usize, dgamma: f64) -> Vec<[f64; 7]> {
-    let glass = reference_glass();
+/// LAMMPS runs the same path (tests/common/mod.rs): energy, then Cauchy stress in Voigt
+/// order, at each step.
+fn lammps_shear(steps: usize, dgamma: f64) -> Vec<[f64; 7]> {
+    let strains: Vec<f64> = (1..=steps).map(|k| k as f64 * dgamma).collect();
     let pot = LennardJones::kob_andersen_smooth();
-    let dir = scratch("aqs-lammps");
-    let export = mstz::io::lammps_data::format_data(&glass, "aqs", 2);
-    assert!(
-        (export.rotation - Matrix3::identity()).norm() < 1e-12,
-        "reference glass is restricted triclinic"
-    );
-    std::fs::write(dir.join("in.data"), export.text).unwrap();
-    let lz = glass.cell.matrix()[(2, 2)];
-    let script = format!(
-        "units lj\natom_style atomic\nboundary p p p\nread_data in.data\nmass * 1.0\n{pair}\
-         neighbor 0.3 bin\nneigh_modify delay 0 every 1 check yes\nthermo_style custom step pe press pxx\n\
-         thermo_modify norm no\nmin_style cg\nmin_modify norm max\n\
-         variable e equal pe/atoms\nvariable i loop {steps}\nlabel loop\n\
-         change_box all xz delta {dxz:e} remap units box\nminimize 0 1e-10 100000 100000\n\
-         print \"AQS $i ${{e}} $(pxx:%.15g) $(pyy:%.15g) $(pzz:%.15g) $(pyz:%.15g) $(pxz:%.15g) $(pxy:%.15g)\"\n\
-         next i\njump SELF loop\n",
-        pair = lammps_pair_lines(&pot),
-        dxz = dgamma * lz
-    );
-    std::fs::write(dir.join("in.lmp"), script).unwrap();
-    let out = std::process::Command::new(lammps_binary())
-        .args(["-in", "in.lmp", "-log", "none", "-nocite"])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
-    let log = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "{log}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    log.lines()
-        .filter(|l| l.starts_with("AQS "))
-        .map(|l| {
-            let v: Vec<f64> = l
-                .split_whitespace()
-                .skip(2)
-                .map(|x| x.parse().unwrap())
-                .collect();
-            // energy, then Cauchy stress (= −pressure) xx yy zz yz xz xy
-            [v[0], -v[1], -v[2], -v[3], -v[4], -v[5], -v[6]]
-        })
-        .collect()
+    let path = mstz::stress::aqs::AqsPath::ShearXz;
+    common::lammps_aqs(
+        &reference_glass(),
+        &pot,
+        path,
+        &strains,
+        &scratch("aqs-lammps"),
+    )
+    .into_iter()
+    .map(|(e, sigma)| {
+        let s = mstz::atomistic::voigt::voigt(&sigma);
+        [e, s[0], s[1], s[2], s[3], s[4], s[5]]
+    })
+    .collect()
 }
 
 #[test]
 fn aqs_curve_matches_lammps_before_the_first_plastic_event() {
     let steps = 15;
     let dgamma = 1e-3;
-    let lmp = lammps_aqs(steps, dgamma);
+    let lmp = lammps_shear(steps, dgamma);
     assert_eq!(lmp.len(), steps);
     let svc = service(1e-10);
     let mut state = PointState::from_system(0, 0, &reference_glass());

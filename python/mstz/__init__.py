@@ -229,8 +229,11 @@ def aqs(cell: Cell, path: str = "shear-xz", max: float = 0.25, step: float = 1e-
     ``path``: ``shear-xz`` (F13 = γ), ``uniaxial-x`` (F11 = 1 + ε) or ``cyclic-xz``
     (0 → +max → −max → 0). Each state is mapped from the last and relaxed. Returns a dict of
     numpy columns: ``step, strain, energy_per_atom, sxx, syy, szz, syz, sxz, sxy`` (Cauchy,
-    reduced units), ``force_evals`` and ``plastic_event``. ``progress(done, total, strain)``
-    is called after every step; an exception it raises (or Ctrl-C) stops the run.
+    reduced units), ``force_evals``, ``plastic_event``, ``dissipation_per_atom`` (work along
+    the step less the energy gained; NaN at the first state) and the criteria that marked
+    the event, ``displacement_event``, ``dissipation_event`` and ``stress_drop_event``.
+    ``progress(done, total, strain)`` is called after every step; an exception it raises (or
+    Ctrl-C) stops the run.
     """
     return _mstz.aqs(cell._inner, path, max, step, minimiser, ftol, max_iterations, progress)
 

@@ -103,6 +103,25 @@ pub fn aqs<'py>(
     d.set_item("force_evals", PyArray1::from_vec(py, evals))?;
     let events: Vec<bool> = rows.iter().map(|r| r.plastic_event).collect();
     d.set_item("plastic_event", PyArray1::from_vec(py, events))?;
+    d.set_item(
+        "dissipation_per_atom",
+        PyArray1::from_vec(py, floats(|r| r.dissipation_per_atom)),
+    )?;
+    let flags = |f: fn(&mstz::stress::EventSignals) -> bool| {
+        rows.iter().map(|r| f(&r.events)).collect::<Vec<bool>>()
+    };
+    d.set_item(
+        "displacement_event",
+        PyArray1::from_vec(py, flags(|e| e.displacement)),
+    )?;
+    d.set_item(
+        "dissipation_event",
+        PyArray1::from_vec(py, flags(|e| e.dissipation)),
+    )?;
+    d.set_item(
+        "stress_drop_event",
+        PyArray1::from_vec(py, flags(|e| e.stress_drop)),
+    )?;
     Ok(d)
 }
 

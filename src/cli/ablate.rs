@@ -5,11 +5,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use mstz::output::plots::{Labelled, Series, line_plot, scatter_plot};
-use mstz::output::summary::{RelaxationTimes, Summary};
+use mstz::output::plots::{Band, Labelled, Series, line_plot_with_band, scatter_plot};
+use mstz::output::summary::{EventCounts, RelaxationTimes, Summary};
 use mstz::scene::Scene;
-use mstz::scene::ablation::{AblationSpec, Role};
+use mstz::scene::ablation::{AblationSpec, NoiseFloor, Role};
 use mstz::scene::compare::{Until, compare, read_curve};
+use mstz::stress::CacheReport;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct AblateArgs {
@@ -51,6 +52,14 @@ struct Row {
     times: RelaxationTimes,
     /// Wall time of the run's relaxation phase.
     relaxation_phase: f64,
+    /// The cache's report (none with the cache off).
+    cache: Option<CacheReport>,
+    /// Plastic events, and those found by each criterion.
+    events: u64,
+    events_by: EventCounts,
+    /// The largest curve difference from the exact runs (other than itself), over the run
+    /// and up to the peak.
+    vs_exact: (f64, f64),
 }
 
 /// The four relaxation times as CSV fields, in the header's order.
@@ -85,13 +94,19 @@ pub fn run(args: AblateArgs) -> Result<()> {
         .iter()
         .find(|v| v.role == Role::Reference)
         .expect("validated");
-    let rows = compare_variants(&spec, &out, &out.join(&reference.name))?;
+    let mut rows = compare_variants(&spec, &out, &out.join(&reference.name))?;
+    let floor = sample_floor(&spec, &out);
+    for r in &mut rows {
+        if let Ok(curve) = read_curve(&out.join(&r.name)) {
+            r.vs_exact = floor.largest_from_exact(&r.name, &curve);
+        }
+    }
     let title = if spec.title.is_empty() {
         stem.clone()
     } else {
         spec.title.clone()
     };
-    let table = Table::new(&rows);
+    let table = Table::new(&rows, &floor);
     std::fs::create_dir_all(&out)?;
     mstz::io::write_atomically(&out.join("ablation.csv"), table.csv().as_bytes())?;
     write_plots(&spec, &out, &title, &table)?;
@@ -198,15 +213,45 @@ fn compare_variants(spec: &AblationSpec, out: &Path, reference: &Path) -> Result
             factorisations: summary.factorisations,
             times: summary.relaxation_times,
             relaxation_phase: summary.phases_seconds.relaxation,
+            cache: summary.cache.clone(),
+            events: summary.plastic_events,
+            events_by: summary.plastic_events_by,
+            vs_exact: (f64::NAN, f64::NAN),
         });
     }
     Ok(rows)
 }
 
+/// The noise floor sampled from the exact runs: the reference and every `noise-floor`
+/// variant that left a curve.
+fn sample_floor(spec: &AblationSpec, out: &Path) -> NoiseFloor {
+    let mut exact: Vec<&str> = spec
+        .variants
+        .iter()
+        .filter(|v| v.role == Role::Reference)
+        .map(|v| v.name.as_str())
+        .collect();
+    exact.extend(
+        spec.variants
+            .iter()
+            .filter(|v| v.role == Role::NoiseFloor)
+            .map(|v| v.name.as_str()),
+    );
+    let runs = exact
+        .into_iter()
+        .filter_map(|name| {
+            read_curve(&out.join(name))
+                .ok()
+                .map(|c| (name.to_string(), c))
+        })
+        .collect();
+    NoiseFloor::sample(runs)
+}
+
 /// The rows with the reference's and the noise floor's figures.
 struct Table<'a> {
     rows: &'a [Row],
-    floors: Vec<&'a Row>,
+    floor: &'a NoiseFloor,
     noise_curve: f64,
     noise_to_peak: f64,
     ref_wall: f64,
@@ -215,22 +260,13 @@ struct Table<'a> {
 }
 
 impl<'a> Table<'a> {
-    fn new(rows: &'a [Row]) -> Self {
-        // The noise floor: the largest error of the noise-floor runs, measure by measure.
-        let floors: Vec<&Row> = rows.iter().filter(|r| r.role == Role::NoiseFloor).collect();
-        let largest = |f: fn(&Row) -> f64| {
-            floors
-                .iter()
-                .map(|r| f(r))
-                .reduce(f64::max)
-                .unwrap_or(f64::NAN)
-        };
+    fn new(rows: &'a [Row], floor: &'a NoiseFloor) -> Self {
         let reference = rows.iter().find(|r| r.role == Role::Reference);
         let (ref_wall, ref_exact) = reference.map_or((f64::NAN, 0), |r| (r.wall, r.exact));
         Self {
-            noise_curve: largest(|r| r.curve),
-            noise_to_peak: largest(|r| r.curve_to_peak),
-            floors,
+            noise_curve: floor.over_run.max,
+            noise_to_peak: floor.to_peak.max,
+            floor,
             rows,
             ref_wall,
             ref_exact,
@@ -240,12 +276,12 @@ impl<'a> Table<'a> {
 
     fn csv(&self) -> String {
         let mut csv = String::from(
-            "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations,relaxation_core_seconds,plastic_event_seconds,longest_per_step_seconds,schedule_bound_seconds,speedup_ceiling\n",
+            "variant,role,wall_seconds,exact_relaxations,hit_rate,curve_error,field_error,noise_floor,speedup,exact_reduction,status,curve_error_to_peak,noise_floor_to_peak,force_evaluations,factorisations,relaxation_core_seconds,plastic_event_seconds,longest_per_step_seconds,schedule_bound_seconds,speedup_ceiling,largest_from_exact,largest_from_exact_to_peak,noise_floor_min,noise_floor_median,noise_floor_to_peak_min,noise_floor_to_peak_median,exact_runs,plastic_events,events_by_displacement,events_by_dissipation,events_by_stress_drop\n",
         );
         for r in self.rows {
             let _ = writeln!(
                 csv,
-                "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{},{},{:.3}",
+                "{},{},{:.3},{},{:.4},{:.6e},{:.6e},{:.6e},{:.3},{:.3},{},{:.6e},{:.6e},{},{},{},{:.3},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{},{}",
                 r.name,
                 role_name(r.role),
                 r.wall,
@@ -262,7 +298,18 @@ impl<'a> Table<'a> {
                 r.force_evaluations,
                 r.factorisations,
                 times_csv(&r.times),
-                self.ref_wall / r.times.schedule_bound_seconds
+                self.ref_wall / r.times.schedule_bound_seconds,
+                r.vs_exact.0,
+                r.vs_exact.1,
+                self.floor.over_run.min,
+                self.floor.over_run.median,
+                self.floor.to_peak.min,
+                self.floor.to_peak.median,
+                self.floor.runs.len(),
+                r.events,
+                r.events_by.displacement,
+                r.events_by.dissipation,
+                r.events_by.stress_drop
             );
         }
         csv
@@ -273,9 +320,9 @@ impl<'a> Table<'a> {
             "# Ablation: {title}\n\nScene `{}`, common overrides `{}`. Reference: `{reference}`. Noise floor: {}.\n\n",
             spec.scene.display(),
             spec.set.join(" "),
-            noise_floor_text(spec, &self.floors)
+            noise_floor_text(self.floor)
         );
-        md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | within noise floor (curve / to the peak) | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        md.push_str("| variant | wall (s) | speed-up | exact relaxations | fewer exact | hit rate | curve error | to the peak | field error | largest difference from an exact run (run / to the peak) | within noise floor (run / to the peak) | force evaluations | factorisations |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in self.rows {
             let yes = |e: f64, floor: f64| match (floor.is_finite(), e <= floor) {
                 (false, _) => "–",
@@ -284,12 +331,12 @@ impl<'a> Table<'a> {
             };
             let within = format!(
                 "{} / {}",
-                yes(r.curve, self.noise_curve),
-                yes(r.curve_to_peak, self.noise_to_peak)
+                yes(r.vs_exact.0, self.noise_curve),
+                yes(r.vs_exact.1, self.noise_to_peak)
             );
             writeln!(
                 md,
-                "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {} | {} | {} |",
+                "| {} | {:.1} | {:.2}× | {} | {:.1}× | {:.1} % | {:.3} % | {:.3} % | {:.3} % | {:.3} % / {:.3} % | {} | {} | {} |",
                 r.name,
                 r.wall,
                 self.ref_wall / r.wall,
@@ -299,12 +346,14 @@ impl<'a> Table<'a> {
                 100.0 * r.curve,
                 100.0 * r.curve_to_peak,
                 100.0 * r.field,
+                100.0 * r.vs_exact.0,
+                100.0 * r.vs_exact.1,
                 within,
                 r.force_evaluations,
                 r.factorisations
             )?;
         }
-        md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. Both as `mstz analyse compare` measures them. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves. Force evaluations and factorisations (of the `newton` minimiser's Hessian, ≈ 20 force evaluations' worth each): the work of all relaxations.\n");
+        md.push_str("\nCurve error: max |σ − σ_ref| / max |σ_ref| of the nominal stress over time; \"to the peak\": the same up to the time of the reference's peak stress (after it a band localises and trajectories diverge chaotically). Field error: ‖σ − σ_ref‖/‖σ_ref‖ of the final element stresses. Both as `mstz analyse compare` measures them. Largest difference from an exact run: the larger one-sided curve error against each exact run (the reference and the noise-floor runs, itself left out), the largest of these. `pareto.png`: wall time against curve error, the noise floor drawn; `curves.png`: all curves over the exact runs' band. Force evaluations and factorisations (of the `newton` minimiser's Hessian, ≈ 20 force evaluations' worth each): the work of all relaxations.\n");
         md.push_str("\n### Where the relaxation time went\n\n| variant | wall (s) | relaxation phase (s) | relaxations (core-s) | in plastic events (core-s) | longest per step (s) | schedule bound (s) | speed-up ceiling |\n|---|---|---|---|---|---|---|---|\n");
         for r in self.rows {
             let t = &r.times;
@@ -322,7 +371,45 @@ impl<'a> Table<'a> {
             )?;
         }
         md.push_str("\nWhere the time went: each exact relaxation's wall time on its thread, added up (core-s), the part in relaxations that found a plastic event, the longest relaxation of each step added up over the steps, and the schedule bound — over the steps, the larger of the longest relaxation and the step's total over the threads: no order of the same relaxations finishes sooner. Speed-up ceiling: the reference's wall time over the variant's schedule bound, the most that variant could reach by scheduling alone.\n");
+        self.events_markdown(&mut md)?;
         Ok(md)
+    }
+
+    /// The plastic events by criterion, and what the cache served across them.
+    fn events_markdown(&self, md: &mut String) -> Result<()> {
+        md.push_str("\n### Plastic events and the cache\n\n| variant | plastic events | by displacement | by dissipation | by stress drop | re-checks | their error median / p95 / max | re-checks at an event | their error max | events after served answers | answers served across them | strain gap median / max | served error at the event median / max |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        for r in self.rows {
+            let b = &r.events_by;
+            write!(
+                md,
+                "| {} | {} | {} | {} | {} |",
+                r.name, r.events, b.displacement, b.dissipation, b.stress_drop
+            )?;
+            match &r.cache {
+                Some(c) => {
+                    let a = &c.served_across_events;
+                    writeln!(
+                        md,
+                        " {} | {:.2e} / {:.2e} / {:.2e} | {} | {:.2e} | {} | {} | {:.2e} / {:.2e} | {:.2e} / {:.2e} |",
+                        c.rechecks,
+                        c.recheck_error_median,
+                        c.recheck_error_p95,
+                        c.recheck_error_max,
+                        c.rechecks_at_event,
+                        c.recheck_event_error_max,
+                        a.events,
+                        a.answers,
+                        a.strain_gap_median,
+                        a.strain_gap_max,
+                        a.stress_error_median,
+                        a.stress_error_max
+                    )?;
+                }
+                None => md.push_str(" – | – | – | – | – | – | – | – |\n"),
+            }
+        }
+        md.push_str("\nAn event may count under several criteria (docs/model.md). Re-checks: exact relaxations drawn at random in place of a served answer, their error that of the answer they replaced, |ΔS'| in reduced stress (cell frame); those that found a plastic event are among them and also reported apart. Answers served across events: the answers a point was served between its last exact state and the exact relaxation that found its next event (the event lies somewhere in that gap, so this bounds from above those served past it), the gap |ΔE'|, and the error of the served prediction at the event's strain against the exact stress.\n");
+        Ok(())
     }
 }
 
@@ -364,49 +451,55 @@ fn write_plots(spec: &AblationSpec, out: &Path, title: &str, table: &Table) -> R
             })
         })
         .collect();
-    line_plot(
+    let band = (table.floor.runs.len() > 1).then(|| Band {
+        label: format!("exact runs ({})", table.floor.runs.len()),
+        points: table
+            .floor
+            .envelope()
+            .into_iter()
+            .map(|(t, lo, hi)| (t * 1e9, lo, hi))
+            .collect(),
+    });
+    line_plot_with_band(
         &out.join("curves.png"),
         &format!("{title}: nominal stress of every variant"),
-        "time (ns)",
-        "nominal stress (MPa)",
+        ("time (ns)", "nominal stress (MPa)"),
         &curves,
+        band.as_ref(),
     )?;
     Ok(())
 }
 
-/// The header's account of the noise floor: each noise-floor run with its errors, the floor
-/// being the largest of them.
-fn noise_floor_text(spec: &AblationSpec, floors: &[&Row]) -> String {
-    let named: Vec<&str> = spec
-        .variants
-        .iter()
-        .filter(|v| v.role == Role::NoiseFloor)
-        .map(|v| v.name.as_str())
-        .collect();
-    if named.is_empty() {
-        return "none".to_string();
+/// The header's account of the noise floor: the exact runs it was sampled from, and the
+/// spread of their pairwise differences.
+fn noise_floor_text(floor: &NoiseFloor) -> String {
+    let names: Vec<String> = floor.runs.iter().map(|r| format!("`{}`", r.0)).collect();
+    if floor.pairs.is_empty() {
+        return format!(
+            "none (exact runs with a curve: {}; the floor needs two)",
+            if names.is_empty() {
+                "none".to_string()
+            } else {
+                names.join(", ")
+            }
+        );
     }
-    let parts: Vec<String> = named
-        .iter()
-        .map(|name| match floors.iter().find(|r| r.name == *name) {
-            Some(r) => format!(
-                "`{}` (curve {:.3} %, to the peak {:.3} %, field {:.3} %)",
-                r.name,
-                100.0 * r.curve,
-                100.0 * r.curve_to_peak,
-                100.0 * r.field
-            ),
-            None => format!("`{name}` (not run yet)"),
-        })
-        .collect();
-    if named.len() == 1 {
-        parts[0].clone()
-    } else {
-        format!(
-            "{}; the floor is the largest of these, measure by measure",
-            parts.join(", ")
-        )
-    }
+    let pct = |x: f64| format!("{:.3} %", 100.0 * x);
+    format!(
+        "sampled from {} exact runs ({}), {} pairs: over the run the largest pairwise \
+         difference is {} (smallest {}, median {}), up to the peak {} (smallest {}, median \
+         {}). A variant is within the floor when its difference from every exact run is no \
+         larger than the largest among them",
+        floor.runs.len(),
+        names.join(", "),
+        floor.pairs.len(),
+        pct(floor.over_run.max),
+        pct(floor.over_run.min),
+        pct(floor.over_run.median),
+        pct(floor.to_peak.max),
+        pct(floor.to_peak.min),
+        pct(floor.to_peak.median)
+    )
 }
 
 fn role_name(r: Role) -> &'static str {

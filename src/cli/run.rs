@@ -278,8 +278,13 @@ pub fn run_loaded(
         summary.wall_seconds
     );
     println!(
-        "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events",
-        summary.peak_nominal_stress_mpa, summary.final_nominal_strain, summary.plastic_events
+        "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events ({} by displacement, {} by dissipation, {} by stress drop)",
+        summary.peak_nominal_stress_mpa,
+        summary.final_nominal_strain,
+        summary.plastic_events,
+        summary.plastic_events_by.displacement,
+        summary.plastic_events_by.dissipation,
+        summary.plastic_events_by.stress_drop,
     );
     if let Some(report) = &summary.cache {
         let st = &report.stats;

@@ -142,6 +142,10 @@ pub struct Summary {
     #[serde(default)]
     pub failed_factorisations: u64,
     pub plastic_events: u64,
+    /// The plastic events by the criterion that marked them (an event may count under
+    /// several; docs/model.md).
+    #[serde(default)]
+    pub plastic_events_by: EventCounts,
     pub final_nominal_strain: f64,
     pub peak_nominal_stress_mpa: f64,
     pub min_nominal_stress_mpa: f64,
@@ -211,6 +215,16 @@ pub struct RanksSummary {
     #[serde(default)]
     pub imbalance_weighted: f64,
     pub bytes_exchanged_per_step: f64,
+}
+
+/// Plastic events by criterion: an atom moved past `relaxation.plastic_displacement`, the
+/// step dissipated more than `relaxation.plastic_dissipation` per atom, the stress fell
+/// along the step by more than `relaxation.plastic_stress_drop`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EventCounts {
+    pub displacement: u64,
+    pub dissipation: u64,
+    pub stress_drop: u64,
 }
 
 /// The `newton` Hessian factors under `relaxation.factor_memory_mb`.
@@ -307,6 +321,7 @@ impl Summary {
             factorisations: 0,
             failed_factorisations: 0,
             plastic_events: 0,
+            plastic_events_by: EventCounts::default(),
             final_nominal_strain: 0.0,
             peak_nominal_stress_mpa: 0.0,
             min_nominal_stress_mpa: 0.0,
@@ -350,6 +365,8 @@ mod tests {
             provenance: Provenance::EXACT,
             relax: MinimiseReport::not_run(),
             plastic_event,
+            events: Default::default(),
+            dissipation_per_atom: 0.0,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,

@@ -12,6 +12,7 @@ use crate::diagnostics::DiagnosticsSpec;
 use crate::error::base::ConfigError;
 use crate::fe::NotchedBar;
 use crate::io::vtu::VtuEncoding;
+use crate::stress::exact::{DEFAULT_PLASTIC_DISSIPATION, DEFAULT_PLASTIC_STRESS_DROP};
 use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
 use crate::units::Units;
 
@@ -291,6 +292,14 @@ pub struct RelaxationSpec {
     pub on_nonconvergence: NonConvergencePolicy,
     /// Displacement (reduced length) from the guess that marks a plastic event.
     pub plastic_displacement: f64,
+    /// Dissipation per atom (reduced energy: work along the step less energy gained) that
+    /// marks a plastic event (`inf`: this criterion off).
+    #[serde(skip_serializing_if = "is_default_dissipation")]
+    pub plastic_dissipation: f64,
+    /// Fall of the stress along the step's direction (reduced stress) that marks a plastic
+    /// event (`inf`: this criterion off).
+    #[serde(skip_serializing_if = "is_default_stress_drop")]
+    pub plastic_stress_drop: f64,
     /// Starting positions: `cauchy-born` (the paper's) or `extrapolate` (also continue the
     /// last step's non-affine motion; fewer iterations on smooth paths).
     pub guess: Guess,
@@ -313,12 +322,22 @@ impl Default for RelaxationSpec {
             max_iterations: 5000,
             on_nonconvergence: NonConvergencePolicy::default(),
             plastic_displacement: 0.1,
+            plastic_dissipation: DEFAULT_PLASTIC_DISSIPATION,
+            plastic_stress_drop: DEFAULT_PLASTIC_STRESS_DROP,
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
             refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
             factor_memory_mb: DEFAULT_FACTOR_MEMORY_MB,
         }
     }
+}
+
+fn is_default_dissipation(v: &f64) -> bool {
+    *v == DEFAULT_PLASTIC_DISSIPATION
+}
+
+fn is_default_stress_drop(v: &f64) -> bool {
+    *v == DEFAULT_PLASTIC_STRESS_DROP
 }
 
 /// The default budget of kept `newton` factors: the fine notched bar (9,358 points of
@@ -338,6 +357,17 @@ impl RelaxationSpec {
             ));
         }
         positive("relaxation.plastic_displacement", self.plastic_displacement)?;
+        for (field, v) in [
+            ("relaxation.plastic_dissipation", self.plastic_dissipation),
+            ("relaxation.plastic_stress_drop", self.plastic_stress_drop),
+        ] {
+            if !(v > 0.0) {
+                return Err(value_error(
+                    field,
+                    &format!("must be > 0 (inf: this criterion off), found {v}"),
+                ));
+            }
+        }
         if self.max_iterations == 0 {
             return Err(value_error("relaxation.max_iterations", "must be >= 1"));
         }
@@ -351,6 +381,8 @@ impl RelaxationSpec {
             },
             on_nonconvergence: self.on_nonconvergence,
             plastic_displacement: self.plastic_displacement,
+            plastic_dissipation: self.plastic_dissipation,
+            plastic_stress_drop: self.plastic_stress_drop,
             guess: self.guess,
             max_increment: {
                 if !(self.max_increment >= 0.0 && self.max_increment.is_finite()) {

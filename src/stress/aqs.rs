@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::atomistic::voigt::voigt;
 use crate::error::base::ConfigError;
-use crate::stress::{PointState, StressError, StressService};
+use crate::stress::{EventSignals, PointState, StressError, StressService};
 
 /// The most steps of one leg of an AQS program.
 pub const MAX_AQS_STEPS: usize = 10_000_000;
@@ -102,7 +102,7 @@ impl AqsPath {
 }
 
 /// The columns of an AQS table, in the order of `mstz aqs`'s CSV.
-pub const AQS_COLUMNS: [&str; 11] = [
+pub const AQS_COLUMNS: [&str; 15] = [
     "step",
     "strain",
     "energy_per_atom",
@@ -114,6 +114,10 @@ pub const AQS_COLUMNS: [&str; 11] = [
     "sxy",
     "force_evals",
     "plastic_event",
+    "dissipation_per_atom",
+    "displacement_event",
+    "dissipation_event",
+    "stress_drop_event",
 ];
 
 /// One relaxed state of an AQS run. Stresses are Cauchy, Voigt order (xx yy zz yz xz xy),
@@ -125,7 +129,11 @@ pub struct AqsRow {
     pub energy_per_atom: f64,
     pub stress: [f64; 6],
     pub force_evals: usize,
+    /// Any of `events`' criteria fired.
     pub plastic_event: bool,
+    /// Work along the step less the energy gained, per atom (NaN at the first state).
+    pub dissipation_per_atom: f64,
+    pub events: EventSignals,
 }
 
 impl AqsRow {
@@ -133,7 +141,7 @@ impl AqsRow {
     pub fn csv_line(&self) -> String {
         let s = self.stress;
         format!(
-            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{}\n",
+            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{:e},{},{},{}\n",
             self.step,
             self.strain,
             self.energy_per_atom,
@@ -144,7 +152,11 @@ impl AqsRow {
             s[4],
             s[5],
             self.force_evals,
-            u8::from(self.plastic_event)
+            u8::from(self.plastic_event),
+            self.dissipation_per_atom,
+            u8::from(self.events.displacement),
+            u8::from(self.events.dissipation),
+            u8::from(self.events.stress_drop),
         )
     }
 }
@@ -188,6 +200,8 @@ pub fn run_aqs<S: StressService + ?Sized>(
             stress: voigt(&r.sigma),
             force_evals: r.relax.evaluations,
             plastic_event: r.plastic_event,
+            dissipation_per_atom: r.dissipation_per_atom,
+            events: r.events,
         };
         rows.push(row);
         if on_step(&row).is_break() {

@@ -30,10 +30,10 @@ pub mod result;
 pub mod service;
 pub mod stack;
 
-pub use cache::{CacheSettings, CacheStats, CachedService};
+pub use cache::{CacheReport, CacheSettings, CacheStats, CachedService};
 pub use check::{MIN_DET_F, StressError};
 pub use exact::{ExactService, Guess, LowestMode, NonConvergencePolicy, ServiceSettings};
 pub use point::{PointCounters, PointState, Slots, random_rotation};
-pub use result::{Fallback, Predictor, Provenance, StressResult};
+pub use result::{EventSignals, Fallback, Predictor, Provenance, StressResult};
 pub use service::StressService;
 pub use stack::{RunService, Service, ServiceReport, ServiceState};

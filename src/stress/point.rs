@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cache::track::CacheTrack;
 use super::exact::slot::RelaxSlot;
+use super::result::EventSignals;
 use crate::atomistic::{Cell, System};
 use crate::rs_cell::GlassCell;
 
@@ -68,6 +69,13 @@ pub struct PointCounters {
     pub evaluations: u64,
     pub force_evaluations: u64,
     pub plastic_events: u64,
+    /// Plastic events by criterion ([`EventSignals`]); an event may count under several.
+    #[serde(default)]
+    pub displacement_events: u64,
+    #[serde(default)]
+    pub dissipation_events: u64,
+    #[serde(default)]
+    pub stress_drop_events: u64,
     pub unconverged: u64,
     pub retries: u64,
     /// Extra relaxations from splitting large increments (`max_increment`).
@@ -81,14 +89,29 @@ pub struct PointCounters {
     pub failed_factorisations: u64,
 }
 
+impl PointCounters {
+    /// Counts a relaxation's event signals: one plastic event if any fired, and each
+    /// criterion that did.
+    pub fn count_events(&mut self, events: EventSignals) {
+        self.plastic_events += u64::from(events.any());
+        self.displacement_events += u64::from(events.displacement);
+        self.dissipation_events += u64::from(events.dissipation);
+        self.stress_drop_events += u64::from(events.stress_drop);
+    }
+}
+
 impl PointState {
     /// A point sampling `cell` rotated by `orientation`, at F = I.
     pub fn new(point: usize, cell: &GlassCell, orientation: Matrix3<f64>) -> Self {
         let system = cell.system();
         let h0 = orientation * system.cell.matrix();
+        // the library cell's residual stress, rotated: P = σ at F = I
+        let s = cell.residual_stress;
+        let sigma = Matrix3::new(s[0], s[5], s[4], s[5], s[1], s[3], s[4], s[3], s[2]);
         Self {
             orientation,
             h0,
+            last_p: orientation * sigma * orientation.transpose(),
             energy_per_atom: cell.energy_per_atom,
             ..Self::from_system(point, cell.id, &system)
         }

@@ -69,6 +69,28 @@ impl Provenance {
     }
 }
 
+/// The criteria that mark a relaxation as a plastic event, each on its own: an atom moved
+/// far from its guess, the step dissipated energy, or the stress fell along the step
+/// ([`crate::stress::ServiceSettings`] holds the thresholds; docs/model.md the definitions).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct EventSignals {
+    /// Some atom ended farther than `plastic_displacement` from its guess.
+    pub displacement: bool,
+    /// Work less energy gain exceeded `plastic_dissipation` per atom.
+    pub dissipation: bool,
+    /// The stress along the step's direction, `ΔP:ΔF/|ΔF|`, fell by more than
+    /// `plastic_stress_drop` (off by default: it also falls on elastic steps next to an
+    /// instability).
+    pub stress_drop: bool,
+}
+
+impl EventSignals {
+    /// Whether any criterion fired.
+    pub fn any(self) -> bool {
+        self.displacement || self.dissipation || self.stress_drop
+    }
+}
+
 /// What one evaluation returns. Two results are equal when their answers are: the time a
 /// relaxation took is left out of the comparison.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -82,9 +104,16 @@ pub struct StressResult {
     /// The relaxation's report; its `evaluations` also count those of the lowest-mode
     /// estimate ([`crate::stress::LowestMode`]), so that run summaries hold all the work.
     pub relax: MinimiseReport,
-    /// The relaxation left the basin predicted by linear response (see
-    /// [`crate::stress::ServiceSettings::plastic_displacement`]).
+    /// The relaxation left the elastic basin: one of `events`' criteria marked it.
     pub plastic_event: bool,
+    /// Which criteria marked the relaxation as a plastic event (none for a served answer).
+    #[serde(default)]
+    pub events: EventSignals,
+    /// Work done on the cell along the step (trapezoidal in P) less the energy it gained,
+    /// per atom (reduced energy): ≈ 0 on an elastic step, the energy dissipated on a plastic
+    /// one. NaN where the last energy is unknown; 0 for a served answer.
+    #[serde(default)]
+    pub dissipation_per_atom: f64,
     /// Largest displacement of any atom during the relaxation (reduced length).
     pub max_nonaffine_displacement: f64,
     /// Energy released by the relaxation, per atom.
@@ -105,6 +134,8 @@ impl PartialEq for StressResult {
             provenance,
             relax,
             plastic_event,
+            events,
+            dissipation_per_atom,
             max_nonaffine_displacement,
             relaxation_energy_per_atom,
             lowest_eigenvalue,
@@ -116,6 +147,8 @@ impl PartialEq for StressResult {
             && *provenance == other.provenance
             && *relax == other.relax
             && *plastic_event == other.plastic_event
+            && *events == other.events
+            && dissipation_per_atom.to_bits() == other.dissipation_per_atom.to_bits()
             && *max_nonaffine_displacement == other.max_nonaffine_displacement
             && *relaxation_energy_per_atom == other.relaxation_energy_per_atom
             && *lowest_eigenvalue == other.lowest_eigenvalue

@@ -6,7 +6,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::cache::{
-    CacheCells, CacheCheckpoint, CacheReport, CacheStats, CachedService, RestoreError,
+    CacheCells, CacheCheckpoint, CacheReport, CacheSamples, CacheStats, CachedService, RestoreError,
 };
 use super::check::StressError;
 use super::exact::ExactService;
@@ -65,7 +65,7 @@ pub trait RunService: StressService {
 
     /// The cache's counters and re-check errors, unreduced (none without a cache), for the
     /// report of several ranks' caches ([`CacheReport::merged`]).
-    fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
+    fn cache_parts(&self) -> Option<(CacheStats, CacheSamples)> {
         None
     }
 
@@ -121,7 +121,7 @@ impl RunService for CachedService {
         }
     }
 
-    fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
+    fn cache_parts(&self) -> Option<(CacheStats, CacheSamples)> {
         Some(self.report_parts())
     }
 
@@ -161,7 +161,7 @@ impl RunService for Service {
         }
     }
 
-    fn cache_parts(&self) -> Option<(CacheStats, Vec<f64>)> {
+    fn cache_parts(&self) -> Option<(CacheStats, CacheSamples)> {
         self.cache().map(CachedService::report_parts)
     }
 

@@ -125,6 +125,79 @@ pub fn run_lammps(system: &System, pot: &LennardJones, body: &str, dir: &Path) -
     }
 }
 
+/// LAMMPS's AQS path through `strains` along `path`, from `system` (which must be in
+/// LAMMPS's frame, as an exported and re-read data file is): at every strain the box is set
+/// to F·h0, remapping the atoms affinely, and minimised. Returns each state's energy per
+/// atom and Cauchy stress.
+pub fn lammps_aqs(
+    system: &System,
+    pot: &LennardJones,
+    path: mstz::stress::aqs::AqsPath,
+    strains: &[f64],
+    dir: &Path,
+) -> Vec<(f64, Matrix3<f64>)> {
+    use std::fmt::Write as _;
+    let export = format_data(system, "aqs start", 2);
+    assert!(
+        (export.rotation - Matrix3::identity()).abs().max() < 1e-12,
+        "the start is already in LAMMPS's frame"
+    );
+    std::fs::write(dir.join("start.data"), &export.text).unwrap();
+    let h0 = *system.cell.matrix();
+    let mut script = format!(
+        "units lj\natom_style atomic\nboundary p p p\natom_modify map array\n\
+         read_data start.data\nmass * 1.0\n{}neighbor 0.3 bin\n\
+         neigh_modify delay 0 every 1 check yes\nthermo_style custom step pe pxx\n\
+         thermo_modify norm no\nmin_style cg\nmin_modify line quadratic\n\
+         variable e equal pe/atoms\n",
+        lammps_pair_lines(pot)
+    );
+    for (i, &strain) in strains.iter().enumerate() {
+        let h = path.deformation(strain) * h0;
+        let _ = writeln!(
+            script,
+            "change_box all x final 0 {:.17e} xy final {:.17e} xz final {:.17e} remap units box\n\
+             minimize 0.0 1e-10 20000 100000\n\
+             print \"AQSSTEP {i} ${{e}} $(pxx:%.17g) $(pyy:%.17g) $(pzz:%.17g) $(pyz:%.17g) \
+             $(pxz:%.17g) $(pxy:%.17g)\"",
+            h[(0, 0)],
+            h[(0, 1)],
+            h[(0, 2)]
+        );
+    }
+    std::fs::write(dir.join("aqs.lmp"), script).unwrap();
+    let output = Command::new(lammps_binary())
+        .args([
+            "-in", "aqs.lmp", "-log", "aqs.log", "-nocite", "-screen", "none",
+        ])
+        .current_dir(dir)
+        .output()
+        .expect("LAMMPS runs");
+    let log = std::fs::read_to_string(dir.join("aqs.log")).unwrap_or_default()
+        + &String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "LAMMPS failed:\n{log}");
+    let states: Vec<(f64, Matrix3<f64>)> = log
+        .lines()
+        .filter(|l| l.starts_with("AQSSTEP"))
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .skip(2)
+                .map(|x| x.parse().unwrap())
+                .collect();
+            // LAMMPS's pressure p = −σ
+            let p = Matrix3::new(v[1], v[6], v[5], v[6], v[2], v[4], v[5], v[4], v[3]);
+            (v[0], -p)
+        })
+        .collect();
+    assert_eq!(
+        states.len(),
+        strains.len(),
+        "LAMMPS printed every step:\n{log}"
+    );
+    states
+}
+
 /// Largest relative difference of two stress tensors, relative to `scale`.
 pub fn rel_diff(a: &Matrix3<f64>, b: &Matrix3<f64>, scale: f64) -> f64 {
     (a - b).abs().max() / scale

@@ -29,16 +29,65 @@ pub fn line_plot(
     y_label: &str,
     series: &[Series],
 ) -> Result<(), PlotError> {
+    line_plot_with_band(path, title, (x_label, y_label), series, None)
+}
+
+/// A shaded band between two curves on the same abscissae, drawn under a line plot's lines
+/// (e.g. the envelope of a set of reference runs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    pub label: String,
+    /// (x, lower, upper).
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// [`line_plot`] over a shaded `band`.
+pub fn line_plot_with_band(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    series: &[Series],
+    band: Option<&Band>,
+) -> Result<(), PlotError> {
+    let band_points: Vec<(f64, f64, f64)> = band
+        .map(|b| {
+            b.points
+                .iter()
+                .copied()
+                .filter(|(x, lo, hi)| x.is_finite() && lo.is_finite() && hi.is_finite())
+                .collect()
+        })
+        .unwrap_or_default();
     let finite = || {
         series
             .iter()
-            .flat_map(|s| s.points.iter())
+            .flat_map(|s| s.points.iter().copied())
+            .chain(
+                band_points
+                    .iter()
+                    .flat_map(|&(x, lo, hi)| [(x, lo), (x, hi)]),
+            )
             .filter(|(x, y)| x.is_finite() && y.is_finite())
     };
     let x_range = padded_range(finite().map(|p| p.0));
     let y_range = padded_range(finite().map(|p| p.1));
     render(path, (1000, 700), |root| {
         let mut chart = axes(root, title, (x_label, y_label), &x_range, &y_range)?;
+        if let (Some(b), true) = (band, band_points.len() > 1) {
+            let outline: Vec<(f64, f64)> = band_points
+                .iter()
+                .map(|&(x, _, hi)| (x, hi))
+                .chain(band_points.iter().rev().map(|&(x, lo, _)| (x, lo)))
+                .collect();
+            let shade = RGBColor(190, 190, 190).mix(0.6);
+            chart
+                .draw_series(std::iter::once(Polygon::new(outline, shade.filled())))
+                .map_err(text)?
+                .label(b.label.as_str())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 24, y + 5)], shade.filled())
+                });
+        }
         for (i, s) in series.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
             let points: Vec<(f64, f64)> = s
@@ -61,7 +110,7 @@ pub fn line_plot(
                     PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2))
                 });
         }
-        if series.len() > 1 {
+        if series.len() + usize::from(band.is_some()) > 1 {
             legend(&mut chart, 16, SeriesLabelPosition::UpperLeft)?;
         }
         Ok(())

@@ -64,8 +64,8 @@ pub(super) const COLOURS: [RGBColor; 10] = [
 /// series, a legend. Ranges cover all finite points with a margin; empty or constant data
 /// get a unit or relative range instead.
 pub use charts::{
-    CLUSTER_NAMES, Labelled, cluster_colour, cluster_projection, line_plot, scatter_plot,
-    stress_strain_plot,
+    Band, CLUSTER_NAMES, Labelled, cluster_colour, cluster_projection, line_plot,
+    line_plot_with_band, scatter_plot, stress_strain_plot,
 };
 pub use map::field_map_xz;
 

@@ -6,11 +6,11 @@ use super::Runner;
 use crate::diagnostics::report::write_report;
 use crate::output::run_files::OutputError;
 use crate::output::summary::{
-    FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
+    EventCounts, FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
 };
 use crate::scene::error::RunError;
 use crate::scene::state::LoadStepLog;
-use crate::stress::cache::{CacheReport, CacheStats};
+use crate::stress::cache::{CacheReport, CacheSamples, CacheStats};
 use crate::stress::{PointState, RunService};
 
 impl Runner<'_> {
@@ -140,10 +140,13 @@ impl Runner<'_> {
             s.factors.dropped_total,
             s.factors.rebuilt_total,
             s.factors.not_kept_total,
+            count(|p| p.counters.displacement_events),
+            count(|p| p.counters.dissipation_events),
+            count(|p| p.counters.stress_drop_events),
         ]);
         let cache = service.cache_parts().map(|mine| {
             let bytes = rmp_serde::to_vec(&mine).expect("cache counters serialise");
-            let parts: Vec<(CacheStats, Vec<f64>)> = ranks
+            let parts: Vec<(CacheStats, CacheSamples)> = ranks
                 .gather_bytes(&bytes)
                 .unwrap_or_default()
                 .iter()
@@ -181,6 +184,11 @@ impl Runner<'_> {
             factorisations: totals[1],
             failed_factorisations: totals[2],
             plastic_events: totals[3],
+            plastic_events_by: EventCounts {
+                displacement: totals[9],
+                dissipation: totals[10],
+                stress_drop: totals[11],
+            },
             final_nominal_strain: s.strain,
             peak_nominal_stress_mpa: s.peak,
             min_nominal_stress_mpa: s.trough,

@@ -47,7 +47,7 @@ use rayon::prelude::*;
 pub use persist::{CacheCells, CacheCheckpoint, CacheFileError, CacheInfo, RestoreError};
 pub use policy::{Decision, Guarded, NearestOnly, PolicyKind, Query, ServePolicy};
 pub use settings::CacheSettings;
-pub use stats::{CacheReport, CacheStats};
+pub use stats::{CacheReport, CacheSamples, CacheStats, ServedAcross};
 pub use track::CacheTrack;
 
 pub use crate::stress::result::Predictor;
@@ -63,7 +63,7 @@ use crate::rs_cell::{GlassCell, Library};
 use crate::stress::check::{StressError, checked_determinant};
 use crate::stress::exact::{ExactService, LowestMode};
 use crate::stress::point::PointState;
-use crate::stress::result::{Fallback, Provenance, StressResult};
+use crate::stress::result::{EventSignals, Fallback, Provenance, StressResult};
 use crate::stress::service::{BATCH_GRAIN, StressService};
 
 /// What the lookup of one point found and decided.
@@ -132,16 +132,16 @@ impl CachedService {
         self.store.read().expect("cache lock").stats()
     }
 
-    /// The counters and the re-checks' errors, unreduced (to merge the ranks' caches).
-    pub fn report_parts(&self) -> (CacheStats, Vec<f64>) {
+    /// The counters and the samples, unreduced (to merge the ranks' caches).
+    pub fn report_parts(&self) -> (CacheStats, CacheSamples) {
         let store = self.store.read().expect("cache lock");
-        (store.stats(), store.recheck_errors.clone())
+        (store.stats(), store.samples.clone())
     }
 
     /// The counters with the re-checks' error distribution, for a run's summary.
     pub fn report(&self) -> CacheReport {
         let store = self.store.read().expect("cache lock");
-        CacheReport::new(store.stats(), &store.recheck_errors)
+        CacheReport::new(store.stats(), &store.samples)
     }
 
     fn cell_tangent(&self, cell: usize) -> M6 {
@@ -278,6 +278,8 @@ impl CachedService {
             },
             relax: MinimiseReport::not_run(),
             plastic_event: false,
+            events: EventSignals::default(),
+            dissipation_per_atom: 0.0,
             max_nonaffine_displacement: 0.0,
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,
@@ -307,6 +309,7 @@ impl CachedService {
                 }
                 match (l.decision, &l.prediction) {
                     (Decision::Serve, Some((pred, d))) => {
+                        s.slots.cache.served_since_exact += 1;
                         Some(Ok(self.served_result(s, f, pred, *d)))
                     }
                     _ => None,
@@ -360,6 +363,7 @@ impl CachedService {
         result: &StressResult,
     ) {
         let s = &self.settings;
+        let served = std::mem::take(&mut state.slots.cache.served_since_exact);
         store
             .stats
             .count_fallback(lookup.fallback().unwrap_or(Fallback::NoEntry));
@@ -378,6 +382,23 @@ impl CachedService {
             return;
         };
         let e = lookup.e;
+        if result.plastic_event {
+            let err = lookup
+                .prediction
+                .map_or(f64::NAN, |(p, _)| (p - s_exact).norm());
+            if lookup.decision == Decision::Relax(Fallback::Recheck) {
+                store.samples.recheck_event.push(err);
+            }
+            if served > 0 {
+                let track = &state.slots.cache;
+                let gap = if track.has_last {
+                    (e - V6::from(track.last_e)).norm()
+                } else {
+                    f64::NAN
+                };
+                store.samples.crossings.push([served as f64, gap, err]);
+            }
+        }
         let tangent = if state.slots.cache.has_last {
             m6_from(&state.slots.cache.last_c)
         } else {
@@ -457,7 +478,7 @@ impl CachedService {
         let err = (pred - s_exact).norm();
         store.stats.add_checked(err);
         if lookup.decision == Decision::Relax(Fallback::Recheck) {
-            store.recheck_errors.push(err);
+            store.samples.recheck.push(err);
         }
         if d > 0.0 {
             let track = &mut state.slots.cache;

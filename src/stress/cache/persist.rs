@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::CachedService;
-use super::stats::CacheStats;
+use super::stats::{CacheSamples, CacheStats};
 use super::store::{BranchInfo, BranchKey, Entry, Store};
 use crate::io::framed::{self, FileError};
 
@@ -63,7 +63,8 @@ pub struct CacheCheckpoint {
     order: Vec<usize>,
     branches: Vec<(BranchKey, BranchInfo)>,
     stats: CacheStats,
-    recheck_errors: Vec<f64>,
+    #[serde(default)]
+    samples: CacheSamples,
 }
 
 /// What `mstz cache info` prints.
@@ -160,7 +161,7 @@ impl CachedService {
             order: store.order.iter().copied().collect(),
             branches,
             stats: store.stats.clone(),
-            recheck_errors: store.recheck_errors.clone(),
+            samples: store.samples.clone(),
         }
     }
 
@@ -189,7 +190,7 @@ impl CachedService {
             trees,
             branches: state.branches.iter().cloned().collect(),
             stats: state.stats.clone(),
-            recheck_errors: state.recheck_errors.clone(),
+            samples: state.samples.clone(),
         };
         Ok(())
     }

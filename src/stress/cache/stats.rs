@@ -111,48 +111,126 @@ impl CacheStats {
     }
 }
 
-/// What a run's `summary.json` says of its cache: the counters, the hit rate, and the
-/// distribution of the random re-checks' errors (the error of what was served).
+/// The samples behind a report's distributions, kept unreduced so that the ranks' caches
+/// merge exactly. Errors are |ΔS'| (cell frame, Mandel, reduced stress), strains |ΔE'|.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CacheSamples {
+    /// Errors of the random re-checks that found the point still in its basin.
+    pub recheck: Vec<f64>,
+    /// Errors of the re-checks that found a plastic event (what serving would have given
+    /// against the new basin's stress).
+    #[serde(default)]
+    pub recheck_event: Vec<f64>,
+    /// One per exact relaxation that found a plastic event after the point had been served:
+    /// the answers served since its last exact state, the strain from that state, and the
+    /// error of the served prediction at the event's strain (NaN where none was made).
+    #[serde(default)]
+    pub crossings: Vec<[f64; 3]>,
+}
+
+impl CacheSamples {
+    fn extend(&mut self, o: &Self) {
+        self.recheck.extend_from_slice(&o.recheck);
+        self.recheck_event.extend_from_slice(&o.recheck_event);
+        self.crossings.extend_from_slice(&o.crossings);
+    }
+}
+
+/// Answers served across plastic events: between a point's last exact state and the exact
+/// relaxation that found its next event. The event lies somewhere in that strain gap, so
+/// `answers` bounds from above the answers served past it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ServedAcross {
+    /// Exact relaxations that found an event after served answers.
+    pub events: usize,
+    /// Answers served before them, since the points' last exact states.
+    pub answers: u64,
+    /// The strain gaps (|ΔE'|) from the last exact states to the events.
+    pub strain_gap_median: f64,
+    pub strain_gap_max: f64,
+    /// Errors of the served prediction at the event's strain against the exact stress.
+    pub stress_error_median: f64,
+    pub stress_error_max: f64,
+}
+
+/// What a run's `summary.json` says of its cache: the counters, the hit rate, the
+/// distribution of the random re-checks' errors (the error of what was served) over all of
+/// them, those that met a plastic event apart, and the answers served across events.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CacheReport {
     #[serde(flatten)]
     pub stats: CacheStats,
     pub hit_rate: f64,
+    /// Every re-check, those that found a plastic event included.
     pub rechecks: usize,
     pub recheck_error_median: f64,
     pub recheck_error_p95: f64,
     pub recheck_error_max: f64,
+    /// The re-checks that found a plastic event, and their errors.
+    #[serde(default)]
+    pub rechecks_at_event: usize,
+    #[serde(default)]
+    pub recheck_event_error_median: f64,
+    #[serde(default)]
+    pub recheck_event_error_max: f64,
+    #[serde(default)]
+    pub served_across_events: ServedAcross,
+}
+
+/// The `p`-quantile of `values` (NaNs left out; 0 when none).
+fn quantile(values: impl Iterator<Item = f64>, p: f64) -> f64 {
+    let mut sorted: Vec<f64> = values.filter(|x| !x.is_nan()).collect();
+    sorted.sort_by(f64::total_cmp);
+    if sorted.is_empty() {
+        0.0
+    } else {
+        sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+    }
 }
 
 impl CacheReport {
-    /// The report of several caches (the ranks'): their counters and re-check errors
-    /// together. One cache's report is [`CacheReport::new`] of its own.
-    pub fn merged(parts: &[(CacheStats, Vec<f64>)]) -> Self {
+    /// The report of several caches (the ranks'): their counters and samples together. One
+    /// cache's report is [`CacheReport::new`] of its own.
+    pub fn merged(parts: &[(CacheStats, CacheSamples)]) -> Self {
         let mut stats = parts.first().map(|p| p.0.clone()).unwrap_or_default();
         for (other, _) in parts.iter().skip(1) {
             stats.merge(other);
         }
-        let errors: Vec<f64> = parts.iter().flat_map(|p| p.1.iter().copied()).collect();
-        Self::new(stats, &errors)
+        let mut samples = CacheSamples::default();
+        for (_, s) in parts {
+            samples.extend(s);
+        }
+        Self::new(stats, &samples)
     }
 
-    /// The report of `stats` with the re-checks' errors `errors`.
-    pub fn new(stats: CacheStats, errors: &[f64]) -> Self {
-        let mut sorted = errors.to_vec();
-        sorted.sort_by(f64::total_cmp);
-        let q = |p: f64| {
-            if sorted.is_empty() {
-                0.0
-            } else {
-                sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-            }
+    /// The report of `stats` with the samples `samples`.
+    pub fn new(stats: CacheStats, samples: &CacheSamples) -> Self {
+        let all = || {
+            samples
+                .recheck
+                .iter()
+                .chain(&samples.recheck_event)
+                .copied()
         };
+        let event = || samples.recheck_event.iter().copied();
+        let c = &samples.crossings;
         Self {
             hit_rate: stats.hit_rate(),
-            rechecks: errors.len(),
-            recheck_error_median: q(0.5),
-            recheck_error_p95: q(0.95),
-            recheck_error_max: q(1.0),
+            rechecks: samples.recheck.len() + samples.recheck_event.len(),
+            recheck_error_median: quantile(all(), 0.5),
+            recheck_error_p95: quantile(all(), 0.95),
+            recheck_error_max: quantile(all(), 1.0),
+            rechecks_at_event: samples.recheck_event.len(),
+            recheck_event_error_median: quantile(event(), 0.5),
+            recheck_event_error_max: quantile(event(), 1.0),
+            served_across_events: ServedAcross {
+                events: c.len(),
+                answers: c.iter().map(|x| x[0] as u64).sum(),
+                strain_gap_median: quantile(c.iter().map(|x| x[1]), 0.5),
+                strain_gap_max: quantile(c.iter().map(|x| x[1]), 1.0),
+                stress_error_median: quantile(c.iter().map(|x| x[2]), 0.5),
+                stress_error_max: quantile(c.iter().map(|x| x[2]), 1.0),
+            },
             stats,
         }
     }

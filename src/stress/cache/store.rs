@@ -6,7 +6,7 @@ use std::collections::{HashMap, VecDeque};
 use kiddo::{KdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
-use super::stats::CacheStats;
+use super::stats::{CacheSamples, CacheStats};
 
 /// A branch: a library cell and a basin (0: the cell's virgin basin).
 pub(super) type BranchKey = (usize, u64);
@@ -43,8 +43,8 @@ pub(super) struct Store {
     pub trees: HashMap<BranchKey, KdTree<f64, 6>>,
     pub branches: HashMap<BranchKey, BranchInfo>,
     pub stats: CacheStats,
-    /// Errors of the random re-checks (what would have been served), in order.
-    pub recheck_errors: Vec<f64>,
+    /// Errors of the re-checks and of the answers served across events, in order.
+    pub samples: CacheSamples,
 }
 
 impl Store {

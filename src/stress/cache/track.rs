@@ -8,6 +8,9 @@ pub struct CacheTrack {
     /// Queries answered for this point (served and relaxed).
     #[serde(default)]
     pub queries: u64,
+    /// Answers served since the point's last exact relaxation.
+    #[serde(default)]
+    pub served_since_exact: u32,
     /// Branch id: 0 is the cell's virgin branch; others are `(point << 32) | counter`.
     pub branch: u64,
     pub branch_counter: u32,

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::check::{MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
-use super::result::{Provenance, StressResult};
+use super::result::{EventSignals, Provenance, StressResult};
 use super::service::{StressService, each_point};
 use crate::atomistic::elastic::relaxed_tangent_kept;
 use crate::atomistic::minimise::{
@@ -71,6 +71,16 @@ pub struct ServiceSettings {
     /// basin: it is reported as a plastic event. Elastic steps of |ΔF| = 1e-3 move atoms by
     /// ~1e-3–1e-2.
     pub plastic_displacement: f64,
+    /// A relaxation whose step dissipated more than this energy per atom (reduced units) is
+    /// a plastic event, displacement or not: work along the step (trapezoidal in P) less the
+    /// energy gained. On elastic steps of |ΔF| = 1e-3 that is the rule's third-order error:
+    /// median 2e-8, but up to ~1e-5 next to an instability, where the stress curves
+    /// sharply; the smallest events of a 250-atom glass dissipate ~1e-6 (docs/model.md).
+    pub plastic_dissipation: f64,
+    /// A relaxation after which the stress along the step's direction, `ΔP:ΔF/|ΔF|`, fell by
+    /// more than this (reduced stress) is a plastic event. Off (`inf`) by default: next to an
+    /// instability the relaxed modulus goes to −∞, and the stress falls on elastic steps.
+    pub plastic_stress_drop: f64,
     pub guess: Guess,
     /// Largest change of any component of F relaxed in one go; a larger request is relaxed
     /// along the straight path from the last F in equal substeps no larger than this, as a
@@ -82,6 +92,11 @@ pub struct ServiceSettings {
     pub refactor_contraction: f64,
 }
 
+/// Default of [`ServiceSettings::plastic_dissipation`] (reduced energy per atom).
+pub const DEFAULT_PLASTIC_DISSIPATION: f64 = 1e-6;
+/// Default of [`ServiceSettings::plastic_stress_drop`]: off.
+pub const DEFAULT_PLASTIC_STRESS_DROP: f64 = f64::INFINITY;
+
 impl Default for ServiceSettings {
     fn default() -> Self {
         Self {
@@ -89,6 +104,8 @@ impl Default for ServiceSettings {
             minimise: MinimiseSettings::default(),
             on_nonconvergence: NonConvergencePolicy::default(),
             plastic_displacement: 0.1,
+            plastic_dissipation: DEFAULT_PLASTIC_DISSIPATION,
+            plastic_stress_drop: DEFAULT_PLASTIC_STRESS_DROP,
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
             refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
@@ -347,10 +364,9 @@ impl ExactService {
             .zip(&guess)
             .map(|(a, b)| (Vector3::from(*a) - Vector3::from(*b)).norm())
             .fold(0.0, f64::max);
-        let plastic = max_disp > self.settings.plastic_displacement;
-        if plastic {
-            state.counters.plastic_events += 1;
-        }
+        let (events, dissipation) = self.event_signals(state, f, &relaxed, max_disp);
+        let plastic = events.any();
+        state.counters.count_events(events);
         let (lowest_eigenvalue, mode_evaluations) = match mode.budget(plastic) {
             Some(budget) => self.estimate_mode(state, &system, &mut ws, &relaxed.forces, budget),
             None => (None, 0),
@@ -373,6 +389,8 @@ impl ExactService {
                 ..report
             },
             plastic_event: plastic,
+            events,
+            dissipation_per_atom: dissipation,
             max_nonaffine_displacement: max_disp,
             relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
             lowest_eigenvalue,
@@ -518,6 +536,34 @@ impl ExactService {
     /// Positions are not wrapped: an atom that crosses a face keeps continuous coordinates,
     /// so the next relaxation starts where the kept neighbour list expects it (a wrapped atom
     /// jumps by a box vector and forces a rebuild: 15 % of a cached run's time went to those).
+    /// Which criteria mark the relaxation at `f` from `state`'s last one as a plastic
+    /// event, and the step's dissipation per atom: `½(P₀ + P₁):(F₁ − F₀)·Ω₀/N − (e₁ − e₀)`.
+    fn event_signals(
+        &self,
+        state: &PointState,
+        f: &Matrix3<f64>,
+        relaxed: &Relaxed,
+        max_disp: f64,
+    ) -> (EventSignals, f64) {
+        let s = &self.settings;
+        let df = f - state.last_f;
+        let atoms = state.scaled.len() as f64;
+        let work = 0.5 * (state.last_p + relaxed.p).dot(&df) * state.reference_volume().abs();
+        let dissipation = work / atoms - (relaxed.energy_per_atom - state.energy_per_atom);
+        let step = df.norm();
+        let fall = if step > 0.0 {
+            -(relaxed.p - state.last_p).dot(&df) / step
+        } else {
+            0.0
+        };
+        let events = EventSignals {
+            displacement: max_disp > s.plastic_displacement,
+            dissipation: dissipation > s.plastic_dissipation,
+            stress_drop: fall > s.plastic_stress_drop,
+        };
+        (events, dissipation)
+    }
+
     fn store_history(
         &self,
         state: &mut PointState,
