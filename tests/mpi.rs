@@ -193,9 +193,11 @@ fn the_720_element_bar_is_bitwise_the_same_on_1_2_and_3_ranks() {
 }
 
 /// Starts a 2-rank cube run that checkpoints every 10 steps, waits for its first
-/// checkpoint, and stops it with SIGTERM (as a batch system does at the end of a job).
-/// mpirun forwards the signal and kills the ranks a second later unless told to wait
-/// (`odls_base_sigkill_timeout`, docs/scaling.md); either way a whole checkpoint remains.
+/// checkpoint, and stops it with SIGTERM to each rank, as a batch system's end-of-job signal
+/// reaches every process of the job. (Open MPI 4.1.4's mpirun, signalled itself, was seen
+/// not to pass the signal on while the ranks were migrating points; it kills the ranks a
+/// second after they end unless told to wait, `odls_base_sigkill_timeout`, docs/scaling.md.)
+/// Either way a whole checkpoint remains.
 fn interrupted_two_rank_run(out: &Path) {
     let lib = format!("library=\"{}\"", library().display());
     let mut args = vec!["run", CUBE, "--quiet", "--threads", "1", "--overwrite"];
@@ -215,12 +217,36 @@ fn interrupted_two_rank_run(out: &Path) {
         assert!(start.elapsed() < Duration::from_secs(120), "no checkpoint");
         std::thread::sleep(Duration::from_millis(50));
     }
-    // SAFETY: signalling our own child process.
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGTERM);
+    let ranks = children_of(child.id());
+    assert_eq!(ranks.len(), 2, "mpirun's children: {ranks:?}");
+    for rank in ranks {
+        // SAFETY: signalling a process this test started (through mpirun).
+        unsafe {
+            libc::kill(rank, libc::SIGTERM);
+        }
     }
     let status = child.wait().expect("mpirun ends");
     assert!(!status.success(), "the run finished before it was stopped");
+}
+
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<i32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(child) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let status = std::fs::read_to_string(entry.path().join("status")).unwrap_or_default();
+        let parent = status
+            .lines()
+            .find_map(|l| l.strip_prefix("PPid:"))
+            .and_then(|v| v.trim().parse::<u32>().ok());
+        if parent == Some(pid) {
+            out.push(child);
+        }
+    }
+    out.sort_unstable();
+    out
 }
 
 #[test]
