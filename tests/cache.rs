@@ -113,7 +113,22 @@ fn a_stored_key_returns_the_stored_exact_result() {
 #[test]
 fn a_step_across_a_plastic_event_is_not_served() {
     let lib = common::reference_library();
-    let svc = cached(&lib, true);
+    // Radii small enough that A is relaxed within about a step of its event, so that the
+    // event A marks is where the exact path has it (with the default radii A itself may be
+    // served a few steps past it: tests/cache_events.rs counts that).
+    let svc = CachedService::new(
+        exact(&lib),
+        &lib,
+        CacheSettings {
+            enabled: true,
+            tolerance: 0.005,
+            trust_radius: 1e-3,
+            max_radius: 4e-3,
+            marker_radius: 1e-3,
+            recheck_fraction: 0.0,
+            ..Default::default()
+        },
+    );
     let q = Matrix3::identity();
     // Point A shears until its first plastic event (exact relaxations find it).
     let mut a = PointState::new(0, &lib.cells[0], q);

@@ -14,7 +14,7 @@ pub struct CacheSettings {
     /// Off: every point is relaxed exactly (bitwise the exact service).
     pub enabled: bool,
     /// Largest accepted error of a predicted `S'` (Frobenius norm, reduced stress units;
-    /// 0.005 ≈ 0.5 MPa, about 0.3 % of the flow stress).
+    /// 0.01 ≈ 1 MPa, about 0.6 % of the flow stress).
     pub tolerance: f64,
     /// Initial trust radius: the largest strain distance ‖ΔE'‖ (Frobenius) from the nearest
     /// entry that may be served.
@@ -74,11 +74,12 @@ impl Default for CacheSettings {
     fn default() -> Self {
         Self {
             enabled: false,
-            tolerance: 0.005,
-            trust_radius: 1e-3,
+            // the best measured against a sampled noise floor (docs/ablation/notched-bar-floor.md)
+            tolerance: 0.01,
+            trust_radius: 8e-3,
             min_radius: 1e-4,
-            max_radius: 4e-3,
-            marker_radius: 1e-3,
+            max_radius: 3.2e-2,
+            marker_radius: 2e-3,
             event_radius: 1e-3,
             recheck_fraction: 0.002,
             recheck_seed: 7,
