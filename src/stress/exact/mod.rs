@@ -74,8 +74,9 @@ pub struct ServiceSettings {
     /// A relaxation whose step dissipated more than this energy per atom (reduced units) is
     /// a plastic event, displacement or not: work along the step (trapezoidal in P) less the
     /// energy gained. On elastic steps of |ΔF| = 1e-3 that is the rule's third-order error:
-    /// median 2e-8, but up to ~1e-5 next to an instability, where the stress curves
-    /// sharply; the smallest events of a 250-atom glass dissipate ~1e-6 (docs/model.md).
+    /// median 2e-8, but up to ±2e-5 next to an instability, where the stress curves
+    /// sharply; the smallest events of a 250-atom glass dissipate a few 1e-6
+    /// (docs/model.md).
     pub plastic_dissipation: f64,
     /// A relaxation after which the stress along the step's direction, `ΔP:ΔF/|ΔF|`, fell by
     /// more than this (reduced stress) is a plastic event. Off (`inf`) by default: next to an
