@@ -1,6 +1,6 @@
 //! Symmetric tensors as six-vectors, in one order, `[xx, yy, zz, yz, xz, xy]`:
 //!
-//! - [`voigt`]: the plain components (stress tables, LAMMPS-style outputs);
+//! - [`voigt`], [`from_voigt`]: the plain components (stress tables, LAMMPS-style outputs);
 //! - [`mandel`]: the shear components times √2, so that the Euclidean norm of the vector is
 //!   the Frobenius norm of the tensor and `a·b = A:B` (the cache's keys and values);
 //! - [`mandel_tangent`]: a 9×9 tangent `dP_iJ/dF_kL` at F = I as the 6×6 `dS/dE` acting on
@@ -26,6 +26,11 @@ pub fn voigt(m: &Matrix3<f64>) -> [f64; 6] {
         m[(0, 2)],
         m[(0, 1)],
     ]
+}
+
+/// The symmetric tensor of a Voigt `[xx, yy, zz, yz, xz, xy]` (the inverse of [`voigt`]).
+pub fn from_voigt(v: &[f64; 6]) -> Matrix3<f64> {
+    Matrix3::new(v[0], v[5], v[4], v[5], v[1], v[3], v[4], v[3], v[2])
 }
 
 /// Mandel vector of a symmetric tensor (the shear parts averaged and times √2).

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::cache::track::CacheTrack;
 use super::exact::slot::RelaxSlot;
 use super::result::EventSignals;
+use crate::atomistic::voigt::from_voigt;
 use crate::atomistic::{Cell, System};
 use crate::rs_cell::GlassCell;
 
@@ -106,8 +107,7 @@ impl PointState {
         let system = cell.system();
         let h0 = orientation * system.cell.matrix();
         // the library cell's residual stress, rotated: P = σ at F = I
-        let s = cell.residual_stress;
-        let sigma = Matrix3::new(s[0], s[5], s[4], s[5], s[1], s[3], s[4], s[3], s[2]);
+        let sigma = from_voigt(&cell.residual_stress);
         Self {
             orientation,
             h0,

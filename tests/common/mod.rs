@@ -6,6 +6,7 @@ use std::process::Command;
 
 use nalgebra::Matrix3;
 
+use mstz::atomistic::voigt::from_voigt;
 use mstz::atomistic::{CutoffKind, LennardJones, Mixture, System};
 use mstz::io::lammps_data::{format_data, read_data_file};
 
@@ -114,7 +115,7 @@ pub fn run_lammps(system: &System, pot: &LennardJones, body: &str, dir: &Path) -
         .map(|x| x.parse().unwrap())
         .collect();
     // LAMMPS pressure p = −σ, in LAMMPS's rotated frame.
-    let p = Matrix3::new(v[1], v[6], v[5], v[6], v[2], v[4], v[5], v[4], v[3]);
+    let p = from_voigt(&[v[1], v[2], v[3], v[4], v[5], v[6]]);
     let q = export.rotation;
     let stress = -(q * p * q.transpose());
     LammpsResult {
@@ -186,7 +187,7 @@ pub fn lammps_aqs(
                 .map(|x| x.parse().unwrap())
                 .collect();
             // LAMMPS's pressure p = −σ
-            let p = Matrix3::new(v[1], v[6], v[5], v[6], v[2], v[4], v[5], v[4], v[3]);
+            let p = from_voigt(&[v[1], v[2], v[3], v[4], v[5], v[6]]);
             (v[0], -p)
         })
         .collect();
