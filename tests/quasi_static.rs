@@ -165,18 +165,28 @@ fn a_step_that_does_not_converge_is_cut_and_one_that_cannot_stops_naming_it() {
     assert_eq!(b[0].2, 0, "the fully converged step needs no cut");
     let rel = (a[0].1 - b[0].1).abs() / b[0].1.abs();
     assert!(rel < 1e-2, "cut {:?} vs uncut {:?}", a[0], b[0]);
-    // the same without cuts: the run stops at step 1
+    // the same without cuts: pseudo-transient continuation takes the step, to the same
+    // equilibrium
+    let no_cuts = [
+        "solver.strain_step=6e-3",
+        "solver.min_strain_step=6e-3",
+        "solver.max_iterations=1",
+        "solver.tolerance=3e-3",
+    ];
+    let out = dir.join("continued");
+    let (ok, msg) = run(&path, &out, &no_cuts);
+    assert!(ok, "{msg}");
+    let s = summary(&out);
+    assert_eq!(s["solver"]["stabilized_increments"], 1, "{}", s["solver"]);
+    assert!(s["solver"]["pseudo_steps"].as_u64().unwrap() >= 2);
+    let c = solver_log(&out);
+    let rel = (c[0].1 - b[0].1).abs() / b[0].1.abs();
+    assert!(rel < 1e-2, "continued {:?} vs uncut {:?}", c[0], b[0]);
+    // and without continuation either, the run stops at step 1
     let out = dir.join("stopped");
-    let (ok, msg) = run(
-        &path,
-        &out,
-        &[
-            "solver.strain_step=6e-3",
-            "solver.min_strain_step=6e-3",
-            "solver.max_iterations=1",
-            "solver.tolerance=3e-3",
-        ],
-    );
+    let mut keys = no_cuts.to_vec();
+    keys.push("solver.stabilization=none");
+    let (ok, msg) = run(&path, &out, &keys);
     assert!(!ok);
     assert!(msg.contains("step 1: no equilibrium"), "{msg}");
     assert!(msg.contains("solver.strain_step"), "{msg}");
@@ -196,6 +206,8 @@ fn bad_solver_keys_are_refused_by_name() {
         ("solver.tolerance=2", "solver.tolerance"),
         ("solver.max_iterations=0", "solver.max_iterations"),
         ("solver.tangent_drift=-1", "solver.tangent_drift"),
+        ("solver.max_pseudo_steps=0", "solver.max_pseudo_steps"),
+        ("solver.stabilization=riks", "solver.stabilization"),
         ("solver.kind=implicit", "solver.kind"),
         ("solver.step=1e-3", "step"),
     ] {

@@ -267,15 +267,19 @@ pub fn run_loaded(
     if !root {
         return Ok(summary);
     }
+    let steps = match &summary.solver {
+        Some(q) => format!(
+            "{} load steps ({} Newton iterations, {} cuts, {} past a limit point in {} pseudo-time steps)",
+            q.load_steps, q.newton_iterations, q.cuts, q.stabilized_increments, q.pseudo_steps
+        ),
+        None => format!(
+            "{} steps of {:.3e} s (stable {:.3e} s)",
+            summary.steps, summary.dt_seconds, summary.dt_stable_seconds
+        ),
+    };
     println!(
-        "done: {} elements, {} atoms, {} steps of {:.3e} s (stable {:.3e} s), {} exact relaxations, {:.1} s wall",
-        summary.elements,
-        summary.atoms_total,
-        summary.steps,
-        summary.dt_seconds,
-        summary.dt_stable_seconds,
-        summary.exact_relaxations,
-        summary.wall_seconds
+        "done: {} elements, {} atoms, {steps}, {} exact relaxations, {:.1} s wall",
+        summary.elements, summary.atoms_total, summary.exact_relaxations, summary.wall_seconds
     );
     println!(
         "peak nominal stress {:.1} MPa, final nominal strain {:.4}, {} plastic events ({} by displacement, {} by dissipation, {} by stress drop)",

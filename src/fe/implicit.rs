@@ -11,6 +11,13 @@
 //! reference)`: the residual over the reactions, the reference being the largest reaction
 //! the run has met (so an increment near zero load is judged on the run's scale). One that
 //! does not is cut in half, down to `min_fraction` of the load step ([`QuasiStatic::advance`]).
+//! Where the smallest increment fails too (a limit point: past it the static path snaps back,
+//! and there is no equilibrium near the last one), the increment is taken by pseudo-transient
+//! continuation instead ([`QuasiStatic::pseudo_transient`]): backward-Euler steps of a damped
+//! flow, `(K + δ·D)·δu = −r`, with `D` the tangent's diagonal and `δ` lowered as the residual
+//! falls (switched evolution relaxation), until the state is an equilibrium again. The flow
+//! goes downhill, so it leaves an unstable branch for a stable one, as the cells' own AQS
+//! relaxations do.
 //!
 //! The material is evaluated from its committed state at every trial
 //! ([`Material::trial`]), and only a converged increment is committed: the answer at a load
@@ -57,6 +64,9 @@ pub struct NewtonSettings {
     pub line_search: bool,
     /// Smallest increment, as a fraction of the load step, before the step fails.
     pub min_fraction: f64,
+    /// The fallback where the smallest increment fails (none: the step fails there).
+    #[serde(default)]
+    pub pseudo_transient: Option<PseudoTransient>,
 }
 
 /// A committed equilibrium: displacements (m), every element's F, P (Pa) and tangent, at
@@ -124,6 +134,10 @@ pub struct IncrementReport {
     pub evaluations: usize,
     /// The residual over the reactions after each iteration.
     pub residuals: Vec<f64>,
+    /// Pseudo-time steps, where the increment was taken by pseudo-transient continuation
+    /// (its iterations; 0 for a Newton increment).
+    #[serde(default)]
+    pub pseudo_steps: usize,
 }
 
 /// A load step: the increments it took.
@@ -141,6 +155,18 @@ impl StepReport {
 
     pub fn evaluations(&self) -> usize {
         self.increments.iter().map(|i| i.evaluations).sum()
+    }
+
+    /// Increments taken by pseudo-transient continuation.
+    pub fn stabilized(&self) -> usize {
+        self.increments
+            .iter()
+            .filter(|i| i.pseudo_steps > 0)
+            .count()
+    }
+
+    pub fn pseudo_steps(&self) -> usize {
+        self.increments.iter().map(|i| i.pseudo_steps).sum()
     }
 
     /// The last increment's final residual over the reactions.
@@ -206,8 +232,9 @@ impl QuasiStatic {
 
     /// Takes `eq` from its load to `load`: in one increment, or, where one fails, in halves
     /// (committing each that converges, and doubling again after two that converge in at
-    /// most a third of the iterations allowed). `reference` is the largest reaction norm of
-    /// the run so far (N), raised as reactions grow.
+    /// most a third of the iterations allowed). An increment that fails at the smallest size
+    /// is taken by pseudo-transient continuation, where the settings allow it. `reference` is
+    /// the largest reaction norm of the run so far (N), raised as reactions grow.
     pub fn advance<M: Material>(
         &self,
         model: &Model,
@@ -244,16 +271,34 @@ impl QuasiStatic {
                     report.increments.push(inc);
                 }
                 Err(last) => {
-                    h *= 0.5;
-                    report.cuts += 1;
                     easy = 0;
-                    if h.abs() < smallest * (1.0 - 1e-12) {
+                    if 0.5 * h.abs() >= smallest * (1.0 - 1e-12) {
+                        h *= 0.5;
+                        report.cuts += 1;
+                        continue;
+                    }
+                    let Some(pt) = self.settings.pseudo_transient else {
                         return Err(StepFailure {
                             reached: eq.load,
-                            smallest: 2.0 * h.abs(),
+                            smallest: h.abs(),
                             cuts: report.cuts,
                             last,
                         });
+                    };
+                    match self.pseudo_transient(model, eq, target, material, reference, pt) {
+                        Ok((next, inc)) => {
+                            material.commit();
+                            *eq = next;
+                            report.increments.push(inc);
+                        }
+                        Err(last) => {
+                            return Err(StepFailure {
+                                reached: eq.load,
+                                smallest: h.abs(),
+                                cuts: report.cuts,
+                                last,
+                            });
+                        }
                     }
                 }
             }
@@ -335,9 +380,12 @@ impl QuasiStatic {
                 };
                 return Ok((eq, report));
             }
+            if stagnating(&report.residuals) {
+                break;
+            }
         }
         Err(IncrementFailure::NotConverged {
-            iterations: s.max_iterations,
+            iterations: report.iterations,
             residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
             history: report.residuals,
         })
@@ -385,7 +433,8 @@ impl QuasiStatic {
         }
     }
 
-    /// Solves `K_ff·δu_f = −r_f − K_fp·δu_p` with the tangent stiffness of `tangent`.
+    /// Solves `K_ff·δu_f = −r_f − K_fp·δu_p` with the tangent stiffness of `tangent`: by
+    /// sparse Cholesky, or sparse LU where `K_ff` is not positive definite.
     fn newton_direction<E>(
         &self,
         model: &Model,
@@ -393,12 +442,25 @@ impl QuasiStatic {
         r_free: &[f64],
         delta_p: &[f64],
     ) -> Result<Vec<f64>, IncrementFailure<E>> {
+        let system = self.assemble(model, tangent, r_free, delta_p);
+        system.solve(0.0, false).ok_or(IncrementFailure::Singular)
+    }
+
+    /// The linear system `K_ff·δu_f = −r_f − K_fp·δu_p`.
+    fn assemble(
+        &self,
+        model: &Model,
+        tangent: &[Tangent],
+        r_free: &[f64],
+        delta_p: &[f64],
+    ) -> System {
         let mut rhs: Vec<f64> = r_free.iter().map(|r| -r).collect();
         let mut value_p = vec![0.0; self.free.len()];
         for (&(d, _), dp) in self.prescribed.iter().zip(delta_p) {
             value_p[d] = *dp;
         }
         let mut triplets = Vec::with_capacity(144 * model.elements());
+        let mut diagonal = vec![0.0; self.free_count];
         for (e, tet) in model.mesh.tets.iter().enumerate() {
             let k = element_stiffness(&model.geometry[e], &tangent[e]);
             let dof = |a: usize, i: usize| 3 * tet[a] as usize + i;
@@ -411,7 +473,12 @@ impl QuasiStatic {
                         for kk in 0..3 {
                             let v = k[3 * a + i][3 * b + kk];
                             match self.free[dof(b, kk)] {
-                                Some(col) => triplets.push(Triplet::new(row, col, v)),
+                                Some(col) => {
+                                    if col == row {
+                                        diagonal[row] += v;
+                                    }
+                                    triplets.push(Triplet::new(row, col, v));
+                                }
                                 None => rhs[row] -= v * value_p[dof(b, kk)],
                             }
                         }
@@ -419,25 +486,59 @@ impl QuasiStatic {
                 }
             }
         }
-        let n = self.free_count;
-        if n == 0 {
-            return Ok(Vec::new());
+        System {
+            triplets,
+            diagonal,
+            rhs,
         }
-        let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
-            .map_err(|_| IncrementFailure::Singular)?;
-        let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| rhs[i]);
+    }
+}
+
+/// An assembled `K_ff·x = rhs`, as triplets (duplicates summed), with `K_ff`'s diagonal.
+struct System {
+    triplets: Vec<Triplet<usize, usize, f64>>,
+    diagonal: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+impl System {
+    /// `x` of `(K_ff + shift·|diag K_ff|)·x = rhs`, by sparse Cholesky; where that fails, by
+    /// sparse LU unless `definite` (none then, nor where the system is singular). A degree of
+    /// freedom the diagonal has (nearly) nothing on is shifted as the mean one.
+    fn solve(&self, shift: f64, definite: bool) -> Option<Vec<f64>> {
+        let n = self.rhs.len();
+        if n == 0 {
+            return Some(Vec::new());
+        }
+        let mut triplets = std::borrow::Cow::Borrowed(&self.triplets);
+        if shift > 0.0 {
+            let mean = self.diagonal.iter().map(|d| d.abs()).sum::<f64>() / n as f64;
+            let t = triplets.to_mut();
+            for (i, d) in self.diagonal.iter().enumerate() {
+                t.push(Triplet::new(i, i, shift * d.abs().max(1e-3 * mean)));
+            }
+        }
+        let k = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets).ok()?;
+        let mut x = faer::Mat::<f64>::from_fn(n, 1, |i, _| self.rhs[i]);
         if let Ok(llt) = k.sp_cholesky(Side::Lower) {
             llt.solve_in_place(x.as_mut());
+        } else if definite {
+            return None;
         } else {
-            let lu = k.sp_lu().map_err(|_| IncrementFailure::Singular)?;
-            lu.solve_in_place(x.as_mut());
+            k.sp_lu().ok()?.solve_in_place(x.as_mut());
         }
         let out: Vec<f64> = (0..n).map(|i| x[(i, 0)]).collect();
-        if out.iter().all(|v| v.is_finite()) {
-            Ok(out)
-        } else {
-            Err(IncrementFailure::Singular)
-        }
+        out.iter().all(|v| v.is_finite()).then_some(out)
+    }
+}
+
+/// Whether the last two Newton iterations each lowered the residual by less than a tenth:
+/// past a limit point the residual stalls (1.0e-3, 8.2e-4, 8.1e-4, 7.7e-4, … on the uniaxial
+/// cube, docs/solver.md), and the iterations left would not reach the tolerance.
+fn stagnating(residuals: &[f64]) -> bool {
+    match residuals {
+        [.., a, b, c] => *b > 0.9 * a && *c > 0.9 * b,
+        _ => false,
     }
 }
 
@@ -469,5 +570,8 @@ pub fn element_stiffness(g: &TetGeometry, c: &Tangent) -> [[f64; 12]; 12] {
     k
 }
 
+mod continuation;
 #[cfg(test)]
 mod tests;
+
+pub use continuation::PseudoTransient;

@@ -191,6 +191,12 @@ pub struct SolverSummary {
     /// Increments that failed and were halved.
     pub cuts: usize,
     pub newton_iterations: usize,
+    /// Increments taken by pseudo-transient continuation (past a limit point), and their
+    /// pseudo-time steps (each an evaluation of every point).
+    #[serde(default)]
+    pub stabilized_increments: usize,
+    #[serde(default)]
+    pub pseudo_steps: usize,
     /// Evaluations of every point (Newton iterations and line-search trials).
     pub evaluations: usize,
     /// The largest final residual over the reactions of any increment.

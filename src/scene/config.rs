@@ -70,6 +70,19 @@ pub enum SolverKind {
     QuasiStatic,
 }
 
+/// What a quasi-static load step does where its smallest increment finds no equilibrium
+/// (docs/solver.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stabilization {
+    /// Pseudo-transient continuation: a damped flow at the increment's load, down to the
+    /// next stable equilibrium (past a limit point, where the static path snaps back).
+    #[default]
+    PseudoTransient,
+    /// None: the run stops there.
+    None,
+}
+
 /// The `[solver]` table. Only `kind = "quasi-static"` reads the other keys.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -90,6 +103,10 @@ pub struct SolverSpec {
     /// this (largest component) since its tangent was computed, or when it had a plastic
     /// event; else it keeps its tangent (0: a new tangent at every relaxation, full Newton).
     pub tangent_drift: f64,
+    /// Where the smallest increment finds no equilibrium.
+    pub stabilization: Stabilization,
+    /// Pseudo-time steps a stabilized increment may take.
+    pub max_pseudo_steps: usize,
 }
 
 impl Default for SolverSpec {
@@ -102,6 +119,8 @@ impl Default for SolverSpec {
             max_iterations: 12,
             line_search: true,
             tangent_drift: 1e-2,
+            stabilization: Stabilization::PseudoTransient,
+            max_pseudo_steps: 200,
         }
     }
 }
@@ -129,6 +148,12 @@ impl SolverSpec {
             max_iterations: self.max_iterations,
             line_search: self.line_search,
             min_fraction: self.min_step() / self.strain_step,
+            pseudo_transient: (self.stabilization == Stabilization::PseudoTransient).then_some(
+                crate::fe::implicit::PseudoTransient {
+                    max_steps: self.max_pseudo_steps,
+                    shift: 1.0,
+                },
+            ),
         }
     }
 
@@ -159,6 +184,12 @@ impl SolverSpec {
             return Err(value_error(
                 "solver.tangent_drift",
                 &format!("must be finite and >= 0, found {}", self.tangent_drift),
+            ));
+        }
+        if !(1..=100_000).contains(&self.max_pseudo_steps) {
+            return Err(value_error(
+                "solver.max_pseudo_steps",
+                &format!("must be in 1..=100000, found {}", self.max_pseudo_steps),
             ));
         }
         if !(1..=1000).contains(&self.max_iterations) {

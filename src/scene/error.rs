@@ -88,7 +88,7 @@ pub enum RunError {
         source: StressError,
     },
     #[error(
-        "step {step}: no equilibrium on the way from strain {from:.6} to {to:.6} (reached {reached:.6}; the increment was cut {cuts} times, to {smallest:.3e} strain): {reason}. Try a smaller solver.strain_step or solver.min_strain_step, a larger solver.max_iterations, or the explicit solver"
+        "step {step}: no equilibrium on the way from strain {from:.6} to {to:.6} (reached {reached:.6}; the increment was cut {cuts} times, to {smallest:.3e} strain): {reason}. Try a smaller solver.strain_step or solver.min_strain_step, a larger solver.max_iterations or solver.max_pseudo_steps, or the explicit solver"
     )]
     NoEquilibrium {
         step: usize,

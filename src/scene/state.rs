@@ -78,6 +78,11 @@ pub struct LoadStepLog {
     pub cuts: usize,
     pub iterations: usize,
     pub evaluations: usize,
+    /// Increments taken by pseudo-transient continuation, and their pseudo-time steps.
+    #[serde(default)]
+    pub stabilized: usize,
+    #[serde(default)]
+    pub pseudo_steps: usize,
     /// The last increment's residual over the reactions.
     pub residual: f64,
     /// Exact relaxations the step took (all its trials).
@@ -86,11 +91,11 @@ pub struct LoadStepLog {
 }
 
 impl LoadStepLog {
-    pub const HEADER: &str = "step,strain,stress_mpa,strain_step,increments,cuts,iterations,evaluations,residual,exact_relaxations,seconds";
+    pub const HEADER: &str = "step,strain,stress_mpa,strain_step,increments,cuts,iterations,evaluations,stabilized,pseudo_steps,residual,exact_relaxations,seconds";
 
     pub fn csv_line(&self) -> String {
         format!(
-            "{},{:.9e},{:.9e},{:.6e},{},{},{},{},{:.3e},{},{:.3}",
+            "{},{:.9e},{:.9e},{:.6e},{},{},{},{},{},{},{:.3e},{},{:.3}",
             self.step,
             self.strain,
             self.stress_mpa,
@@ -99,6 +104,8 @@ impl LoadStepLog {
             self.cuts,
             self.iterations,
             self.evaluations,
+            self.stabilized,
+            self.pseudo_steps,
             self.residual,
             self.exact,
             self.seconds

@@ -228,6 +228,8 @@ impl Runner<'_> {
                 increments: q.log.iter().map(|l| l.increments).sum(),
                 cuts: q.log.iter().map(|l| l.cuts).sum(),
                 newton_iterations: q.log.iter().map(|l| l.iterations).sum(),
+                stabilized_increments: q.log.iter().map(|l| l.stabilized).sum(),
+                pseudo_steps: q.log.iter().map(|l| l.pseudo_steps).sum(),
                 evaluations: q.log.iter().map(|l| l.evaluations).sum(),
                 max_residual: q.log.iter().map(|l| l.residual).fold(0.0, f64::max),
                 rigid_motions_held: self.pinned,

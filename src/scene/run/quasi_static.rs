@@ -414,21 +414,33 @@ impl Runner<'_> {
             cuts: report.cuts,
             iterations: report.iterations(),
             evaluations: report.evaluations(),
+            stabilized: report.stabilized(),
+            pseudo_steps: report.pseudo_steps(),
             residual: report.residual(),
             exact: self.s.exact - exact0,
             seconds: start.elapsed().as_secs_f64(),
         });
         record.equilibrium = Some(eq);
         self.s.quasi = Some(record);
-        if report.cuts > 0 {
-            self.progress.say(format!(
-                "step {}: strain {:.5}: {} increments, {} cut{}",
+        if report.cuts > 0 || report.stabilized() > 0 {
+            let plural = |n: usize| if n == 1 { "" } else { "s" };
+            let mut line = format!(
+                "step {}: strain {:.5}: {} increment{}, {} cut{}",
                 self.s.step,
                 self.s.strain,
                 report.increments.len(),
+                plural(report.increments.len()),
                 report.cuts,
-                if report.cuts == 1 { "" } else { "s" }
-            ));
+                plural(report.cuts)
+            );
+            if report.stabilized() > 0 {
+                line += &format!(
+                    "; past a limit point by pseudo-transient continuation ({} pseudo-time steps, stress {:.2} MPa)",
+                    report.pseudo_steps(),
+                    self.s.stress_mpa
+                );
+            }
+            self.progress.say(line);
         }
         self.after_equilibrium(service);
         Ok(())

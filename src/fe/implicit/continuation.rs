@@ -1,0 +1,141 @@
+//! Pseudo-transient continuation: the quasi-static solver's way past a limit point, where
+//! the static path snaps back and the smallest increment finds no equilibrium near the last
+//! one (docs/solver.md, "Past a limit point").
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::{Equilibrium, IncrementFailure, IncrementReport, Material, QuasiStatic};
+use crate::fe::dynamics::Model;
+use crate::fe::explicit::{Explicit, Inverted};
+
+/// The settings of pseudo-transient continuation ([`QuasiStatic::pseudo_transient`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PseudoTransient {
+    /// Pseudo-time steps (each a material evaluation) before the increment fails.
+    pub max_steps: usize,
+    /// The first shift `δ` where one is needed, in units of the tangent's diagonal.
+    pub shift: f64,
+}
+
+impl PseudoTransient {
+    /// Below this the shift is dropped: the steps are Newton's.
+    const SHIFT_FLOOR: f64 = 1e-6;
+    /// Past this the flow has stalled.
+    const SHIFT_CEILING: f64 = 1e8;
+}
+
+impl QuasiStatic {
+    /// One increment from `eq` to `load` by pseudo-transient continuation; the material is
+    /// not committed. Each pseudo-time step solves `(K_ff + δ·|diag K_ff|)·δu_f = −r_f −
+    /// K_fp·δu_p` (the prescribed increment goes in at the first, as the tangent predictor),
+    /// with `δ` raised (to `pt.shift`, then fourfold) until the shifted stiffness is positive
+    /// definite, so that the step goes downhill on the mesh's energy. A step is taken whole
+    /// when it did go downhill: the free forces' work along it (trapezoidal) is not positive,
+    /// or the residual fell. Then `δ` halves, and below `SHIFT_FLOOR` is dropped (Newton near
+    /// the equilibrium). A step that went uphill, inverted an element, failed a relaxation or
+    /// left a residual past the reactions is not taken, and `δ` is raised. The increment has
+    /// converged at the Newton tolerance.
+    pub fn pseudo_transient<M: Material>(
+        &self,
+        model: &Model,
+        eq: &Equilibrium,
+        load: f64,
+        material: &mut M,
+        reference: &mut f64,
+        pt: PseudoTransient,
+    ) -> Result<(Equilibrium, IncrementReport), IncrementFailure<M::Error>> {
+        let mut report = IncrementReport::default();
+        let (mut u, mut p, mut tangent) = (eq.u.clone(), eq.p.clone(), eq.tangent.clone());
+        let mut f: Vec<Matrix3<f64>>;
+        let mut forces = vec![Vector3::zeros(); model.nodes()];
+        model.internal_forces(&p, &mut forces);
+        let mut residual = self.residual(&forces);
+        let mut shift = 0.0;
+        let raise = |shift: f64| (4.0 * shift).max(pt.shift);
+        let mut failure = None;
+        for step in 1..=pt.max_steps {
+            let delta_p: Vec<f64> = self
+                .prescribed
+                .iter()
+                .map(|&(d, w)| w * load - u[d / 3][d % 3])
+                .collect();
+            let system = self.assemble(model, &tangent, &residual.free, &delta_p);
+            let direction = loop {
+                if let Some(x) = system.solve(shift, true) {
+                    break x;
+                }
+                shift = raise(shift);
+                if shift > PseudoTransient::SHIFT_CEILING {
+                    return Err(IncrementFailure::Singular);
+                }
+            };
+            let moving_grips = delta_p.iter().any(|d| *d != 0.0);
+            let trial = self.moved(&u, &direction, &delta_p, 1.0);
+            let f_trial = model.deformation_gradients(&trial);
+            report.evaluations += 1;
+            report.pseudo_steps = step;
+            let outcome = match Explicit::first_inverted(&f_trial) {
+                Some(Inverted { element, det }) => Err(IncrementFailure::Inverted { element, det }),
+                None => material.trial(&f_trial).map_err(IncrementFailure::Material),
+            };
+            let taken = outcome.and_then(|r| {
+                model.internal_forces(&r.p, &mut forces);
+                let next = self.residual(&forces);
+                let scale = reference.max(next.reaction_norm).max(f64::MIN_POSITIVE);
+                let work: f64 = (residual.free.iter().zip(&next.free))
+                    .zip(&direction)
+                    .map(|((a, b), d)| 0.5 * (a + b) * d)
+                    .sum();
+                let downhill = moving_grips || work <= 0.0 || next.free_norm < residual.free_norm;
+                if next.free_norm.is_finite() && next.free_norm <= scale && downhill {
+                    Ok((r, next))
+                } else {
+                    Err(IncrementFailure::NotConverged {
+                        iterations: step,
+                        residual: next.free_norm / scale,
+                        history: report.residuals.clone(),
+                    })
+                }
+            });
+            match taken {
+                Ok((r, next)) => {
+                    shift *= 0.5;
+                    if shift < PseudoTransient::SHIFT_FLOOR {
+                        shift = 0.0;
+                    }
+                    (u, f, p, tangent, residual) = (trial, f_trial, r.p, r.tangent, next);
+                    *reference = reference.max(residual.reaction_norm);
+                    let relative = residual.free_norm / reference.max(f64::MIN_POSITIVE);
+                    report.iterations = step;
+                    report.residuals.push(relative);
+                    if relative <= self.settings.tolerance {
+                        let eq = Equilibrium {
+                            u,
+                            f,
+                            p,
+                            tangent,
+                            load,
+                        };
+                        return Ok((eq, report));
+                    }
+                }
+                Err(e) => {
+                    shift = raise(shift);
+                    if shift > PseudoTransient::SHIFT_CEILING {
+                        return Err(e);
+                    }
+                    failure = Some(e);
+                }
+            }
+        }
+        match failure {
+            Some(e) if report.residuals.is_empty() => Err(e),
+            _ => Err(IncrementFailure::NotConverged {
+                iterations: pt.max_steps,
+                residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
+                history: report.residuals,
+            }),
+        }
+    }
+}
