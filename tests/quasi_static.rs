@@ -148,6 +148,7 @@ fn a_step_that_does_not_converge_is_cut_and_one_that_cannot_stops_naming_it() {
             "solver.strain_step=6e-3",
             "solver.max_iterations=1",
             "solver.tolerance=3e-3",
+            "solver.stabilization=none",
         ],
     );
     assert!(ok, "{msg}");
@@ -165,7 +166,7 @@ fn a_step_that_does_not_converge_is_cut_and_one_that_cannot_stops_naming_it() {
     assert_eq!(b[0].2, 0, "the fully converged step needs no cut");
     let rel = (a[0].1 - b[0].1).abs() / b[0].1.abs();
     assert!(rel < 1e-2, "cut {:?} vs uncut {:?}", a[0], b[0]);
-    // the same without cuts: pseudo-transient continuation takes the step, to the same
+    // with continuation (the default) the step is continued instead of cut, to the same
     // equilibrium
     let no_cuts = [
         "solver.strain_step=6e-3",
@@ -178,11 +179,12 @@ fn a_step_that_does_not_converge_is_cut_and_one_that_cannot_stops_naming_it() {
     assert!(ok, "{msg}");
     let s = summary(&out);
     assert_eq!(s["solver"]["stabilized_increments"], 1, "{}", s["solver"]);
+    assert_eq!(s["solver"]["cuts"], 0, "{}", s["solver"]);
     assert!(s["solver"]["pseudo_steps"].as_u64().unwrap() >= 2);
     let c = solver_log(&out);
     let rel = (c[0].1 - b[0].1).abs() / b[0].1.abs();
     assert!(rel < 1e-2, "continued {:?} vs uncut {:?}", c[0], b[0]);
-    // and without continuation either, the run stops at step 1
+    // and with neither cuts nor continuation, the run stops at step 1
     let out = dir.join("stopped");
     let mut keys = no_cuts.to_vec();
     keys.push("solver.stabilization=none");

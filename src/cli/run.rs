@@ -269,7 +269,7 @@ pub fn run_loaded(
     }
     let steps = match &summary.solver {
         Some(q) => format!(
-            "{} load steps ({} Newton iterations, {} cuts, {} past a limit point in {} pseudo-time steps)",
+            "{} load steps ({} Newton iterations, {} cuts, {} increments continued in {} pseudo-time steps)",
             q.load_steps, q.newton_iterations, q.cuts, q.stabilized_increments, q.pseudo_steps
         ),
         None => format!(

@@ -11,9 +11,8 @@
 //! reference)`: the residual over the reactions, the reference being the largest reaction
 //! the run has met (so an increment near zero load is judged on the run's scale). One that
 //! does not is cut in half, down to `min_fraction` of the load step ([`QuasiStatic::advance`]).
-//! Where the smallest increment fails too (a limit point: past it the static path snaps back,
-//! and there is no equilibrium near the last one), the increment is taken by pseudo-transient
-//! continuation instead ([`QuasiStatic::pseudo_transient`]): backward-Euler steps of a damped
+//! Where Newton finds no equilibrium (at a limit point the static path snaps back, and there
+//! is none near the last one), the increment is taken by pseudo-transient continuation ([`QuasiStatic::pseudo_transient`]): backward-Euler steps of a damped
 //! flow, `(K + δ·D)·δu = −r`, with `D` the tangent's diagonal and `δ` lowered as the residual
 //! falls (switched evolution relaxation), until the state is an equilibrium again. The flow
 //! goes downhill, so it leaves an unstable branch for a stable one, as the cells' own AQS
@@ -78,6 +77,16 @@ pub struct Equilibrium {
     pub p: Vec<Matrix3<f64>>,
     pub tangent: Vec<Tangent>,
     pub load: f64,
+    /// The Newton increment that reached it, if one did (the next one's secant predictor).
+    #[serde(default)]
+    pub last: Option<LastIncrement>,
+}
+
+/// A converged increment's displacements (m) and load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LastIncrement {
+    pub du: Vec<Vector3<f64>>,
+    pub dload: f64,
 }
 
 /// Why an increment failed.
@@ -128,7 +137,8 @@ impl<E: std::fmt::Display> std::fmt::Display for IncrementFailure<E> {
 /// One converged increment.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct IncrementReport {
-    /// Newton iterations (each a material evaluation, besides those of the line search).
+    /// Newton iterations (each a material evaluation, besides those of the line search; 0
+    /// for an increment taken by pseudo-transient continuation).
     pub iterations: usize,
     /// Material evaluations, line-search trials included.
     pub evaluations: usize,
@@ -232,9 +242,11 @@ impl QuasiStatic {
 
     /// Takes `eq` from its load to `load`: in one increment, or, where one fails, in halves
     /// (committing each that converges, and doubling again after two that converge in at
-    /// most a third of the iterations allowed). An increment that fails at the smallest size
-    /// is taken by pseudo-transient continuation, where the settings allow it. `reference` is
-    /// the largest reaction norm of the run so far (N), raised as reactions grow.
+    /// most a third of the iterations allowed). An increment whose Newton iterations find no
+    /// equilibrium is taken by pseudo-transient continuation instead, where the settings allow
+    /// it; one that inverts an element, fails a relaxation or cannot be continued is halved.
+    /// `reference` is the largest reaction norm of the run so far (N), raised as reactions
+    /// grow.
     pub fn advance<M: Material>(
         &self,
         model: &Model,
@@ -272,34 +284,34 @@ impl QuasiStatic {
                 }
                 Err(last) => {
                     easy = 0;
-                    if 0.5 * h.abs() >= smallest * (1.0 - 1e-12) {
-                        h *= 0.5;
-                        report.cuts += 1;
-                        continue;
-                    }
-                    let Some(pt) = self.settings.pseudo_transient else {
+                    // Newton found no equilibrium near the last one: follow the fall to the
+                    // next, where the settings allow it
+                    let continued = match (&last, self.settings.pseudo_transient) {
+                        (IncrementFailure::NotConverged { .. }, Some(pt)) => {
+                            Some(self.pseudo_transient(model, eq, target, material, reference, pt))
+                        }
+                        _ => None,
+                    };
+                    let last = match continued {
+                        Some(Ok((next, inc))) => {
+                            material.commit();
+                            *eq = next;
+                            report.increments.push(inc);
+                            continue;
+                        }
+                        Some(Err(failure)) => failure,
+                        None => last,
+                    };
+                    if 0.5 * h.abs() < smallest * (1.0 - 1e-12) {
                         return Err(StepFailure {
                             reached: eq.load,
                             smallest: h.abs(),
                             cuts: report.cuts,
                             last,
                         });
-                    };
-                    match self.pseudo_transient(model, eq, target, material, reference, pt) {
-                        Ok((next, inc)) => {
-                            material.commit();
-                            *eq = next;
-                            report.increments.push(inc);
-                        }
-                        Err(last) => {
-                            return Err(StepFailure {
-                                reached: eq.load,
-                                smallest: h.abs(),
-                                cuts: report.cuts,
-                                last,
-                            });
-                        }
                     }
+                    h *= 0.5;
+                    report.cuts += 1;
                 }
             }
         }
@@ -323,7 +335,27 @@ impl QuasiStatic {
         let mut forces = vec![Vector3::zeros(); model.nodes()];
         model.internal_forces(&p, &mut forces);
         let mut residual = self.residual(&forces);
+        let mut secant = Self::secant(eq, load);
         for iteration in 1..=s.max_iterations {
+            let predicted = match secant.take() {
+                Some(trial) => {
+                    // with the Newton correction of the residual left at `eq`
+                    let still = vec![0.0; self.prescribed.len()];
+                    let correction =
+                        self.newton_direction(model, &tangent, &residual.free, &still)?;
+                    let trial = self.moved(&trial, &correction, &still, 1.0);
+                    self.evaluate(model, trial, material, &mut forces, &mut report)
+                }
+                None => None,
+            };
+            if let Some((trial, f_trial, r, next)) = predicted {
+                residual = next;
+                (u, f, p, tangent) = (trial, f_trial, r.p, r.tangent);
+                if self.record(&residual, reference, &mut report, iteration) {
+                    return Ok((Self::reached(eq, u, f, p, tangent, load), report));
+                }
+                continue;
+            }
             // the prescribed values still to apply (all of the increment's, at the first)
             let delta_p: Vec<f64> = self
                 .prescribed
@@ -366,19 +398,8 @@ impl QuasiStatic {
                 }
                 alpha *= 0.5;
             }
-            *reference = reference.max(residual.reaction_norm);
-            let relative = residual.free_norm / reference.max(f64::MIN_POSITIVE);
-            report.iterations = iteration;
-            report.residuals.push(relative);
-            if relative <= s.tolerance {
-                let eq = Equilibrium {
-                    u,
-                    f,
-                    p,
-                    tangent,
-                    load,
-                };
-                return Ok((eq, report));
+            if self.record(&residual, reference, &mut report, iteration) {
+                return Ok((Self::reached(eq, u, f, p, tangent, load), report));
             }
             if stagnating(&report.residuals) {
                 break;
@@ -389,6 +410,83 @@ impl QuasiStatic {
             residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
             history: report.residuals,
         })
+    }
+
+    /// The secant predictor of the increment from `eq` to `load`: `eq`'s displacements moved
+    /// by the last increment's, scaled to this one, where the last went the same way (the
+    /// prescribed ones land on `weight × load`, as they are linear in the load). Its error
+    /// is the path's curvature, where the tangent predictor's is the tangent's staleness.
+    /// The residual left at `eq` (within the tolerance) is corrected by a Newton step on
+    /// top.
+    fn secant(eq: &Equilibrium, load: f64) -> Option<Vec<Vector3<f64>>> {
+        let last = eq.last.as_ref()?;
+        let ratio = (load - eq.load) / last.dload;
+        (ratio > 0.0 && ratio.is_finite()).then(|| {
+            eq.u.iter()
+                .zip(&last.du)
+                .map(|(u, du)| u + du * ratio)
+                .collect()
+        })
+    }
+
+    /// The material at displacements `trial`, with its residual, if it answers and no element
+    /// is inverted.
+    fn evaluate<M: Material>(
+        &self,
+        model: &Model,
+        trial: Vec<Vector3<f64>>,
+        material: &mut M,
+        forces: &mut [Vector3<f64>],
+        report: &mut IncrementReport,
+    ) -> Option<Evaluated> {
+        let f = model.deformation_gradients(&trial);
+        if Explicit::first_inverted(&f).is_some() {
+            return None;
+        }
+        report.evaluations += 1;
+        let r = material.trial(&f).ok()?;
+        model.internal_forces(&r.p, forces);
+        let residual = self.residual(forces);
+        Some((trial, f, r, residual))
+    }
+
+    /// Records the residual after `iteration` (raising the reference to the reactions);
+    /// whether it meets the tolerance.
+    fn record(
+        &self,
+        residual: &Residual,
+        reference: &mut f64,
+        report: &mut IncrementReport,
+        iteration: usize,
+    ) -> bool {
+        *reference = reference.max(residual.reaction_norm);
+        let relative = residual.free_norm / reference.max(f64::MIN_POSITIVE);
+        report.iterations = iteration;
+        report.residuals.push(relative);
+        relative <= self.settings.tolerance
+    }
+
+    /// The equilibrium an increment from `from` reached, with that increment.
+    fn reached(
+        from: &Equilibrium,
+        u: Vec<Vector3<f64>>,
+        f: Vec<Matrix3<f64>>,
+        p: Vec<Matrix3<f64>>,
+        tangent: Vec<Tangent>,
+        load: f64,
+    ) -> Equilibrium {
+        let last = (load != from.load).then(|| LastIncrement {
+            du: u.iter().zip(&from.u).map(|(a, b)| a - b).collect(),
+            dload: load - from.load,
+        });
+        Equilibrium {
+            u,
+            f,
+            p,
+            tangent,
+            load,
+            last,
+        }
     }
 
     /// `u` moved by `alpha` times the free direction and the prescribed increment.
@@ -541,6 +639,9 @@ fn stagnating(residuals: &[f64]) -> bool {
         _ => false,
     }
 }
+
+/// A trial's displacements, F, the material's answer and the residual.
+type Evaluated = (Vec<Vector3<f64>>, Vec<Matrix3<f64>>, Response, Residual);
 
 struct Residual {
     free: Vec<f64>,

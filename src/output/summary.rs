@@ -197,7 +197,8 @@ pub struct SolverSummary {
     pub stabilized_increments: usize,
     #[serde(default)]
     pub pseudo_steps: usize,
-    /// Evaluations of every point (Newton iterations and line-search trials).
+    /// Evaluations of the mesh (Newton iterations, line-search trials, pseudo-time steps and
+    /// the tries that failed).
     pub evaluations: usize,
     /// The largest final residual over the reactions of any increment.
     pub max_residual: f64,

@@ -107,15 +107,16 @@ impl QuasiStatic {
                     (u, f, p, tangent, residual) = (trial, f_trial, r.p, r.tangent, next);
                     *reference = reference.max(residual.reaction_norm);
                     let relative = residual.free_norm / reference.max(f64::MIN_POSITIVE);
-                    report.iterations = step;
                     report.residuals.push(relative);
                     if relative <= self.settings.tolerance {
+                        // (no secant predictor from a fall)
                         let eq = Equilibrium {
                             u,
                             f,
                             p,
                             tangent,
                             load,
+                            last: None,
                         };
                         return Ok((eq, report));
                     }

@@ -116,6 +116,7 @@ fn at_rest(model: &Model, material: &NeoHooke) -> Equilibrium {
         p,
         tangent,
         load: 0.0,
+        last: None,
     }
 }
 
@@ -394,6 +395,7 @@ fn pseudo_transient_continuation_takes_a_snap_back_that_newton_cannot() {
             p: (0..n).map(|e| m.stress(e, &i)).collect(),
             tangent: (0..n).map(|e| m.tangent(e, &i)).collect(),
             load: 0.0,
+            last: None,
         }
     };
     let tolerance = 1e-8;
@@ -474,4 +476,76 @@ fn pseudo_transient_continuation_takes_a_snap_back_that_newton_cannot() {
         stretch(true),
         stretch(false)
     );
+}
+
+/// A linear material, `P = C:(F − I)`, that reports a tangent 1.3 times too stiff in `xx`-`xx`
+/// (as a point keeps a stale one).
+struct StaleLinear {
+    c: Tangent,
+}
+
+impl Material for StaleLinear {
+    type Error = TooFar;
+    fn trial(&mut self, f: &[Matrix3<f64>]) -> Result<Response, TooFar> {
+        let stress = |f: &Matrix3<f64>| {
+            let e = f - Matrix3::identity();
+            Matrix3::from_fn(|i, j| {
+                (0..9)
+                    .map(|kl| self.c[3 * i + j][kl] * e[(kl / 3, kl % 3)])
+                    .sum()
+            })
+        };
+        let mut stale = self.c;
+        stale[0][0] *= 1.3;
+        Ok(Response {
+            p: f.iter().map(stress).collect(),
+            tangent: vec![stale; f.len()],
+        })
+    }
+
+    fn commit(&mut self) {}
+}
+
+#[test]
+fn the_secant_predictor_follows_a_linear_path_whatever_the_tangent() {
+    let (model, dofs) = clamped_bar();
+    let n = model.elements();
+    let mut material = StaleLinear {
+        c: NeoHooke::new(n, None).tangent(&Matrix3::identity()),
+    };
+    let solver = QuasiStatic::new(
+        &dofs,
+        NewtonSettings {
+            tolerance: 1e-9,
+            ..settings()
+        },
+    );
+    let first = material.trial(&vec![Matrix3::identity(); n]).unwrap();
+    let mut eq = Equilibrium {
+        u: vec![Vector3::zeros(); model.nodes()],
+        f: vec![Matrix3::identity(); n],
+        p: first.p,
+        tangent: first.tangent,
+        load: 0.0,
+        last: None,
+    };
+    let mut reference = 0.0;
+    // the first increment has only the (stale) tangent predictor: linear convergence
+    let a = solver
+        .advance(&model, &mut eq, 0.01, &mut material, &mut reference)
+        .unwrap();
+    assert!(a.iterations() >= 8, "{a:?}");
+    assert!(eq.last.is_some());
+    // the next, of another size, lands on the linear path at once, up to the error the
+    // last increment left (within the tolerance, scaled by the sizes' ratio)
+    let b = solver
+        .advance(&model, &mut eq, 0.025, &mut material, &mut reference)
+        .unwrap();
+    assert!(b.increments[0].residuals[0] < 3e-8, "{b:?}");
+    assert!(3 * b.iterations() <= a.iterations(), "{b:?} vs {a:?}");
+    // and a reversal goes back to the tangent predictor
+    let c = solver
+        .advance(&model, &mut eq, 0.02, &mut material, &mut reference)
+        .unwrap();
+    assert!(c.iterations() >= 3, "{c:?}");
 }

@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::Runner;
 use crate::atomistic::minimise::MinimiserKind;
-use crate::fe::implicit::{Equilibrium, Material, Response, StepFailure, Tangent};
+use crate::fe::implicit::{Equilibrium, Material, Response, StepFailure, StepReport, Tangent};
 use crate::parallel::Ranks;
 use crate::scene::Scene;
 use crate::scene::error::RunError;
@@ -271,6 +271,7 @@ impl Runner<'_> {
             p: first.p,
             tangent: first.tangent,
             load: 0.0,
+            last: None,
         };
         let settled = solver.increment(model, &eq, 0.0, &mut cells, &mut reference);
         let (eq, report) = settled.map_err(|e| RunError::NoEquilibrium {
@@ -339,6 +340,7 @@ impl Runner<'_> {
         let target = self.next_strain(leg, direction);
         let from = self.s.strain;
         let mut record = self.s.quasi.take().unwrap_or_default();
+        let evaluated = record.point_evaluations;
         let mut eq = record
             .equilibrium
             .take()
@@ -413,7 +415,9 @@ impl Runner<'_> {
             increments: report.increments.len(),
             cuts: report.cuts,
             iterations: report.iterations(),
-            evaluations: report.evaluations(),
+            // every evaluation of the mesh, those of the tries that failed included
+            evaluations: ((record.point_evaluations - evaluated) / self.model.elements() as u64)
+                as usize,
             stabilized: report.stabilized(),
             pseudo_steps: report.pseudo_steps(),
             residual: report.residual(),
@@ -422,6 +426,13 @@ impl Runner<'_> {
         });
         record.equilibrium = Some(eq);
         self.s.quasi = Some(record);
+        self.say_step(&report);
+        self.after_equilibrium(service);
+        Ok(())
+    }
+
+    /// A progress line for a load step that was cut or continued.
+    fn say_step(&self, report: &StepReport) {
         if report.cuts > 0 || report.stabilized() > 0 {
             let plural = |n: usize| if n == 1 { "" } else { "s" };
             let mut line = format!(
@@ -435,15 +446,13 @@ impl Runner<'_> {
             );
             if report.stabilized() > 0 {
                 line += &format!(
-                    "; past a limit point by pseudo-transient continuation ({} pseudo-time steps, stress {:.2} MPa)",
+                    "; no equilibrium near the last one: continued ({} pseudo-time steps), stress {:.2} MPa",
                     report.pseudo_steps(),
                     self.s.stress_mpa
                 );
             }
             self.progress.say(line);
         }
-        self.after_equilibrium(service);
-        Ok(())
     }
 
     /// The loop state of a converged equilibrium at nominal strain `strain`: displacements
