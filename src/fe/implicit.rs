@@ -12,11 +12,11 @@
 //! the run has met (so an increment near zero load is judged on the run's scale). One that
 //! does not is cut in half, down to `min_fraction` of the load step ([`QuasiStatic::advance`]).
 //! Where Newton finds no equilibrium (at a limit point the static path snaps back, and there
-//! is none near the last one), the increment is taken by pseudo-transient continuation ([`QuasiStatic::pseudo_transient`]): backward-Euler steps of a damped
-//! flow, `(K + δ·D)·δu = −r`, with `D` the tangent's diagonal and `δ` lowered as the residual
-//! falls (switched evolution relaxation), until the state is an equilibrium again. The flow
-//! goes downhill, so it leaves an unstable branch for a stable one, as the cells' own AQS
-//! relaxations do.
+//! is none near the last one), the increment is taken by pseudo-transient continuation
+//! instead ([`QuasiStatic::pseudo_transient`]): backward-Euler steps of a damped flow,
+//! `(K + δ·D)·δu = −r`, with `D` the tangent's diagonal and `δ` just large enough for a
+//! downhill step, until the state is an equilibrium again. The flow goes downhill, so it
+//! leaves an unstable branch for a stable one, as the cells' own AQS relaxations do.
 //!
 //! The material is evaluated from its committed state at every trial
 //! ([`Material::trial`]), and only a converged increment is committed: the answer at a load
@@ -63,7 +63,8 @@ pub struct NewtonSettings {
     pub line_search: bool,
     /// Smallest increment, as a fraction of the load step, before the step fails.
     pub min_fraction: f64,
-    /// The fallback where the smallest increment fails (none: the step fails there).
+    /// What takes an increment whose Newton iterations find no equilibrium (none: it is
+    /// cut).
     #[serde(default)]
     pub pseudo_transient: Option<PseudoTransient>,
 }

@@ -70,7 +70,7 @@ pub enum SolverKind {
     QuasiStatic,
 }
 
-/// What a quasi-static load step does where its smallest increment finds no equilibrium
+/// What a quasi-static increment does where Newton finds no equilibrium near the last one
 /// (docs/solver.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -79,7 +79,7 @@ pub enum Stabilization {
     /// next stable equilibrium (past a limit point, where the static path snaps back).
     #[default]
     PseudoTransient,
-    /// None: the run stops there.
+    /// None: the increment is cut (down to `min_strain_step`, then the run stops).
     None,
 }
 
@@ -103,7 +103,7 @@ pub struct SolverSpec {
     /// this (largest component) since its tangent was computed, or when it had a plastic
     /// event; else it keeps its tangent (0: a new tangent at every relaxation, full Newton).
     pub tangent_drift: f64,
-    /// Where the smallest increment finds no equilibrium.
+    /// Where Newton finds no equilibrium near the last one.
     pub stabilization: Stabilization,
     /// Pseudo-time steps a stabilized increment may take.
     pub max_pseudo_steps: usize,

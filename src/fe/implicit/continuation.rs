@@ -1,6 +1,6 @@
 //! Pseudo-transient continuation: the quasi-static solver's way past a limit point, where
-//! the static path snaps back and the smallest increment finds no equilibrium near the last
-//! one (docs/solver.md, "Past a limit point").
+//! the static path snaps back and Newton finds no equilibrium near the last one
+//! (docs/solver.md, "Past a limit point").
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
