@@ -191,8 +191,8 @@ pub struct SolverSummary {
     /// Increments that failed and were halved.
     pub cuts: usize,
     pub newton_iterations: usize,
-    /// Increments taken by pseudo-transient continuation (past a limit point), and their
-    /// pseudo-time steps (each an evaluation of every point).
+    /// Increments taken by pseudo-transient continuation (where Newton found no equilibrium
+    /// near the last one), and their pseudo-time steps (each an evaluation of the mesh).
     #[serde(default)]
     pub stabilized_increments: usize,
     #[serde(default)]
