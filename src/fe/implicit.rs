@@ -358,11 +358,7 @@ impl QuasiStatic {
                 continue;
             }
             // the prescribed values still to apply (all of the increment's, at the first)
-            let delta_p: Vec<f64> = self
-                .prescribed
-                .iter()
-                .map(|&(d, w)| w * load - u[d / 3][d % 3])
-                .collect();
+            let delta_p = self.prescribed_left(&u, load);
             let direction = self.newton_direction(model, &tangent, &residual.free, &delta_p)?;
             let merit0 = residual.free_norm;
             let mut alpha = 1.0;
@@ -488,6 +484,14 @@ impl QuasiStatic {
             load,
             last,
         }
+    }
+
+    /// The prescribed displacements still to apply to `u` to reach `load`.
+    fn prescribed_left(&self, u: &[Vector3<f64>], load: f64) -> Vec<f64> {
+        self.prescribed
+            .iter()
+            .map(|&(d, w)| w * load - u[d / 3][d % 3])
+            .collect()
     }
 
     /// `u` moved by `alpha` times the free direction and the prescribed increment.

@@ -55,11 +55,7 @@ impl QuasiStatic {
         let raise = |shift: f64| (4.0 * shift).max(pt.shift);
         let mut failure = None;
         for step in 1..=pt.max_steps {
-            let delta_p: Vec<f64> = self
-                .prescribed
-                .iter()
-                .map(|&(d, w)| w * load - u[d / 3][d % 3])
-                .collect();
+            let delta_p = self.prescribed_left(&u, load);
             let system = self.assemble(model, &tangent, &residual.free, &delta_p);
             let direction = loop {
                 if let Some(x) = system.solve(shift, true) {
