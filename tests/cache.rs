@@ -111,6 +111,39 @@ fn a_stored_key_returns_the_stored_exact_result() {
 }
 
 #[test]
+fn asked_for_exact_answers_the_cache_relaxes_what_it_would_serve_and_learns_from_it() {
+    // (what the quasi-static solver asks where served answers stall Newton, docs/solver.md)
+    let lib = common::reference_library();
+    let svc = cached(&lib, true);
+    let q = random_rotation(&mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+    let f = Matrix3::new(1.002, 0.001, 0.0015, 0.0, 0.999, 0.0005, 0.0, 0.0, 1.001);
+    svc.evaluate(&mut PointState::new(0, &lib.cells[0], q), &f)
+        .unwrap();
+    let near = f + Matrix3::new(2e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    // would be served without the request (below), and is relaxed with it
+    svc.set_exact_only(true);
+    let mut second = PointState::new(1, &lib.cells[0], q);
+    let relaxed = svc.evaluate(&mut second, &near).unwrap();
+    assert_eq!(
+        relaxed.provenance,
+        Provenance::Relaxed {
+            fallback: Some(mstz::stress::Fallback::Requested)
+        }
+    );
+    let st = svc.stats();
+    assert_eq!((st.hits, st.exact_requested, st.entries), (0, 1, 2));
+    // the prediction it replaced was checked, as a re-check's is
+    assert_eq!(st.checked_predictions, 1);
+    svc.set_exact_only(false);
+    let hit = svc
+        .evaluate(&mut PointState::new(2, &lib.cells[0], q), &near)
+        .unwrap();
+    assert!(hit.provenance.is_served(), "{:?}", hit.provenance);
+    assert!((hit.p - relaxed.p).norm() < 1e-12 * relaxed.p.norm());
+    assert_eq!(svc.stats().hits, 1);
+}
+
+#[test]
 fn a_step_across_a_plastic_event_is_not_served() {
     let lib = common::reference_library();
     // Radii small enough that A is relaxed within about a step of its event, so that the

@@ -1,7 +1,8 @@
 //! The quasi-static solver as a user runs it (`[solver] kind = "quasi-static"`): every load
 //! step converged within the tolerance and logged; the elastic response independent of the
 //! load step; a step that does not converge cut in halves, and one that cannot stops the run
-//! naming the step; bad `[solver]` keys refused by name. The solver's own identities (the
+//! naming the step; bad `[solver]` keys refused by name; with the cache, steps converged at a
+//! tight tolerance. The solver's own identities (the
 //! patch test, quadratic convergence, step cutting against an uncut run) are the unit tests
 //! of src/fe/implicit/tests.rs; resume and MPI are in tests/checkpoint.rs and tests/mpi.rs.
 
@@ -256,4 +257,38 @@ fn shear_through_yield_and_back_leaves_a_residual_strain() {
         last.abs() < 0.05 * peak,
         "unloaded to about zero: {last} of peak {peak}"
     );
+}
+
+#[test]
+fn with_the_cache_load_steps_converge_at_a_tight_tolerance_with_answers_served() {
+    // Many re-checks: points switch between served and relaxed from one iterate to the
+    // next, by up to 1e-3 of their stress, against a tolerance below that. Where Newton
+    // stalls on served answers it asks for exact ones (docs/solver.md, "The cache"; the
+    // solver's side is a unit test of src/fe/implicit/tests.rs, the cache's in
+    // tests/cache.rs).
+    let dir = scratch("qs-cache");
+    let path = scene(&dir, "cached", "x", "clamped", 0.05);
+    let out = dir.join("out");
+    let (ok, msg) = run(
+        &path,
+        &out,
+        &[
+            "solver.strain_step=2e-3",
+            "solver.tolerance=1e-6",
+            "cache.enabled=true",
+            "cache.tolerance=0.04",
+            "cache.trust_radius=8e-3",
+            "cache.max_radius=3.2e-2",
+            "cache.recheck_fraction=0.3",
+        ],
+    );
+    assert!(ok, "{msg}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    let cache = &s["cache"];
+    assert!(cache["hits"].as_u64().unwrap() > 0, "{cache}");
+    assert!(cache["exact_recheck"].as_u64().unwrap() > 0, "{cache}");
+    let log = solver_log(&out);
+    assert_eq!(log.len(), 25);
+    assert!(log.iter().all(|r| r.3 <= 1e-6), "every step converged");
 }

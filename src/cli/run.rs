@@ -293,7 +293,7 @@ pub fn run_loaded(
     if let Some(report) = &summary.cache {
         let st = &report.stats;
         println!(
-            "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} look-ahead, {} re-checks), {} entries, {} branches",
+            "cache: hit rate {:.1} % ({} hits, {} exact: {} no entry, {} outside radius, {} error estimate, {} near instability, {} look-ahead, {} re-checks, {} asked for by the solver), {} entries, {} branches",
             100.0 * st.hit_rate(),
             st.hits,
             st.queries - st.hits,
@@ -303,6 +303,7 @@ pub fn run_loaded(
             st.exact_near_instability,
             st.exact_lookahead,
             st.exact_recheck,
+            st.exact_requested,
             st.entries,
             st.branches
         );

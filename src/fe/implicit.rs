@@ -51,6 +51,13 @@ pub trait Material {
     fn trial(&mut self, f: &[Matrix3<f64>]) -> Result<Response, Self::Error>;
     /// Makes the last trial the committed state.
     fn commit(&mut self);
+    /// Makes the trials exact until the next commit, where the last one was not (a cache
+    /// served some points): returns whether anything changed. Newton asks where its residual
+    /// stalls, as approximate answers that are not one smooth function of F set a floor to
+    /// it.
+    fn refine(&mut self) -> bool {
+        false
+    }
 }
 
 /// The Newton–Raphson settings (the scene's `[solver]` table).
@@ -337,7 +344,11 @@ impl QuasiStatic {
         model.internal_forces(&p, &mut forces);
         let mut residual = self.residual(&forces);
         let mut secant = Self::secant(eq, load);
-        for iteration in 1..=s.max_iterations {
+        // iterations allowed, and the first iteration since the material was refined
+        let (mut budget, mut since) = (s.max_iterations, 1);
+        let mut iteration = 0;
+        while iteration < budget {
+            iteration += 1;
             let predicted = match secant.take() {
                 Some(trial) => {
                     // with the Newton correction of the residual left at `eq`
@@ -362,7 +373,7 @@ impl QuasiStatic {
             let direction = self.newton_direction(model, &tangent, &residual.free, &delta_p)?;
             let merit0 = residual.free_norm;
             let mut alpha = 1.0;
-            let searching = s.line_search && iteration > 1;
+            let searching = s.line_search && iteration > since;
             loop {
                 let trial = self.moved(&u, &direction, &delta_p, alpha);
                 let f_trial = model.deformation_gradients(&trial);
@@ -398,7 +409,11 @@ impl QuasiStatic {
             if self.record(&residual, reference, &mut report, iteration) {
                 return Ok((Self::reached(eq, u, f, p, tangent, load), report));
             }
-            if stagnating(&report.residuals) {
+            let stalled = stagnating(&report.residuals[since - 1..]);
+            if (stalled || iteration == budget) && material.refine() {
+                // the residual was of approximate answers: go on with exact ones
+                (budget, since) = (iteration + s.max_iterations, iteration + 1);
+            } else if stalled {
                 break;
             }
         }

@@ -40,6 +40,9 @@ pub enum Fallback {
     Lookahead,
     /// Drawn for a random re-check of what would have been served.
     Recheck,
+    /// The caller asked for exact answers: the quasi-static solver, where its residual
+    /// stalled on served ones (docs/solver.md, "The cache").
+    Requested,
 }
 
 /// How a stress was obtained.

@@ -75,6 +75,12 @@ pub trait RunService: StressService {
         let _ = room;
     }
 
+    /// While `on`, every point is relaxed exactly, none served
+    /// ([`CachedService::set_exact_only`]; a service without a cache relaxes them anyway).
+    fn set_exact_only(&self, on: bool) {
+        let _ = on;
+    }
+
     /// Takes what the service keeps of library cells `cells` (a cache's branches), for the
     /// rank their points move to (none: it keeps nothing per cell).
     fn take_cells(&self, _cells: &[usize]) -> Option<CacheCells> {
@@ -129,6 +135,10 @@ impl RunService for CachedService {
         self.exact.set_factor_room(room)
     }
 
+    fn set_exact_only(&self, on: bool) {
+        CachedService::set_exact_only(self, on)
+    }
+
     fn point_tangent(&self, state: &PointState, f: &Matrix3<f64>) -> Option<[[f64; 9]; 9]> {
         self.exact.tangent(state, f)
     }
@@ -167,6 +177,12 @@ impl RunService for Service {
 
     fn set_factor_room(&self, room: usize) {
         self.exact().set_factor_room(room)
+    }
+
+    fn set_exact_only(&self, on: bool) {
+        if let Some(c) = self.cache() {
+            c.set_exact_only(on)
+        }
     }
 
     fn take_cells(&self, cells: &[usize]) -> Option<CacheCells> {

@@ -53,6 +53,8 @@ struct Cells<'r> {
     trial_sigma: Vec<Matrix3<f64>>,
     trial_relaxed: Vec<bool>,
     sigma: Vec<Matrix3<f64>>,
+    /// The service relaxes every point until the next commit ([`Material::refine`]).
+    refined: bool,
 }
 
 impl<'r> Cells<'r> {
@@ -191,6 +193,28 @@ impl Material for Cells<'_> {
         std::mem::swap(&mut self.tangents, &mut self.trial_tangents);
         std::mem::swap(&mut self.tangent_at, &mut self.trial_tangent_at);
         self.sigma.clone_from(&self.trial_sigma);
+        if std::mem::take(&mut self.refined) {
+            self.service.set_exact_only(false);
+        }
+    }
+
+    /// Where the cache served some points in the last trial, the service relaxes every point
+    /// until the next commit. The same on every rank: `trial_relaxed` is gathered.
+    fn refine(&mut self) -> bool {
+        if self.refined || self.trial_relaxed.iter().all(|&r| r) {
+            return false;
+        }
+        self.service.set_exact_only(true);
+        self.refined = true;
+        true
+    }
+}
+
+impl Drop for Cells<'_> {
+    fn drop(&mut self) {
+        if self.refined {
+            self.service.set_exact_only(false);
+        }
     }
 }
 
@@ -229,6 +253,7 @@ impl<'r> Cells<'r> {
             trial_sigma: sigma.clone(),
             trial_relaxed: Vec::new(),
             sigma,
+            refined: false,
         }
     }
 }

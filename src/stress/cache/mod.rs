@@ -38,6 +38,7 @@ mod stats;
 mod store;
 pub mod track;
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{OnceLock, RwLock};
 
 use kiddo::SquaredEuclidean;
@@ -97,6 +98,8 @@ pub struct CachedService {
     library_cells: Vec<GlassCell>,
     library_fingerprint: u32,
     store: RwLock<Store>,
+    /// Every point is relaxed until this is lowered ([`CachedService::set_exact_only`]).
+    exact_only: AtomicBool,
 }
 
 impl CachedService {
@@ -124,7 +127,19 @@ impl CachedService {
             library_cells: library.cells.clone(),
             library_fingerprint: library.fingerprint(),
             store: RwLock::new(Store::default()),
+            exact_only: AtomicBool::new(false),
         }
+    }
+
+    /// While `on`, every point is relaxed exactly ([`Fallback::Requested`]); the lookups are
+    /// still made, so each relaxation is stored and checks the prediction it replaced.
+    pub fn set_exact_only(&self, on: bool) {
+        self.exact_only.store(on, Ordering::Relaxed);
+    }
+
+    /// Whether [`CachedService::set_exact_only`] holds.
+    pub fn exact_only(&self) -> bool {
+        self.exact_only.load(Ordering::Relaxed)
     }
 
     /// A copy of the counters.
@@ -252,8 +267,13 @@ impl CachedService {
             recheck: self.draw_recheck(state.point, state.counters.evaluations + track.queries),
             spread: &spread,
         };
+        let decision = if self.exact_only() {
+            Decision::Relax(Fallback::Requested)
+        } else {
+            self.policy.decide(&query)
+        };
         Lookup {
-            decision: self.policy.decide(&query),
+            decision,
             e,
             prediction,
         }

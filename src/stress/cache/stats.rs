@@ -24,6 +24,9 @@ pub struct CacheStats {
     #[serde(default)]
     pub lowest_mode_skipped: u64,
     pub exact_recheck: u64,
+    /// Relaxed because the caller asked for exact answers ([`Fallback::Requested`]).
+    #[serde(default)]
+    pub exact_requested: u64,
     pub exact_disabled: u64,
     /// Exact results not stored because they missed the force tolerance.
     pub not_stored_unconverged: u64,
@@ -65,6 +68,7 @@ impl CacheStats {
             Fallback::NearInstability => &mut self.exact_near_instability,
             Fallback::Lookahead => &mut self.exact_lookahead,
             Fallback::Recheck => &mut self.exact_recheck,
+            Fallback::Requested => &mut self.exact_requested,
         };
         *counter += 1;
     }
@@ -90,6 +94,7 @@ impl CacheStats {
             (&mut self.lowest_mode_estimates, o.lowest_mode_estimates),
             (&mut self.lowest_mode_skipped, o.lowest_mode_skipped),
             (&mut self.exact_recheck, o.exact_recheck),
+            (&mut self.exact_requested, o.exact_requested),
             (&mut self.exact_disabled, o.exact_disabled),
             (&mut self.not_stored_unconverged, o.not_stored_unconverged),
             (&mut self.plastic_events, o.plastic_events),
