@@ -292,3 +292,36 @@ fn with_the_cache_load_steps_converge_at_a_tight_tolerance_with_answers_served()
     assert_eq!(log.len(), 25);
     assert!(log.iter().all(|r| r.3 <= 1e-6), "every step converged");
 }
+
+#[test]
+fn overwriting_a_quasi_static_run_leaves_none_of_its_solver_log() {
+    // A run that replaces a quasi-static one, explicit here, must not leave the old run's
+    // solver.csv beside its own outputs; without --overwrite that log alone protects it.
+    let dir = scratch("qs-overwrite");
+    let path = scene(&dir, "over", "z", "free", 0.002);
+    let out = dir.join("out");
+    let (ok, msg) = run(&path, &out, &[]);
+    assert!(ok, "{msg}");
+    assert!(out.join("solver.csv").is_file());
+    for name in ["summary.json", "stress_strain.csv", "stress_strain.png"] {
+        let _ = std::fs::remove_file(out.join(name));
+    }
+    let (ok, _, err) = mstz(&[
+        "run",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("solver.csv"), "{err}");
+    let (ok, msg) = run(
+        &path,
+        &out,
+        &["solver.kind=\"explicit\"", "time.max_steps=3"],
+    );
+    assert!(ok, "{msg}");
+    assert!(msg.contains("solver.csv"), "{msg}");
+    assert!(
+        !out.join("solver.csv").exists(),
+        "the old solver.csv is left"
+    );
+}

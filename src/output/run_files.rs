@@ -135,6 +135,9 @@ impl RunIdentity {
     }
 }
 
+/// The quasi-static solver's record in a run folder, a line per load step.
+pub const SOLVER_LOG: &str = "solver.csv";
+
 /// The names a run writes in its folder (besides the lock): what `--overwrite` deletes and
 /// what makes a folder hold an earlier run.
 pub const RUN_OUTPUTS: &[&str] = &[
@@ -149,6 +152,7 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "maps",
     "clusters.csv",
     "clusters",
+    SOLVER_LOG,
     IDENTITY_FILE,
 ];
 

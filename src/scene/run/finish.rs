@@ -4,7 +4,7 @@ use std::time::{Duration, Instant};
 
 use super::Runner;
 use crate::diagnostics::report::write_report;
-use crate::output::run_files::OutputError;
+use crate::output::run_files::{OutputError, SOLVER_LOG};
 use crate::output::summary::{
     EventCounts, FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
 };
@@ -268,6 +268,3 @@ impl Runner<'_> {
         Ok(())
     }
 }
-
-/// The quasi-static solver's record in a run folder.
-pub const SOLVER_LOG: &str = "solver.csv";
