@@ -463,6 +463,68 @@ fn resume_checks_the_files_it_continues() {
     assert!(runs[3].join("checkpoint.mstzckpt").is_file());
 }
 
+/// A checkpoint resumes from another working directory and with its library file written
+/// again (another build, the same glasses): the run started from a scene given by a path
+/// relative to its folder, with a mesh file beside it, and still ends bitwise as an
+/// uninterrupted run. A library with other glasses is refused, and so is a scene whose mesh
+/// file has gone, by name.
+#[test]
+fn a_run_resumes_from_another_folder_and_with_its_library_rebuilt() {
+    let dir = scratch("checkpoint-moved");
+    // (a cube of six tetrahedra with the node sets `zmin` and `zmax`)
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube-grips.msh");
+    std::fs::copy(data, dir.join("cube.msh")).unwrap();
+    let box_mesh = "kind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\ndivisions = [1, 1, 2]";
+    assert!(SCENE.contains(box_mesh));
+    let text = std::fs::read_to_string(scene(&dir, "newton", true))
+        .unwrap()
+        .replace(
+            box_mesh,
+            "kind = \"gmsh\"\nfile = \"cube.msh\"\nscale = 1e-7",
+        );
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, text).unwrap();
+    let reference = reference_run(&scene, &dir);
+    let runs: Vec<PathBuf> = (0..3).map(|i| dir.join(format!("killed-{i}"))).collect();
+    for out in &runs {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_mstz"))
+            .args(["run", "scene.toml", "--out"])
+            .arg(out.file_name().unwrap())
+            .arg("--quiet")
+            .current_dir(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        wait_for_checkpoint(&mut child, out);
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
+    // The library file written again: the same glasses, another build time and version.
+    let path = dir.join("test.mstzlib");
+    let mut library = mstz::rs_cell::Library::load(&path).unwrap();
+    library.build_seconds += 12.5;
+    library.built_by = "another build".into();
+    library.save(&path).unwrap();
+    // (`try_resume` runs in the crate's folder, not the one the runs started in)
+    let (ok, err) = try_resume(&runs[0]);
+    assert!(ok, "{err}");
+    assert_same(&reference, &runs[0]);
+    // Other glasses: refused.
+    library.cells[0].positions[3][1] += 1e-9;
+    library.save(&path).unwrap();
+    let (ok, err) = try_resume(&runs[1]);
+    assert!(!ok && err.contains("different RS-cell library"), "{err}");
+    // The mesh file gone: refused, naming it.
+    std::fs::remove_file(dir.join("cube.msh")).unwrap();
+    let (ok, err) = try_resume(&runs[2]);
+    assert!(
+        !ok && err.contains("mesh") && err.contains("cube.msh") && err.contains("not there"),
+        "{err}"
+    );
+    assert!(runs[2].join("checkpoint.mstzckpt").is_file());
+}
+
 /// A run that cannot start says why in its folder: summary.json with status `failed`, the
 /// message and the stage.
 #[test]

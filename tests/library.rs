@@ -67,6 +67,19 @@ fn glasses_are_stress_free_deterministic_and_round_trip() {
     }
     // distinct glasses
     assert_ne!(a.cells[0].positions, a.cells[1].positions);
+    // The fingerprint that cache files and checkpoints record is the glasses': the two builds
+    // took different times, yet have the same; one atom moved by 1e-12 changes it.
+    let (fa, fb) = (a.fingerprints(), b.fingerprints());
+    assert_ne!(a.build_seconds, b.build_seconds);
+    assert_eq!(a.fingerprint(), b.fingerprint());
+    assert!(fb.names(fa.current()));
+    let mut moved = a.clone();
+    moved.cells[1].positions[7][2] += 1e-12;
+    assert!(!fa.names(moved.fingerprint()));
+    assert!(!moved.fingerprints().names(fa.current()));
+    // What older files recorded, the CRC-32 of the file's bytes, still names the library.
+    let file_crc = crc32fast::hash(&a.to_bytes().unwrap());
+    assert!(fa.names(file_crc) && !fb.names(file_crc));
 
     let dir = common::scratch("library");
     let path = dir.join("lib.mstzlib");

@@ -9,6 +9,7 @@ use mstz::output::summary::Summary;
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
 use mstz::scene::Scene;
 use mstz::scene::checkpoint::Checkpoint;
+use mstz::scene::config::MeshSpec;
 use mstz::scene::run::{RunError, RunOptions, run_scene};
 use mstz::stress::cache::CacheFileError;
 
@@ -58,6 +59,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
         let scene = ck.scene.clone();
         let scene_path = ck.scene_path.clone();
+        check_inputs_in_place(dir, &scene, &scene_path)?;
         return finish(run_loaded(
             &scene,
             &scene_path,
@@ -92,6 +94,35 @@ pub fn run(args: RunArgs) -> Result<()> {
         },
         args.allow_memory,
     ))
+}
+
+/// Before a resume: the scene's mesh file and library file are where the checkpoint says,
+/// or the error names the missing one (and, for a path relative to the working directory
+/// the run started in, says to resume from there).
+fn check_inputs_in_place(dir: &Path, scene: &Scene, scene_path: &Path) -> Result<()> {
+    let mut inputs = Vec::new();
+    if let MeshSpec::Gmsh { file, .. } = &scene.mesh {
+        let relative = scene_path.is_relative() && file.is_relative();
+        inputs.push(("mesh", Scene::resolve(scene_path, file), relative));
+    }
+    if scene.library != "default" {
+        let path = PathBuf::from(&scene.library);
+        let relative = path.is_relative();
+        inputs.push(("library", path, relative));
+    }
+    match inputs.into_iter().find(|(_, path, _)| !path.is_file()) {
+        None => Ok(()),
+        Some((what, path, relative)) => anyhow::bail!(
+            "cannot resume {}: the scene's {what} {} is not there{}",
+            dir.display(),
+            path.display(),
+            if relative {
+                " (the path is relative to the working directory the run was started in: resume from there)"
+            } else {
+                ""
+            }
+        ),
+    }
 }
 
 /// The result of a run, as the command's (an interrupted run's error makes `main` exit with

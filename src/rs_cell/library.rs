@@ -191,6 +191,27 @@ impl PartialEq for Fingerprint {
     }
 }
 
+/// What files record of a library ([`Library::fingerprints`]): its fingerprint, and the
+/// CRC-32 of its file's bytes, which older cache files and checkpoints recorded instead (they
+/// still name the very file they were made with; a rebuild of it they refuse, as before).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fingerprints {
+    current: u32,
+    file: u32,
+}
+
+impl Fingerprints {
+    /// The fingerprint to record: [`Library::fingerprint`].
+    pub fn current(&self) -> u32 {
+        self.current
+    }
+
+    /// Whether a recorded fingerprint names this library.
+    pub fn names(&self, recorded: u32) -> bool {
+        recorded == self.current || recorded == self.file
+    }
+}
+
 /// Seed of cell `id` in a library with master seed `seed` (independent of thread count).
 pub fn cell_seed(seed: u64, id: usize) -> u64 {
     // SplitMix64 of (seed, id)
@@ -282,13 +303,26 @@ impl Library {
         Ok(framed::frame(LIBRARY_MAGIC, LIBRARY_VERSION, &payload))
     }
 
-    /// CRC-32 of the library's file bytes: what cache files and checkpoints record to refuse
-    /// another library. Computed once per library value, on first use.
+    /// What cache files, checkpoints and run folders record of the library to refuse another:
+    /// a CRC-32 of its glasses and the settings that made them. Who built it, how long it took
+    /// and which files it was read from are left out, so rebuilding the same library (the
+    /// same cells, bit for bit: the build does not depend on the thread count) or moving its
+    /// file keeps the fingerprint. Computed once per library value, on first use.
     pub fn fingerprint(&self) -> u32 {
-        *self
-            .fingerprint
-            .0
-            .get_or_init(|| self.to_bytes().map(|b| crc32fast::hash(&b)).unwrap_or(0))
+        *self.fingerprint.0.get_or_init(|| {
+            rmp_serde::to_vec_named(&(&self.spec, &self.cells))
+                .map(|b| crc32fast::hash(&b))
+                .unwrap_or(0)
+        })
+    }
+
+    /// The fingerprints a cache file or checkpoint may have recorded of this library, to check
+    /// them without keeping the library.
+    pub fn fingerprints(&self) -> Fingerprints {
+        Fingerprints {
+            current: self.fingerprint(),
+            file: self.to_bytes().map_or(0, |b| crc32fast::hash(&b)),
+        }
     }
 
     /// Decode and check a library file's bytes; `path` is used in messages.

@@ -6,5 +6,5 @@ pub mod library;
 pub mod quench;
 
 pub use import::{ImportOptions, import_library};
-pub use library::{GlassCell, Library, LibrarySpec, default_library_path};
+pub use library::{Fingerprints, GlassCell, Library, LibrarySpec, default_library_path};
 pub use quench::QuenchProtocol;

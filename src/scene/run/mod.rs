@@ -40,7 +40,7 @@ use crate::output::run_files::{
 };
 use crate::output::summary::{Status, Summary};
 use crate::parallel::{Partition, Ranks};
-use crate::rs_cell::Library;
+use crate::rs_cell::{Fingerprints, Library};
 use crate::stress::{ExactService, PointState, RunService};
 
 /// Set by a Ctrl-C handler: the run writes a checkpoint at the end of its step and stops.
@@ -192,7 +192,7 @@ struct Runner<'a> {
     dt_stable: f64,
     stress_pa: f64,
     cells_used: usize,
-    library_crc: u32,
+    library: Fingerprints,
     stopped_early: bool,
     last_checkpoint: Instant,
     last_checkpoint_step: Option<usize>,
@@ -271,7 +271,8 @@ impl<'a> Runner<'a> {
         let diagnostics = diagnostics(scene, library, &local, resume)?;
         let mut runner = Self {
             scene,
-            scene_path: scene_path.to_path_buf(),
+            // (absolute, so that the checkpoint resumes from any working directory)
+            scene_path: std::path::absolute(scene_path).unwrap_or_else(|_| scene_path.into()),
             s: LoopState::at_rest(model.nodes(), model.elements(), local.len()),
             model,
             grips,
@@ -297,7 +298,7 @@ impl<'a> Runner<'a> {
             dt_stable,
             stress_pa: scene.units.stress_pa(),
             cells_used,
-            library_crc: library.fingerprint(),
+            library: library.fingerprints(),
             stopped_early: false,
             last_checkpoint: Instant::now(),
             last_checkpoint_step: None,

@@ -12,7 +12,7 @@ use crate::stress::{PointState, RunService};
 impl Runner<'_> {
     /// Puts a checkpoint's state in place (after `new` built the mesh and model).
     pub(super) fn restore(&mut self, ck: &Checkpoint) -> Result<(), SetupError> {
-        if ck.library_crc != self.library_crc {
+        if !self.library.names(ck.library_crc) {
             return Err(SetupError::ForeignLibrary);
         }
         let owned = self.points.owned();
@@ -93,7 +93,7 @@ impl Runner<'_> {
             written_by: env!("CARGO_PKG_VERSION").into(),
             scene: self.scene.clone(),
             scene_path: self.scene_path.clone(),
-            library_crc: self.library_crc,
+            library_crc: self.library.current(),
             state,
             files: self.files.as_ref().map(|f| f.state()).unwrap_or_default(),
             points,

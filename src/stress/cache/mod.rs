@@ -60,7 +60,7 @@ use store::{Entry, Store};
 use crate::atomistic::elastic::relaxed_tangent;
 use crate::atomistic::minimise::MinimiseReport;
 use crate::atomistic::voigt::{M6, V6, mandel_tangent};
-use crate::rs_cell::{GlassCell, Library};
+use crate::rs_cell::{Fingerprints, GlassCell, Library};
 use crate::stress::check::{StressError, checked_determinant};
 use crate::stress::exact::{ExactService, LowestMode};
 use crate::stress::point::PointState;
@@ -96,7 +96,7 @@ pub struct CachedService {
     /// when a cell is first looked up, for the path-quadratic predictor).
     cell_curvatures: Vec<OnceLock<Option<CellCurvature>>>,
     library_cells: Vec<GlassCell>,
-    library_fingerprint: u32,
+    library_fingerprints: Fingerprints,
     store: RwLock<Store>,
     /// Every point is relaxed until this is lowered ([`CachedService::set_exact_only`]).
     exact_only: AtomicBool,
@@ -125,7 +125,7 @@ impl CachedService {
             cell_tangents: (0..cells).map(|_| OnceLock::new()).collect(),
             cell_curvatures: (0..cells).map(|_| OnceLock::new()).collect(),
             library_cells: library.cells.clone(),
-            library_fingerprint: library.fingerprint(),
+            library_fingerprints: library.fingerprints(),
             store: RwLock::new(Store::default()),
             exact_only: AtomicBool::new(false),
         }

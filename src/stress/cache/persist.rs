@@ -85,7 +85,7 @@ impl CachedService {
     pub fn save(&self, path: &Path) -> Result<(), CacheFileError> {
         let store = self.store.read().expect("cache lock");
         let file = CacheFile {
-            library_fingerprint: self.library_fingerprint,
+            library_fingerprint: self.library_fingerprints.current(),
             entries: store
                 .order
                 .iter()
@@ -115,7 +115,7 @@ impl CachedService {
     /// library is refused too (its entries would be wrong for these cells).
     pub fn load(&self, path: &Path) -> Result<usize, CacheFileError> {
         let file = read_cache_file(path)?;
-        if file.library_fingerprint != self.library_fingerprint {
+        if !self.library_fingerprints.names(file.library_fingerprint) {
             return Err(CacheFileError::Stale {
                 path: path.display().to_string(),
             });
@@ -155,7 +155,7 @@ impl CachedService {
             .collect();
         branches.sort_by_key(|(k, _)| *k);
         CacheCheckpoint {
-            library_fingerprint: self.library_fingerprint,
+            library_fingerprint: self.library_fingerprints.current(),
             entries: store.entries.clone(),
             free: store.free.clone(),
             order: store.order.iter().copied().collect(),
@@ -167,7 +167,7 @@ impl CachedService {
 
     /// Puts a checkpoint's store in place; a refused state leaves the cache as it was.
     pub fn restore(&self, state: &CacheCheckpoint) -> Result<(), RestoreError> {
-        if state.library_fingerprint != self.library_fingerprint {
+        if !self.library_fingerprints.names(state.library_fingerprint) {
             return Err(RestoreError::ForeignLibrary);
         }
         let mut trees: HashMap<BranchKey, KdTree<f64, 6>> = HashMap::new();
