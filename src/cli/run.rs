@@ -9,7 +9,6 @@ use mstz::output::summary::Summary;
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
 use mstz::scene::Scene;
 use mstz::scene::checkpoint::Checkpoint;
-use mstz::scene::config::MeshSpec;
 use mstz::scene::run::{RunError, RunOptions, run_scene};
 use mstz::stress::cache::CacheFileError;
 
@@ -100,23 +99,19 @@ pub fn run(args: RunArgs) -> Result<()> {
 /// or the error names the missing one (and, for a path relative to the working directory
 /// the run started in, says to resume from there).
 fn check_inputs_in_place(dir: &Path, scene: &Scene, scene_path: &Path) -> Result<()> {
-    let mut inputs = Vec::new();
-    if let MeshSpec::Gmsh { file, .. } = &scene.mesh {
-        let relative = scene_path.is_relative() && file.is_relative();
-        inputs.push(("mesh", Scene::resolve(scene_path, file), relative));
-    }
-    if scene.library != "default" {
-        let path = PathBuf::from(&scene.library);
-        let relative = path.is_relative();
-        inputs.push(("library", path, relative));
-    }
-    match inputs.into_iter().find(|(_, path, _)| !path.is_file()) {
+    let mesh = scene.mesh_file(scene_path).map(|p| ("mesh", p));
+    let library = (scene.library != "default").then(|| ("library", PathBuf::from(&scene.library)));
+    match [mesh, library]
+        .into_iter()
+        .flatten()
+        .find(|(_, path)| !path.is_file())
+    {
         None => Ok(()),
-        Some((what, path, relative)) => anyhow::bail!(
+        Some((what, path)) => anyhow::bail!(
             "cannot resume {}: the scene's {what} {} is not there{}",
             dir.display(),
             path.display(),
-            if relative {
+            if path.is_relative() {
                 " (the path is relative to the working directory the run was started in: resume from there)"
             } else {
                 ""

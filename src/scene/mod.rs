@@ -57,14 +57,11 @@ impl Scene {
             })?;
             Self::with_overrides(table, &name, overrides)?
         };
-        if let MeshSpec::Gmsh { file, .. } = &scene.mesh {
-            let resolved = Self::resolve(path, file);
-            if !resolved.is_file() {
-                return Err(ConfigError::Invalid {
-                    path: name,
-                    message: format!("mesh.file: {}: no such file", resolved.display()),
-                });
-            }
+        if let Some(resolved) = scene.mesh_file(path).filter(|p| !p.is_file()) {
+            return Err(ConfigError::Invalid {
+                path: name,
+                message: format!("mesh.file: {}: no such file", resolved.display()),
+            });
         }
         scene.validate().map_err(|e| match e {
             ConfigError::Invalid { .. } | ConfigError::Parse { .. } => e,
@@ -111,6 +108,14 @@ impl Scene {
             path: format!("{name} with --set {named}"),
             message,
         })
+    }
+
+    /// The Gmsh file of a `gmsh` mesh, resolved against the scene file's folder.
+    pub fn mesh_file(&self, scene_path: &Path) -> Option<PathBuf> {
+        match &self.mesh {
+            MeshSpec::Gmsh { file, .. } => Some(Self::resolve(scene_path, file)),
+            _ => None,
+        }
     }
 
     /// A path in the scene resolved against the scene file's folder.
