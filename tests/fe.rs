@@ -50,6 +50,7 @@ impl StressService for Svk {
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,
             seconds: 0.0,
+            work: Default::default(),
         })
     }
 }

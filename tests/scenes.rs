@@ -562,3 +562,85 @@ fn the_newton_factor_budget_drops_and_rebuilds_factors_deterministically() {
         c.curve_error
     );
 }
+
+/// `summary.json`'s `exact_costs`: every exact relaxation counted once, by why it was made and
+/// whether it found a plastic event, adding up to the run's totals. With `newton` a served
+/// point keeps its neighbour list (under the factor budget), so its next relaxation builds
+/// none; without the budget (`lbfgs`) a served point drops it and builds it again.
+#[test]
+fn exact_answers_are_accounted_by_reason_and_served_points_keep_their_lists() {
+    let dir = common::scratch("scene-exact-costs");
+    let scene = tiny_scene(&dir);
+    let cached = [
+        "--set",
+        "cache.enabled=true",
+        "--set",
+        "cache.tolerance=0.05",
+        "--set",
+        "cache.recheck_fraction=0.05",
+    ];
+    let run = |name: &str, minimiser: &str, cache: bool| {
+        let out = dir.join(name);
+        let set = format!("relaxation.minimiser=\"{minimiser}\"");
+        let mut args = vec!["--set", set.as_str()];
+        if cache {
+            args.extend_from_slice(&cached);
+        }
+        let (ok, _, err) = run_scene(&scene, &out, &args);
+        assert!(ok, "{name}: {err}");
+        summary(&out)
+    };
+    let total = |s: &serde_json::Value, key: &str| -> u64 {
+        let rows = s["exact_costs"].as_object().expect("a table of rows");
+        rows.values().map(|r| r[key].as_u64().unwrap()).sum()
+    };
+    let row = |s: &serde_json::Value, key: &str, field: &str| -> u64 {
+        s["exact_costs"][key][field].as_u64().unwrap_or(0)
+    };
+    for (name, minimiser, cache) in [
+        ("exact", "newton", false),
+        ("newton", "newton", true),
+        ("lbfgs", "lbfgs", true),
+    ] {
+        let s = run(name, minimiser, cache);
+        assert_eq!(total(&s, "count"), s["exact_relaxations"], "{name}: {s}");
+        assert_eq!(
+            total(&s, "force_evaluations"),
+            s["force_evaluations"],
+            "{name}"
+        );
+        assert_eq!(total(&s, "factorisations"), s["factorisations"], "{name}");
+        let rows = s["exact_costs"].as_object().unwrap();
+        match cache {
+            false => assert!(rows.keys().all(|k| k.starts_with("exact/")), "{rows:?}"),
+            true => {
+                // every point's first answer: no entry yet, one list built each
+                assert_eq!(row(&s, "no_entry/no_event", "count"), 12, "{name}");
+                assert_eq!(row(&s, "no_entry/no_event", "list_builds"), 12, "{name}");
+                let after_gaps: u64 = ["outside_radius", "error_estimate", "recheck"]
+                    .iter()
+                    .map(|r| row(&s, &format!("{r}/no_event"), "count"))
+                    .sum();
+                let builds: u64 = ["outside_radius", "error_estimate", "recheck"]
+                    .iter()
+                    .map(|r| row(&s, &format!("{r}/no_event"), "list_builds"))
+                    .sum();
+                assert!(
+                    after_gaps >= 10,
+                    "{name}: too few relaxations after a gap: {s}"
+                );
+                if minimiser == "newton" {
+                    assert!(
+                        builds * 10 <= after_gaps,
+                        "{name}: {builds} of {after_gaps}"
+                    );
+                    assert!(total(&s, "solves") > 0, "{name}");
+                } else {
+                    // (those relaxed at the step before kept their list: not every one builds)
+                    assert!(builds >= 1, "{name}: {builds} of {after_gaps}");
+                    assert_eq!(total(&s, "solves"), 0, "{name}");
+                }
+            }
+        }
+    }
+}

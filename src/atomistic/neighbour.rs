@@ -85,6 +85,15 @@ impl NeighbourList {
         self.builds
     }
 
+    /// Bytes the list holds on the heap.
+    pub fn bytes(&self) -> usize {
+        4 * self.start.capacity()
+            + 4 * self.neighbours.capacity()
+            + 2 * self.image_index.capacity()
+            + 12 * self.images.capacity()
+            + 24 * self.ref_positions.capacity()
+    }
+
     /// Number of stored pairs (including pairs beyond the cutoff but within the skin).
     pub fn len(&self) -> usize {
         self.neighbours.len()

@@ -202,6 +202,11 @@ impl Workspace {
         }
     }
 
+    /// Bytes the workspace holds, on the heap and in itself.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of::<Self>() + self.list.bytes() + 24 * self.shifts.capacity()
+    }
+
     /// Make the list valid for `positions` (rebuilding only if needed) and its image shifts
     /// those of `cell`.
     fn prepare(&mut self, cell: &Cell, positions: &[[f64; 3]]) {
@@ -302,9 +307,19 @@ pub fn compute_with_list<P: PairPotential>(
     request: Request,
 ) -> Evaluation {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU was just checked to support AVX2.
-        return unsafe { compute_avx2(potential, list, shifts, types, positions, forces, request) };
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU was just checked to support AVX-512F.
+            return unsafe {
+                compute_avx512(potential, list, shifts, types, positions, forces, request)
+            };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU was just checked to support AVX2.
+            return unsafe {
+                compute_avx2(potential, list, shifts, types, positions, forces, request)
+            };
+        }
     }
     compute_portable(potential, list, shifts, types, positions, forces, request)
 }
@@ -314,6 +329,22 @@ pub fn compute_with_list<P: PairPotential>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn compute_avx2<P: PairPotential>(
+    potential: &P,
+    list: &NeighbourList,
+    shifts: &[[f64; 3]],
+    types: &[u8],
+    positions: &[[f64; 3]],
+    forces: &mut [[f64; 3]],
+    request: Request,
+) -> Evaluation {
+    compute_portable(potential, list, shifts, types, positions, forces, request)
+}
+
+/// The same loop compiled for AVX-512 (eight pairs per division and square root). No fused
+/// multiply-adds: the results are bitwise those of the portable and AVX2 builds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2")]
+unsafe fn compute_avx512<P: PairPotential>(
     potential: &P,
     list: &NeighbourList,
     shifts: &[[f64; 3]],
@@ -481,11 +512,12 @@ mod tests {
         assert_eq!(s.closest_pair(0.1), None);
     }
 
-    /// The AVX2 build of the pair loop gives bitwise the portable one's energy, forces and
-    /// virial (no fused multiply-adds, sums in the same order).
+    /// The AVX2 and AVX-512 builds of the pair loop give bitwise the portable one's energy,
+    /// forces and virial (no fused multiply-adds, sums in the same order), with and without
+    /// the virial.
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn avx2_pair_loop_is_bitwise_the_portable_one() {
+    fn simd_pair_loops_are_bitwise_the_portable_one() {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
@@ -511,41 +543,43 @@ mod tests {
         let mut shifts = Vec::new();
         list.populate_shifts(&cell, &mut shifts);
         let n = positions.len();
-        let (mut f1, mut f2) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
-        let a = compute_portable(
-            &lj,
-            &list,
-            &shifts,
-            &types,
-            &positions,
-            &mut f1,
-            Request::ALL,
-        );
-        // SAFETY: AVX2 was checked above.
-        let b = unsafe {
-            compute_avx2(
-                &lj,
-                &list,
-                &shifts,
-                &types,
-                &positions,
-                &mut f2,
-                Request::ALL,
-            )
-        };
-        assert!(a.pairs_in_range > 1000);
-        assert_eq!(a.energy.to_bits(), b.energy.to_bits());
-        assert!(
-            a.virial
-                .iter()
-                .zip(b.virial.iter())
-                .all(|(x, y)| x.to_bits() == y.to_bits())
-        );
+        type Kernel = unsafe fn(
+            &LennardJones,
+            &NeighbourList,
+            &[[f64; 3]],
+            &[u8],
+            &[[f64; 3]],
+            &mut [[f64; 3]],
+            Request,
+        ) -> Evaluation;
+        let mut kernels: Vec<(&str, Kernel)> = vec![("avx2", compute_avx2::<LennardJones>)];
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            kernels.push(("avx512", compute_avx512::<LennardJones>));
+        }
         let bits = |f: &[[f64; 3]]| f.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&f1), bits(&f2));
-        assert!(
-            f1.iter().flatten().any(|x| x.abs() > 1e-3),
-            "the forces are not trivial"
-        );
+        for request in [Request::ALL, Request::ENERGY_FORCES] {
+            let mut f1 = vec![[0.0; 3]; n];
+            let a = compute_portable(&lj, &list, &shifts, &types, &positions, &mut f1, request);
+            assert!(a.pairs_in_range > 1000);
+            assert!(
+                f1.iter().flatten().any(|x| x.abs() > 1e-3),
+                "the forces are not trivial"
+            );
+            for (name, kernel) in &kernels {
+                let mut f2 = vec![[0.0; 3]; n];
+                // SAFETY: the CPU supports the kernel's instructions (checked above).
+                let b =
+                    unsafe { kernel(&lj, &list, &shifts, &types, &positions, &mut f2, request) };
+                assert_eq!(a.energy.to_bits(), b.energy.to_bits(), "{name}");
+                assert!(
+                    a.virial
+                        .iter()
+                        .zip(b.virial.iter())
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{name}"
+                );
+                assert_eq!(bits(&f1), bits(&f2), "{name}");
+            }
+        }
     }
 }

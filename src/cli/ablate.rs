@@ -10,7 +10,8 @@ use mstz::output::summary::{EventCounts, RelaxationTimes, Summary};
 use mstz::scene::Scene;
 use mstz::scene::ablation::{AblationSpec, NoiseFloor, Role};
 use mstz::scene::compare::{Until, compare, read_curve};
-use mstz::stress::CacheReport;
+use mstz::stress::cost::FACTORISATION_WEIGHT;
+use mstz::stress::{CacheReport, ExactCosts};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct AblateArgs {
@@ -50,6 +51,8 @@ struct Row {
     factorisations: u64,
     /// The run's `relaxation_times`.
     times: RelaxationTimes,
+    /// What its exact relaxations cost, by reason.
+    costs: ExactCosts,
     /// Wall time of the run's relaxation phase.
     relaxation_phase: f64,
     /// The cache's report (none with the cache off).
@@ -212,6 +215,7 @@ fn compare_variants(spec: &AblationSpec, out: &Path, reference: &Path) -> Result
             force_evaluations: summary.force_evaluations,
             factorisations: summary.factorisations,
             times: summary.relaxation_times,
+            costs: summary.exact_costs.clone(),
             relaxation_phase: summary.phases_seconds.relaxation,
             cache: summary.cache.clone(),
             events: summary.plastic_events,
@@ -371,8 +375,40 @@ impl<'a> Table<'a> {
             )?;
         }
         md.push_str("\nWhere the time went: each exact relaxation's wall time on its thread, added up (core-s), the part in relaxations that found a plastic event, the longest relaxation of each step added up over the steps, and the schedule bound — over the steps, the larger of the longest relaxation and the step's total over the threads: no order of the same relaxations finishes sooner. Speed-up ceiling: the reference's wall time over the variant's schedule bound, the most that variant could reach by scheduling alone.\n");
+        self.costs_markdown(&mut md)?;
         self.events_markdown(&mut md)?;
         Ok(md)
+    }
+
+    /// What an exact answer cost in each variant: the totals side by side, then each variant's
+    /// relaxations by reason and outcome.
+    fn costs_markdown(&self, md: &mut String) -> Result<()> {
+        md.push_str("\n### What an exact answer costs\n\n| variant | exact relaxations | force evaluations each | solves each | factorisations each (failed) | list builds each | work each | ms each (core) |\n|---|---|---|---|---|---|---|---|\n");
+        for r in self.rows {
+            let t = r.costs.total();
+            let n = t.count.max(1) as f64;
+            writeln!(
+                md,
+                "| {} | {} | {:.2} | {:.2} | {:.3} ({:.3}) | {:.3} | {:.2} | {:.3} |",
+                r.name,
+                t.count,
+                t.work.force_evaluations as f64 / n,
+                t.work.solves as f64 / n,
+                t.work.factorisations as f64 / n,
+                t.work.failed_factorisations as f64 / n,
+                t.work.list_builds as f64 / n,
+                t.weighted_per_relaxation(),
+                1e3 * t.core_seconds / n
+            )?;
+        }
+        writeln!(
+            md,
+            "\nWork: force evaluations plus {FACTORISATION_WEIGHT} per Hessian factorisation (its assembly and Cholesky factorisation). ms each: the relaxations' own wall time on their threads (core-seconds) per relaxation. By reason (a cache's fallback, `exact` without a cache) and outcome:"
+        )?;
+        for r in self.rows.iter().filter(|r| !r.costs.is_empty()) {
+            write!(md, "\n**{}**\n\n{}", r.name, r.costs.markdown())?;
+        }
+        Ok(())
     }
 
     /// The plastic events by criterion, and what the cache served across them.

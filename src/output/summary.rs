@@ -7,8 +7,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::stress::StressResult;
 use crate::stress::cache::CacheReport;
+use crate::stress::{ExactCosts, StressResult};
 
 /// Time spent per phase (s).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -162,6 +162,11 @@ pub struct Summary {
     /// The cache's counters (hits and fallbacks by reason), when the run has a cache.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cache: Option<CacheReport>,
+    /// What the exact relaxations cost, by why each was made (`exact` without a cache, else
+    /// the cache's fallback) and whether it found a plastic event: rows keyed
+    /// `"<reason>/event"` and `"<reason>/no_event"` (rank 0's summary holds every rank's).
+    #[serde(default)]
+    pub exact_costs: ExactCosts,
     /// The step of the checkpoint this session resumed from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resumed_from_step: Option<usize>,
@@ -342,6 +347,7 @@ impl Summary {
             relaxation_times: RelaxationTimes::default(),
             outputs: vec![SUMMARY_FILE.to_string()],
             cache: None,
+            exact_costs: ExactCosts::default(),
             resumed_from_step: None,
             last_checkpoint_step: None,
             peak_rss_mb: peak_rss_mb(),
@@ -378,6 +384,7 @@ mod tests {
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,
             seconds,
+            work: Default::default(),
         })
     }
 

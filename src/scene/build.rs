@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::checkpoint::Checkpoint;
 use super::error::{RunError, SetupError};
+use super::state::{LIST_BYTES_PER_ATOM, kept_bytes_estimate};
 use super::{Assignment, Ends, Grips, MeshSpec, Orientation, Scene};
 use crate::atomistic::minimise::MinimiserKind;
 use crate::diagnostics::snapshots::Recorder;
@@ -149,8 +150,9 @@ pub fn model_and_time_step(
 pub struct MemoryEstimate {
     /// The points' states: positions now and one step back, and their records.
     pub points: f64,
-    /// The `newton` Hessian factors (packed f32 lower triangle of the 3N×3N Hessian), at most
-    /// `relaxation.factor_memory_mb`.
+    /// What the points keep between relaxations: with `newton`, the Hessian factors (packed
+    /// f32 lower triangle of the 3N×3N Hessian) and neighbour lists, at most
+    /// `relaxation.factor_memory_mb`; otherwise the neighbour lists of every point.
     pub factors: f64,
     /// The cache store at its capacity.
     pub cache: f64,
@@ -172,10 +174,7 @@ pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
     let factors = if scene.relaxation.minimiser == MinimiserKind::Newton {
         let all: f64 = states
             .iter()
-            .map(|s| {
-                let n = 3.0 * atoms(s);
-                2.0 * n * (n + 1.0)
-            })
+            .map(|s| kept_bytes_estimate(s.types.len()))
             .sum();
         // the budget holds them at every step, but for the factors being made at a time:
         // one per thread (scene/state.rs)
@@ -183,7 +182,7 @@ pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
         let threads = rayon::current_num_threads() as f64;
         all.min(scene.relaxation.factor_memory_mb * 1e6 + threads * one)
     } else {
-        0.0
+        states.iter().map(|s| LIST_BYTES_PER_ATOM * atoms(s)).sum()
     };
     let cache = if scene.cache.enabled {
         scene.cache.capacity as f64 * CACHE_ENTRY_BYTES
@@ -234,7 +233,7 @@ pub fn check_memory(
     let per_rank = if ranks.size() > 1 { " per rank" } else { "" };
     if ranks.is_root() {
         eprintln!(
-            "memory estimate{per_rank}: {:.2} GiB ({} points {:.2} GiB, newton factors {:.2} GiB, cache at capacity {:.2} GiB)",
+            "memory estimate{per_rank}: {:.2} GiB ({} points {:.2} GiB, factors and neighbour lists {:.2} GiB, cache at capacity {:.2} GiB)",
             gib(m.total()),
             states.len(),
             gib(m.points),

@@ -17,7 +17,7 @@ use super::error::RunError;
 use super::state::{FactorRecord, RankRecord};
 use crate::parallel::{Partition, Ranks};
 use crate::stress::cache::CacheCells;
-use crate::stress::{PointState, RunService, StressResult};
+use crate::stress::{ExactCosts, PointState, RunService, StressResult};
 
 /// Numbers per point in a step's exchange.
 pub const RECORD: usize = 22;
@@ -53,6 +53,9 @@ pub struct StepAnswers {
     pub force_evals: u64,
     /// (seconds, plastic event) of each point's relaxation.
     pub times: Vec<(f64, bool)>,
+    /// What this rank's exact answers of the step cost, by reason (not exchanged: each rank
+    /// adds up its own, and the summary merges them).
+    pub costs: ExactCosts,
 }
 
 /// The points of one rank.
@@ -130,10 +133,14 @@ impl Points {
         let busy = start.elapsed().as_secs_f64();
         let mut packed = Vec::with_capacity(RECORD * results.len() + 1);
         let mut first_error = None;
+        let mut costs = ExactCosts::default();
         for ((r, s), &g) in results.into_iter().zip(&self.local).zip(self.owned()) {
             let events = s.counters.plastic_events as f64;
             match r {
-                Ok(r) => pack(&mut packed, &r, events),
+                Ok(r) => {
+                    costs.add(&r);
+                    pack(&mut packed, &r, events)
+                }
                 Err(e) => {
                     packed.extend(std::iter::repeat_n(0.0, RECORD - 2));
                     packed.extend([FAILED as f64, events]);
@@ -150,6 +157,7 @@ impl Points {
             relaxed: vec![false; n],
             force_evals: 0,
             times: vec![(0.0, false); n],
+            costs,
         };
         let mut failed = None;
         let mut busy_all = Vec::with_capacity(all.len());

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::fe::dynamics::Kinematics;
 use crate::fe::implicit::Equilibrium;
 use crate::output::summary::{Phases, RelaxationTimes};
-use crate::stress::PointState;
+use crate::stress::{ExactCosts, PointState};
 
 /// The run loop's variables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,6 +50,9 @@ pub struct LoopState {
     /// The quasi-static solver's state and record (none in an explicit run).
     #[serde(default)]
     pub quasi: Option<QuasiRecord>,
+    /// What this rank's exact answers cost so far, by reason and outcome.
+    #[serde(default)]
+    pub costs: ExactCosts,
 }
 
 /// What a quasi-static run keeps from load step to load step (scene/run/quasi_static.rs).
@@ -155,6 +158,7 @@ impl LoopState {
             },
             ranks: RankRecord::default(),
             quasi: None,
+            costs: ExactCosts::default(),
         }
     }
 
@@ -167,6 +171,17 @@ impl LoopState {
     }
 }
 
+/// Bytes a point of `atoms` atoms keeps between relaxations under the factor budget: its
+/// packed f32 factor of the 3N×3N Hessian and its neighbour list (measured ≈ 370 bytes an
+/// atom for the default glass, 0.3 σ skin).
+pub fn kept_bytes_estimate(atoms: usize) -> f64 {
+    let n = 3.0 * atoms as f64;
+    2.0 * n * (n + 1.0) + LIST_BYTES_PER_ATOM * atoms as f64
+}
+
+/// Neighbour-list bytes per atom in [`kept_bytes_estimate`].
+pub const LIST_BYTES_PER_ATOM: f64 = 400.0;
+
 /// The share of the factor budget [`FactorRecord::keep_budget`] leaves free after a step,
 /// for the factors the next step's relaxations make.
 pub const FACTOR_RESERVE: f64 = 0.1;
@@ -178,13 +193,10 @@ impl FactorRecord {
     /// run is the same on any number of threads and the factors held never exceed the budget
     /// by more than a chunk's.
     pub fn factor_room(states: &[PointState], budget: f64) -> usize {
-        let held: usize = states.iter().map(|p| p.slots.relax.factor_bytes()).sum();
+        let held: usize = states.iter().map(|p| p.slots.relax.kept_bytes()).sum();
         let one = states
             .iter()
-            .map(|p| {
-                let n = 3.0 * p.types.len() as f64;
-                2.0 * n * (n + 1.0)
-            })
+            .map(|p| kept_bytes_estimate(p.types.len()))
             .fold(1.0, f64::max);
         let room = ((budget - held as f64) / one).max(0.0).floor();
         if room >= usize::MAX as f64 {
@@ -201,36 +213,38 @@ impl FactorRecord {
             .for_each(|p| p.slots.relax.no_new_factor = false);
     }
 
-    /// Holds the points' kept `newton` factors within `budget` bytes less the reserve
-    /// ([`FACTOR_RESERVE`]) after a step: those of the points relaxed longest ago (then the
-    /// lowest point index) go first. Sequential and in point order, so a run is the same on
-    /// any number of threads.
+    /// Holds the points' kept `newton` factors and neighbour lists within `budget` bytes
+    /// less the reserve ([`FACTOR_RESERVE`]) after a step: those of the points relaxed
+    /// longest ago (then the lowest point index) go first, the list with the factor.
+    /// Sequential and in point order, so a run is the same on any number of threads.
     pub fn keep_budget(&mut self, states: &mut [PointState], budget: f64) {
         let budget = budget * (1.0 - FACTOR_RESERVE);
         let mut held = 0usize;
         for (i, p) in states.iter().enumerate() {
-            let bytes = p.slots.relax.factor_bytes();
-            if self.dropped[i] && bytes > 0 {
+            if self.dropped[i] && p.slots.relax.factor.is_some() {
                 self.dropped[i] = false;
                 self.rebuilt_total += 1;
             }
-            held += bytes;
+            held += p.slots.relax.kept_bytes();
         }
         if held as f64 <= budget {
             return;
         }
         let mut order: Vec<usize> = (0..states.len())
-            .filter(|&i| states[i].slots.relax.factor.is_some())
+            .filter(|&i| states[i].slots.relax.kept_bytes() > 0)
             .collect();
         order.sort_by_key(|&i| (self.last_relaxed[i], i));
         for i in order {
             if held as f64 <= budget {
                 break;
             }
-            held -= states[i].slots.relax.factor_bytes();
-            states[i].slots.relax.factor = None;
-            self.dropped[i] = true;
-            self.dropped_total += 1;
+            let relax = &mut states[i].slots.relax;
+            held -= relax.kept_bytes();
+            if relax.factor.is_some() {
+                self.dropped[i] = true;
+                self.dropped_total += 1;
+            }
+            relax.drop_kept();
         }
     }
 }

@@ -13,6 +13,7 @@
 //! - [`stack`]: the [`Service`] a run builds from its scene, with its report and its
 //!   checkpoint state;
 //! - [`check`]: the checks of a request and the errors;
+//! - [`cost`]: what exact answers cost, by why they were made;
 //! - [`aqs`]: athermal quasi-static deformation of one cell through a service.
 //!
 //! To add a service, implement [`StressService`] (a batch runs with rayon over points by
@@ -24,6 +25,7 @@
 pub mod aqs;
 pub mod cache;
 pub mod check;
+pub mod cost;
 pub mod exact;
 pub mod point;
 pub mod result;
@@ -32,6 +34,7 @@ pub mod stack;
 
 pub use cache::{CacheReport, CacheSettings, CacheStats, CachedService};
 pub use check::{MIN_DET_F, StressError};
+pub use cost::{ExactCosts, RelaxWork};
 pub use exact::{ExactService, Guess, LowestMode, NonConvergencePolicy, ServiceSettings};
 pub use point::{PointCounters, PointState, Slots, random_rotation};
 pub use result::{EventSignals, Fallback, Predictor, Provenance, StressResult};

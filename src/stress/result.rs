@@ -3,6 +3,7 @@
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
+use super::cost::RelaxWork;
 use crate::atomistic::minimise::MinimiseReport;
 
 /// How a stored cache entry extends its stress to a nearby strain (docs/cache.md).
@@ -95,7 +96,7 @@ impl EventSignals {
 }
 
 /// What one evaluation returns. Two results are equal when their answers are: the time a
-/// relaxation took is left out of the comparison.
+/// relaxation took and its work are left out of the comparison.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct StressResult {
     /// First Piola–Kirchhoff stress (reduced units).
@@ -126,6 +127,10 @@ pub struct StressResult {
     /// Wall time of the relaxation on its thread (s); 0 for an answer that needed none.
     #[serde(default)]
     pub seconds: f64,
+    /// The relaxation's work (force evaluations, solves, factorisations, list builds); zero
+    /// for an answer that needed none.
+    #[serde(default)]
+    pub work: RelaxWork,
 }
 
 impl PartialEq for StressResult {
@@ -143,6 +148,7 @@ impl PartialEq for StressResult {
             relaxation_energy_per_atom,
             lowest_eigenvalue,
             seconds: _,
+            work: _,
         } = self;
         *p == other.p
             && *sigma == other.sigma

@@ -319,6 +319,8 @@ pub struct StaleNewton {
     /// Factorisations tried (each assembles the Hessian), and those that found it indefinite.
     pub factorisations: usize,
     pub failed_factorisations: usize,
+    /// Directions solved with the factor.
+    pub solves: usize,
     x_trial: Vec<f64>,
     g_trial: Vec<f64>,
 }
@@ -336,6 +338,7 @@ impl Default for StaleNewton {
             corrections: Lbfgs::default(),
             factorisations: 0,
             failed_factorisations: 0,
+            solves: 0,
             x_trial: Vec::new(),
             g_trial: Vec::new(),
         }
@@ -390,6 +393,7 @@ impl StaleNewton {
         } else {
             self.factor.as_ref().map(|f| &*f.0)
         };
+        self.solves += usize::from(factor.is_some());
         self.corrections.direction_with(g, factor);
     }
 }

@@ -11,7 +11,7 @@ use crate::output::summary::{
 use crate::scene::error::RunError;
 use crate::scene::state::LoadStepLog;
 use crate::stress::cache::{CacheReport, CacheSamples, CacheStats};
-use crate::stress::{PointState, RunService};
+use crate::stress::{ExactCosts, PointState, RunService};
 
 impl Runner<'_> {
     /// Chooses the followed cells, saves their snapshots and writes the cluster report.
@@ -154,6 +154,16 @@ impl Runner<'_> {
                 .collect();
             CacheReport::merged(&parts)
         });
+        let exact_costs = {
+            let bytes = rmp_serde::to_vec(&s.costs).expect("cost table serialises");
+            let mut all = ExactCosts::default();
+            for part in ranks.gather_bytes(&bytes).unwrap_or_default() {
+                if let Ok(t) = rmp_serde::from_slice::<ExactCosts>(&part) {
+                    all.merge(&t);
+                }
+            }
+            all
+        };
         let rss = ranks.all_gather(&[peak_rss_mb()]);
         let rss: Vec<f64> = rss.iter().map(|r| r[0]).collect();
         let mut outputs = self
@@ -202,6 +212,7 @@ impl Runner<'_> {
             relaxation_times: s.relaxation_times,
             outputs,
             cache,
+            exact_costs,
             resumed_from_step: self.resumed_from,
             last_checkpoint_step: self.last_checkpoint_step,
             peak_rss_mb: rss.iter().copied().fold(0.0, f64::max),

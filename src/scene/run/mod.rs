@@ -458,13 +458,15 @@ impl<'a> Runner<'a> {
             if answers.relaxed[element] {
                 s.factors.last_relaxed[i] = s.step;
                 s.factors.not_kept_total += u64::from(relax.no_new_factor);
-            } else {
-                // (a served point keeps no neighbour list: it may not relax again for long)
+            } else if !newton {
+                // (without the factor budget, which holds lists with the factors, a served
+                // point keeps no neighbour list: it may not relax again for long)
                 relax.list.0 = None;
             }
         }
         s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
         s.force_evals += answers.force_evals;
+        s.costs.merge(&answers.costs);
         let p: Vec<_> = answers.p.iter().map(|p| p * self.stress_pa).collect();
         for (sigma, a) in s.sigma.iter_mut().zip(&answers.sigma) {
             *sigma = a * self.stress_pa;

@@ -161,6 +161,7 @@ impl Material for Cells<'_> {
         s.relaxation_times.add_times(&answers.times, cores);
         s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
         s.force_evals += answers.force_evals;
+        s.costs.merge(&answers.costs);
         if let Some(q) = &mut s.quasi {
             q.point_evaluations += f.len() as u64;
         }
@@ -183,7 +184,9 @@ impl Material for Cells<'_> {
             if self.trial_relaxed[g] {
                 self.s.factors.last_relaxed[i] = self.step;
                 self.s.factors.not_kept_total += u64::from(relax.no_new_factor);
-            } else {
+            } else if self.budget.is_none() {
+                // (lists are held with the factors under the budget; without it a served
+                // point keeps none)
                 relax.list.0 = None;
             }
         }

@@ -304,6 +304,7 @@ impl CachedService {
             relaxation_energy_per_atom: 0.0,
             lowest_eigenvalue: None,
             seconds: 0.0,
+            work: Default::default(),
         }
     }
 

@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::check::{MIN_DET_F, StressError, checked_determinant};
+use super::cost::RelaxWork;
 use super::point::PointState;
 use super::result::{EventSignals, Provenance, StressResult};
 use super::service::{StressService, each_point};
@@ -272,7 +273,7 @@ impl ExactService {
                     if kept < room {
                         kept += 1;
                     } else {
-                        slot.factor = None;
+                        slot.drop_kept();
                         slot.no_new_factor = true;
                     }
                 }
@@ -319,17 +320,20 @@ impl ExactService {
         let start = state.last_f;
         let mut evaluations = 0;
         let mut seconds = 0.0;
+        let mut work = RelaxWork::default();
         let mut plastic = false;
         for k in 1..n {
             let fk = start + (f - start) * (k as f64 / n as f64);
             let r = self.relax(state, &fk, mode)?;
             evaluations += r.relax.evaluations;
             seconds += r.seconds;
+            work.add(&r.work);
             plastic |= r.plastic_event;
         }
         let mut r = self.relax(state, f, mode)?;
         r.relax.evaluations += evaluations;
         r.seconds += seconds;
+        r.work.add(&work);
         r.plastic_event |= plastic;
         state.counters.substeps += n as u64 - 1;
         Ok(r)
@@ -357,7 +361,9 @@ impl ExactService {
             Some(ws) if ws.list.cutoff() == cutoff => ws,
             _ => Box::new(Workspace::new(cutoff, DEFAULT_SKIN)),
         };
-        let report = self.minimise(state, &mut system, &mut ws)?;
+        let builds = ws.list.builds();
+        let before = state.counters;
+        let (report, mut solves) = self.minimise(state, &mut system, &mut ws)?;
         let relaxed = self.stress_of(point, &system, &mut ws, f)?;
         let max_disp = system
             .positions
@@ -369,15 +375,26 @@ impl ExactService {
         let plastic = events.any();
         state.counters.count_events(events);
         let (lowest_eigenvalue, mode_evaluations) = match mode.budget(plastic) {
-            Some(budget) => self.estimate_mode(state, &system, &mut ws, &relaxed.forces, budget),
+            Some(budget) => {
+                let (lambda, evaluations, mode_solves) =
+                    self.estimate_mode(state, &system, &mut ws, &relaxed.forces, budget);
+                solves += mode_solves;
+                (lambda, evaluations)
+            }
             None => (None, 0),
         };
-        // (a list is kept for the point's next relaxation, but not after its first: on a large
-        // mesh every point relaxes at the first step and most are then served by the cache;
-        // a list is 50–100 kB, and a rebuilt one relaxes bitwise the same)
-        if state.counters.evaluations > 1 {
-            state.slots.relax.list.0 = Some(ws);
-        }
+        let after = state.counters;
+        let work = RelaxWork {
+            force_evaluations: after.force_evaluations - before.force_evaluations,
+            solves,
+            factorisations: after.factorisations - before.factorisations,
+            failed_factorisations: after.failed_factorisations - before.failed_factorisations,
+            list_builds: ws.list.builds() - builds,
+        };
+        // (kept for the point's next relaxation; the run drops it under its budget, or when
+        // the point is served without one: a list is 50–100 kB, and a rebuilt one relaxes
+        // bitwise the same)
+        state.slots.relax.list.0 = Some(ws);
         self.store_history(state, &system, f, &relaxed, plastic);
         let n = system.len() as f64;
         Ok(StressResult {
@@ -396,18 +413,21 @@ impl ExactService {
             relaxation_energy_per_atom: (report.initial_energy - report.final_energy) / n,
             lowest_eigenvalue,
             seconds: started.elapsed().as_secs_f64(),
+            work,
         })
     }
 
     /// Minimises at fixed cell with the configured minimiser, applies the non-convergence
-    /// policy and counts the work in the point's counters.
+    /// policy and counts the work in the point's counters. Also returns the solves made with
+    /// a kept factor.
     fn minimise(
         &self,
         state: &mut PointState,
         system: &mut System,
         ws: &mut Workspace,
-    ) -> Result<MinimiseReport, StressError> {
+    ) -> Result<(MinimiseReport, u64), StressError> {
         let s = &self.settings;
+        let mut solves = 0;
         let mut report = match s.minimiser {
             // The one minimiser with state between relaxations: its factor lives in the slot.
             MinimiserKind::Newton => {
@@ -416,6 +436,7 @@ impl ExactService {
                 let r = relax_fixed_cell(&self.potential, system, ws, &mut m, &s.minimise);
                 state.counters.factorisations += m.factorisations as u64;
                 state.counters.failed_factorisations += m.failed_factorisations as u64;
+                solves = m.solves as u64;
                 state.slots.relax.factor = m.into_factor();
                 r
             }
@@ -449,7 +470,7 @@ impl ExactService {
             }
             state.counters.unconverged += 1;
         }
-        Ok(report)
+        Ok((report, solves))
     }
 
     /// The second try of [`NonConvergencePolicy::RetryThenFail`]: FIRE from where the first
@@ -503,7 +524,8 @@ impl ExactService {
     }
 
     /// The lowest-mode estimate of the relaxed cell (with the kept `newton` factor only); its
-    /// force evaluations are counted as the relaxation's work.
+    /// force evaluations are counted as the relaxation's work. Returns the estimate, its force
+    /// evaluations and its solves with the factor.
     fn estimate_mode(
         &self,
         state: &mut PointState,
@@ -511,15 +533,15 @@ impl ExactService {
         ws: &mut Workspace,
         forces: &[[f64; 3]],
         budget: usize,
-    ) -> (Option<f64>, u64) {
+    ) -> (Option<f64>, u64, u64) {
         let slot = &mut state.slots.relax;
         let Some(factor) = slot.factor.as_ref() else {
-            return (None, 0);
+            return (None, 0, 0);
         };
         if self.settings.minimiser != MinimiserKind::Newton {
-            return (None, 0);
+            return (None, 0, 0);
         }
-        let (lambda, mode, evaluations) = mode::lowest_mode(
+        let (lambda, mode, evaluations, solves) = mode::lowest_mode(
             &self.potential,
             system,
             ws,
@@ -530,7 +552,7 @@ impl ExactService {
         );
         slot.mode = Some(mode);
         state.counters.force_evaluations += evaluations;
-        (Some(lambda), evaluations)
+        (Some(lambda), evaluations, solves)
     }
 
     /// The point's new history: scaled positions (and the previous ones), F, P and energy.

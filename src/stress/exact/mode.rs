@@ -28,7 +28,8 @@ const MODE_PROBE: f64 = 1e-5;
 /// difference of the forces at the relaxed positions. Near a saddle-node instability this
 /// eigenvalue falls to zero as √(γc − γ) (Maloney & Lemaître), so its square, extrapolated
 /// along the path, says how far the basin reaches. `forces` are those at the relaxed
-/// positions. Also returns the force evaluations it made (counted in the point's work).
+/// positions. Also returns the force evaluations it made (counted in the point's work) and its solves
+/// with the factor.
 /// With `budget > 0` a warm start makes at most `budget` evaluations and updates the mode
 /// after each, the last update only for the next estimate: the iteration is spread along the
 /// path, and ρ is the Rayleigh quotient of a mode one update old (an upper bound on λ).
@@ -40,7 +41,7 @@ pub(super) fn lowest_mode(
     factor: &HessianFactor,
     start: Option<Vec<f64>>,
     budget: usize,
-) -> (f64, Vec<f64>, u64) {
+) -> (f64, Vec<f64>, u64, u64) {
     let n = system.len();
     let untranslate = |x: &mut [f64]| {
         for p in 0..3 {
@@ -53,6 +54,7 @@ pub(super) fn lowest_mode(
         }
     };
     let (mut iterations, mut warm) = (MODE_ITERATIONS, true);
+    let mut solves = 0;
     let mut x = match start {
         Some(v) if v.len() == 3 * n => v,
         // A fixed, deterministic start with a component along every mode, turned towards the
@@ -64,6 +66,7 @@ pub(super) fn lowest_mode(
             for _ in 0..3 {
                 untranslate(&mut v);
                 factor.0.solve_in_place(&mut v);
+                solves += 1;
             }
             (iterations, warm) = (MODE_ITERATIONS_COLD, false);
             v
@@ -105,11 +108,12 @@ pub(super) fn lowest_mode(
             .zip(hx.iter().zip(&x))
             .for_each(|(w, (h, v))| *w = h - rho * v);
         factor.0.solve_in_place(&mut r);
+        solves += 1;
         x.iter_mut().zip(&r).for_each(|(v, w)| *v -= w);
         untranslate(&mut x);
         if spread && (it + 1 >= budget || converged) {
             break;
         }
     }
-    (rho, x, evaluations)
+    (rho, x, evaluations, solves)
 }

@@ -18,7 +18,8 @@ pub struct RelaxSlot {
     pub mode: Option<Vec<f64>>,
     /// The neighbour list of the last relaxation, reused while it stays valid (not saved: a
     /// list only decides which pairs are looked at, never the forces, so a rebuilt one gives
-    /// bitwise the same relaxation).
+    /// bitwise the same relaxation). With `newton` it is kept with the factor, under the
+    /// factor budget (scene/state.rs); otherwise only while the point keeps relaxing.
     #[serde(skip)]
     pub list: KeptList,
     /// Set by the service when this point's relaxation made a factor the budget had no room
@@ -31,6 +32,23 @@ impl RelaxSlot {
     /// Bytes of the kept Hessian factor (0 without one).
     pub fn factor_bytes(&self) -> usize {
         self.factor.as_ref().map_or(0, HessianFactor::bytes)
+    }
+
+    /// Bytes of the kept neighbour list (0 without one).
+    pub fn list_bytes(&self) -> usize {
+        self.list.0.as_ref().map_or(0, |w| w.bytes())
+    }
+
+    /// Bytes of what the slot keeps between relaxations that the factor budget holds: the
+    /// factor and the neighbour list.
+    pub fn kept_bytes(&self) -> usize {
+        self.factor_bytes() + self.list_bytes()
+    }
+
+    /// Drops the factor and the neighbour list (the factor budget's eviction).
+    pub fn drop_kept(&mut self) {
+        self.factor = None;
+        self.list.0 = None;
     }
 }
 
