@@ -468,3 +468,99 @@ fn an_absurd_thread_count_is_refused() {
     ]);
     assert!(!ok && err.contains("--threads must be >= 1"), "{err}");
 }
+
+/// No command overwrites one of its own inputs: an output path that is an input (by another
+/// spelling or a hard link too) is refused before anything is written, and the input is left
+/// as it was. `point` and `aqs` refuse what `run` refuses.
+#[test]
+fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
+    let dir = common::scratch("cli-input-as-output");
+    let data = dir.join("glass.data");
+    std::fs::copy(GLASS, &data).unwrap();
+    let before = std::fs::read(&data).unwrap();
+    let link = dir.join("linked.data");
+    std::fs::hard_link(&data, &link).unwrap();
+    let other = dir.join("sub/../glass.data");
+    std::fs::create_dir_all(dir.join("sub")).unwrap();
+    let p = |x: &Path| x.to_str().unwrap().to_string();
+    for out in [&data, &link, &other] {
+        let (ok, _, err) = mstz(&["library", "import", &p(&data), "--out", &p(out)]);
+        assert!(!ok, "import over its input was accepted");
+        assert!(
+            err.contains("is also an input") && err.contains("glass.data"),
+            "{err}"
+        );
+        assert_eq!(
+            std::fs::read(&data).unwrap(),
+            before,
+            "the input was changed"
+        );
+    }
+    // one of several inputs
+    let (ok, _, err) = mstz(&["library", "import", GLASS, &p(&data), "--out", &p(&link)]);
+    assert!(!ok && err.contains("is also an input"), "{err}");
+    // export over the library it reads, aqs over its cell file
+    let lib = common::save_library(&common::reference_library(), &dir);
+    let (ok, _, err) = mstz(&[
+        "library",
+        "export",
+        "--id",
+        "0",
+        "--library",
+        &p(&lib),
+        "--out",
+        &p(&lib),
+    ]);
+    assert!(!ok && err.contains("is also an input"), "{err}");
+    assert!(
+        mstz::rs_cell::Library::load(&lib).is_ok(),
+        "the library was damaged"
+    );
+    let (ok, _, err) = mstz(&[
+        "aqs",
+        "--cell",
+        &p(&data),
+        "--path",
+        "shear-xz",
+        "--max",
+        "0.01",
+        "--step",
+        "0.005",
+        "--out",
+        &p(&data),
+    ]);
+    assert!(!ok && err.contains("is also an input"), "{err}");
+    assert_eq!(std::fs::read(&data).unwrap(), before);
+    // a step larger than the whole program, a crushed cell
+    let csv = dir.join("aqs.csv");
+    let (ok, _, err) = mstz(&[
+        "aqs",
+        "--cell",
+        GLASS,
+        "--path",
+        "shear-xz",
+        "--max",
+        "0.1",
+        "--step",
+        "0.5",
+        "--out",
+        &p(&csv),
+    ]);
+    assert!(
+        !ok && err.contains("--step") && err.contains("no step"),
+        "{err}"
+    );
+    assert!(!csv.exists());
+    let (ok, _, err) = mstz(&[
+        "point",
+        "--cell",
+        GLASS,
+        "--relax",
+        "--deform",
+        "0.1,0,0,0,0.1,0,0,0,0.1",
+    ]);
+    assert!(
+        !ok && err.contains("det F = 1.0") && err.contains("below 0.2"),
+        "{err}"
+    );
+}

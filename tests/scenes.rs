@@ -486,14 +486,13 @@ fn the_last_leg_ends_at_full_speed_and_inner_targets_are_approached_slowly() {
 fn a_run_too_big_for_the_memory_available_is_refused_unless_allowed() {
     let dir = common::scratch("scene-memory");
     let scene = tiny_scene(&dir);
-    let run = |out: &str, extra: &[&str]| {
+    let run = |out: &str, memory: &str, extra: &[&str]| {
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_mstz"))
             .args(["run", scene.to_str().unwrap(), "--quiet", "--out"])
             .arg(dir.join(out))
             .args(["--set", "time.max_steps=2"])
             .args(extra)
-            // 100 kB: less than the 12 points' states (about 14 kB each)
-            .env("MSTZ_MEMORY_GB", "1e-4")
+            .env("MSTZ_MEMORY_GB", memory)
             .output()
             .unwrap();
         (
@@ -501,7 +500,8 @@ fn a_run_too_big_for_the_memory_available_is_refused_unless_allowed() {
             String::from_utf8_lossy(&o.stderr).into_owned(),
         )
     };
-    let (ok, err) = run("refused", &[]);
+    // 100 kB: less than the 12 points' states (about 14 kB each)
+    let (ok, err) = run("refused", "1e-4", &[]);
     assert!(!ok, "{err}");
     assert!(
         err.contains("memory estimate: 0.00 GiB (12 points")
@@ -510,8 +510,22 @@ fn a_run_too_big_for_the_memory_available_is_refused_unless_allowed() {
         "{err}"
     );
     assert_eq!(summary(&dir.join("refused"))["stage"], "memory");
-    let (ok, err) = run("allowed", &["--allow-memory"]);
+    let (ok, err) = run("allowed", "1e-4", &["--allow-memory"]);
     assert!(ok, "{err}");
+    // A limit that does not parse, or is not > 0, is refused by name and value, never read
+    // as "no limit": a batch job's allocation is not lost without a word.
+    for (k, bad) in ["0.001G", "-1", "abc", "nan", "", "0"].iter().enumerate() {
+        let (ok, err) = run(&format!("bad-{k}"), bad, &[]);
+        assert!(!ok, "MSTZ_MEMORY_GB='{bad}' was accepted: {err}");
+        assert!(
+            err.contains(&format!(
+                "MSTZ_MEMORY_GB = '{bad}' is not a number of GiB > 0"
+            )),
+            "{err}"
+        );
+    }
+    let (ok, err) = run("unlimited", "inf", &[]);
+    assert!(ok, "MSTZ_MEMORY_GB=inf means no limit: {err}");
 }
 
 /// `relaxation.factor_memory_mb` holds the kept `newton` factors within its budget at every

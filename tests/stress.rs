@@ -282,6 +282,19 @@ fn bad_deformations_are_errors_naming_the_point() {
         )
         .unwrap_err();
     assert!(matches!(e, StressError::NonFiniteInput { point: 42 }));
+    // a jump of F that would take more than MAX_SUBSTEPS substeps (a grip speed of 1e9 m/s)
+    // is refused at once, not relaxed in millions of substeps; det F = 1 here
+    let started = std::time::Instant::now();
+    let e = svc.evaluate(&mut state, &shear(1e5)).unwrap_err();
+    assert!(
+        matches!(e, StressError::IncrementTooLarge { point: 42, .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("max_increment"), "{e}");
+    assert!(
+        started.elapsed().as_secs_f64() < 5.0,
+        "refused only after relaxing"
+    );
     // state untouched by the failures
     assert_eq!(state.counters.evaluations, 0);
 }

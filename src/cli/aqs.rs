@@ -60,7 +60,10 @@ pub fn run(args: AqsArgs) -> Result<()> {
     let program = path
         .program(args.max, args.step)
         .map_err(|e| anyhow::anyhow!("--{e}"))?;
-    let (system, lib) = load_cell(&args.cell, &library_path(&args.library))?;
+    let library = library_path(&args.library);
+    let cell_file = std::path::Path::new(&args.cell);
+    super::refuse_input_as_output("--out", &args.out, [library.as_path(), cell_file])?;
+    let (system, lib) = load_cell(&args.cell, &library)?;
     let potential = args
         .potential
         .potential_for(&system, &args.cell, lib.as_ref())?;

@@ -86,6 +86,60 @@ pub enum LibraryCommand {
     },
 }
 
+/// `mstz library import`: the LAMMPS data files `files` as a library written to `out`.
+fn import(
+    files: &[PathBuf],
+    relax_to_zero_stress: bool,
+    mixture: Option<String>,
+    cutoff: Option<String>,
+    ftol: f64,
+    out: &Path,
+    threads: Option<usize>,
+) -> Result<()> {
+    if !(ftol.is_finite() && ftol > 0.0) {
+        bail!("--ftol must be finite and > 0, found {ftol}");
+    }
+    super::refuse_input_as_output("--out", out, files.iter().map(PathBuf::as_path))?;
+    if let Some(m) = &mixture {
+        super::refuse_input_as_output("--out", out, [Path::new(m)])?;
+    }
+    let mixture = match mixture {
+        Some(m) => Mixture::from_name_or_file(&m)?,
+        None => Mixture::kob_andersen(),
+    };
+    let cutoff = match cutoff {
+        Some(c) => CutoffKind::parse(&c)?,
+        None => CutoffKind::Smooth,
+    };
+    let options = ImportOptions {
+        relax_to_zero_stress,
+        ftol,
+        ..ImportOptions::default()
+    };
+    let pool = super::thread_pool(threads)?;
+    let lib = pool.install(|| import_library(files, mixture, cutoff, options, true))?;
+    lib.save(out)?;
+    for (c, file) in lib.cells.iter().zip(files) {
+        let worst = c.residual_stress.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if worst > 1e-4 {
+            eprintln!(
+                "warning: {}: residual stress up to {worst:.3e} (LJ units) at the file's \
+                 cell; --relax-to-zero-stress relaxes the cell too",
+                file.display()
+            );
+        }
+    }
+    eprintln!(
+        "wrote {} ({} cells from {} files in {:.1} s; `mstz library list --library {}` shows them)",
+        out.display(),
+        lib.cells.len(),
+        files.len(),
+        lib.build_seconds,
+        out.display()
+    );
+    Ok(())
+}
+
 fn read_spec(path: &Path) -> Result<LibrarySpec> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -137,6 +191,7 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
                 bail!("{origin}: {message}");
             }
             let out = out.unwrap_or_else(mstz::rs_cell::default_library_path);
+            super::refuse_input_as_output("--out", &out, config.as_deref())?;
             build_and_save(&spec, &out, threads)?;
             Ok(())
         }
@@ -148,46 +203,15 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
             ftol,
             out,
             threads,
-        } => {
-            if !(ftol.is_finite() && ftol > 0.0) {
-                bail!("--ftol must be finite and > 0, found {ftol}");
-            }
-            let mixture = match mixture {
-                Some(m) => Mixture::from_name_or_file(&m)?,
-                None => Mixture::kob_andersen(),
-            };
-            let cutoff = match cutoff {
-                Some(c) => CutoffKind::parse(&c)?,
-                None => CutoffKind::Smooth,
-            };
-            let options = ImportOptions {
-                relax_to_zero_stress,
-                ftol,
-                ..ImportOptions::default()
-            };
-            let pool = super::thread_pool(threads)?;
-            let lib = pool.install(|| import_library(&files, mixture, cutoff, options, true))?;
-            lib.save(&out)?;
-            for (c, file) in lib.cells.iter().zip(&files) {
-                let worst = c.residual_stress.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                if worst > 1e-4 {
-                    eprintln!(
-                        "warning: {}: residual stress up to {worst:.3e} (LJ units) at the file's \
-                         cell; --relax-to-zero-stress relaxes the cell too",
-                        file.display()
-                    );
-                }
-            }
-            eprintln!(
-                "wrote {} ({} cells from {} files in {:.1} s; `mstz library list --library {}` shows them)",
-                out.display(),
-                lib.cells.len(),
-                files.len(),
-                lib.build_seconds,
-                out.display()
-            );
-            Ok(())
-        }
+        } => import(
+            &files,
+            relax_to_zero_stress,
+            mixture,
+            cutoff,
+            ftol,
+            &out,
+            threads,
+        ),
         LibraryCommand::List { library, json } => {
             let path = library_path(&library);
             let lib = Library::load(&path)?;
@@ -195,6 +219,7 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
         }
         LibraryCommand::Export { id, out, library } => {
             let path = library_path(&library);
+            super::refuse_input_as_output("--out", &out, [path.as_path()])?;
             let lib = Library::load(&path)?;
             let cell = lib.cell(id)?;
             let title = format!(

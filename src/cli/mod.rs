@@ -11,9 +11,9 @@ mod reproduce;
 pub mod run;
 mod stress_test;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use mstz::atomistic::minimise::MinimiserKind;
@@ -218,4 +218,30 @@ pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
         b = b.num_threads(share);
     }
     Ok(b.build()?)
+}
+
+/// Refuses an output path that is one of the command's inputs (the same file, also through
+/// another path or a hard link), before anything is read or written: `flag` names the output
+/// option in the message.
+pub(crate) fn refuse_input_as_output<'a>(
+    flag: &str,
+    out: &Path,
+    inputs: impl IntoIterator<Item = &'a Path>,
+) -> Result<()> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(o) = std::fs::metadata(out) else {
+        return Ok(()); // a file that does not exist yet is no input
+    };
+    for input in inputs {
+        if let Ok(i) = std::fs::metadata(input)
+            && (i.dev(), i.ino()) == (o.dev(), o.ino())
+        {
+            bail!(
+                "{flag} {} is also an input ({}): refusing to overwrite it; choose another output",
+                out.display(),
+                input.display()
+            );
+        }
+    }
+    Ok(())
 }

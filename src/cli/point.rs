@@ -11,6 +11,7 @@ use mstz::atomistic::relax::relax_fixed_cell;
 use mstz::atomistic::system::{DEFAULT_SKIN, max_atom_force};
 use mstz::atomistic::voigt::voigt;
 use mstz::atomistic::{Request, Workspace};
+use mstz::stress::MIN_DET_F;
 
 #[derive(Debug, clap::Args)]
 pub struct PointArgs {
@@ -67,6 +68,11 @@ pub fn run(args: PointArgs) -> Result<()> {
         let det = f.determinant();
         if !(det > 0.0) {
             bail!("--deform: det F = {det:e} <= 0 (an inverted or singular deformation)");
+        }
+        if det < MIN_DET_F {
+            bail!(
+                "--deform: det F = {det:e} is below {MIN_DET_F} (the cell would be crushed; `mstz run` refuses it too)"
+            );
         }
         system.deform(&f)?;
     }

@@ -196,15 +196,20 @@ pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
     }
 }
 
-/// The memory this process may use: `MSTZ_MEMORY_GB` when set (a batch job's allocation),
-/// else the machine's physical memory (bytes; None when unknown).
-pub fn memory_available() -> Option<f64> {
-    if let Some(gb) = std::env::var("MSTZ_MEMORY_GB")
-        .ok()
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .filter(|g| *g > 0.0)
-    {
-        return Some(gb * (1u64 << 30) as f64);
+/// The memory this process may use: `MSTZ_MEMORY_GB` when set (a batch job's allocation, in
+/// GiB; `inf`: no limit), else the machine's physical memory (bytes; None when unknown). A
+/// value that is not a number > 0 is refused with the variable's name and value.
+pub fn memory_available() -> Result<Option<f64>, SetupError> {
+    if let Some(raw) = std::env::var_os("MSTZ_MEMORY_GB") {
+        let text = raw.to_string_lossy();
+        return match text.trim().parse::<f64>() {
+            Ok(gb) if gb > 0.0 && !gb.is_nan() => Ok(Some(gb * (1u64 << 30) as f64)),
+            _ => Err(SetupError::Setting {
+                name: "MSTZ_MEMORY_GB",
+                value: text.into_owned(),
+                expected: "a number of GiB > 0 (inf: no limit), e.g. MSTZ_MEMORY_GB=64",
+            }),
+        };
     }
     // SAFETY: sysconf reads a system constant and has no preconditions.
     let (pages, size) = unsafe {
@@ -213,7 +218,7 @@ pub fn memory_available() -> Option<f64> {
             libc::sysconf(libc::_SC_PAGESIZE),
         )
     };
-    (pages > 0 && size > 0).then_some(pages as f64 * size as f64)
+    Ok((pages > 0 && size > 0).then_some(pages as f64 * size as f64))
 }
 
 /// Says what the run will hold and refuses one that would not fit in the memory available
@@ -242,7 +247,7 @@ pub fn check_memory(
         );
     }
     let on_node = crate::parallel::ranks_on_node() as f64;
-    match memory_available().map(|m| m / on_node) {
+    match memory_available()?.map(|m| m / on_node) {
         Some(limit) if m.total() > 0.9 * limit && !allow => Err(SetupError::Memory {
             estimate_gib: gib(m.total()),
             available_gib: gib(limit),

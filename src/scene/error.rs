@@ -33,6 +33,12 @@ pub enum SetupError {
         estimate_gib: f64,
         available_gib: f64,
     },
+    #[error("{name} = '{value}' is not {expected}")]
+    Setting {
+        name: &'static str,
+        value: String,
+        expected: &'static str,
+    },
     #[error(
         "the checkpoint was written with a different RS-cell library; resume with the library the run started with"
     )]
@@ -161,6 +167,7 @@ impl RunError {
             Self::Grips(_) => "grips",
             Self::Setup(SetupError::Unstable { .. }) => "time step",
             Self::Setup(SetupError::Memory { .. }) => "memory",
+            Self::Setup(SetupError::Setting { .. }) => "settings",
             Self::Setup(
                 SetupError::ForeignLibrary
                 | SetupError::CheckpointMismatch { .. }

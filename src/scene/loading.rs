@@ -43,8 +43,11 @@ pub struct Program {
     started: bool,
 }
 
+/// The most repeats of a loading program (`loading.repeat`).
+pub const MAX_REPEAT: usize = 1_000_000_000;
+
 impl Program {
-    /// A program; `repeat` ≥ 1. Validates every leg.
+    /// A program; 1 ≤ `repeat` ≤ [`MAX_REPEAT`]. Validates every leg.
     pub fn new(legs: Vec<Leg>, repeat: usize) -> Result<Self, ConfigError> {
         if legs.is_empty() {
             return Err(ConfigError::value(
@@ -52,8 +55,11 @@ impl Program {
                 "no legs; give at least one",
             ));
         }
-        if repeat == 0 {
-            return Err(ConfigError::value("loading.repeat", "must be >= 1"));
+        if repeat == 0 || repeat > MAX_REPEAT {
+            return Err(ConfigError::value(
+                "loading.repeat",
+                format!("must be between 1 and {MAX_REPEAT}, found {repeat}"),
+            ));
         }
         for (i, leg) in legs.iter().enumerate() {
             let (name, v) = match leg {
@@ -154,10 +160,12 @@ impl Program {
     }
 
     /// Total strain distance of the strain legs (for a progress estimate), starting from 0.
+    /// Its cost does not depend on `repeat`: every repeat after the first starts where the
+    /// first ended (a strain leg fixes the strain whatever came before it, and a program of
+    /// stress and hold legs only never leaves 0).
     pub fn strain_path_length(&self) -> f64 {
-        let mut at = 0.0;
-        let mut total = 0.0;
-        for _ in 0..self.repeat {
+        let pass = |mut at: f64| {
+            let mut total = 0.0;
             for leg in &self.legs {
                 match leg {
                     Leg::Strain { strain } => {
@@ -172,8 +180,11 @@ impl Program {
                     Leg::Hold { .. } => {}
                 }
             }
-        }
-        total
+            (total, at)
+        };
+        let (first, end) = pass(0.0);
+        let (again, _) = pass(end);
+        first + (self.repeat - 1) as f64 * again
     }
 
     /// Total hold time (s).
@@ -205,6 +216,59 @@ impl Program {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The path length of `repeat` repeats, walked repeat by repeat.
+    fn walked(legs: &[Leg], repeat: usize) -> f64 {
+        let (mut at, mut total) = (0.0f64, 0.0);
+        for _ in 0..repeat {
+            for leg in legs {
+                match leg {
+                    Leg::Strain { strain } => {
+                        total += (strain - at).abs();
+                        at = *strain;
+                    }
+                    Leg::Stress { .. } => {
+                        total += 0.5 * at.abs();
+                        at *= 0.5;
+                    }
+                    Leg::Hold { .. } => {}
+                }
+            }
+        }
+        total
+    }
+
+    #[test]
+    fn the_path_length_costs_the_same_for_any_repeat_count() {
+        let programs = [
+            vec![
+                Leg::Strain { strain: 0.08 },
+                Leg::Stress { stress_mpa: 0.0 },
+                Leg::Strain { strain: -0.04 },
+                Leg::Stress { stress_mpa: 0.0 },
+            ],
+            vec![Leg::Strain { strain: 0.1 }, Leg::Strain { strain: -0.1 }],
+            vec![
+                Leg::Stress { stress_mpa: 0.0 },
+                Leg::Hold { hold_seconds: 1.0 },
+            ],
+        ];
+        for legs in programs {
+            for repeat in [1, 2, 3, 7] {
+                let p = Program::new(legs.clone(), repeat).unwrap();
+                let (a, b) = (p.strain_path_length(), walked(&legs, repeat));
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.max(1.0),
+                    "{legs:?} x{repeat}: {a} {b}"
+                );
+            }
+            // the largest repeat count allowed: no walk through it
+            let p = Program::new(legs.clone(), MAX_REPEAT).unwrap();
+            assert!(p.strain_path_length().is_finite());
+        }
+        let e = Program::new(vec![Leg::Strain { strain: 0.1 }], MAX_REPEAT + 1).unwrap_err();
+        assert!(e.to_string().contains("loading.repeat"), "{e}");
+    }
 
     #[test]
     fn load_unload_cycle() {

@@ -54,6 +54,12 @@ impl AqsPath {
                 ));
             }
         }
+        if step > max {
+            return Err(ConfigError::value(
+                "step",
+                format!("{step:e} is larger than --max {max:e}: the program would take no step"),
+            ));
+        }
         if max / step > MAX_AQS_STEPS as f64 {
             return Err(ConfigError::value(
                 "step",

@@ -10,6 +10,11 @@ use crate::atomistic::minimise::StopReason;
 /// refused rather than relaxed into overflow.
 pub const MIN_DET_F: f64 = 0.2;
 
+/// The most substeps one request is split into (`relaxation.max_increment`); a larger jump of
+/// F is refused before any relaxation: at the default 0.02 that is a change of 20 in a
+/// component of F, thousands of times an explicit step's.
+pub const MAX_SUBSTEPS: usize = 1000;
+
 /// Errors of the stress service.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum StressError {
@@ -36,6 +41,16 @@ pub enum StressError {
     },
     #[error("point {point}: relaxation produced non-finite positions or stress")]
     NonFinite { point: usize },
+    #[error(
+        "point {point}: F changed by {jump:e} in one request, {substeps} substeps of relaxation.max_increment = {max} (at most {limit}); reduce the loading rate or the time step",
+        limit = MAX_SUBSTEPS
+    )]
+    IncrementTooLarge {
+        point: usize,
+        jump: f64,
+        max: f64,
+        substeps: f64,
+    },
 }
 
 /// The checks of a requested deformation gradient: finite, and not inverted. Returns det F.

@@ -1,5 +1,5 @@
-//! What exact answers cost: the work of one relaxation ([`RelaxWork`]) and a run's totals by
-//! why each relaxation was made and whether it found a plastic event ([`ExactCosts`]).
+//! What exact answers cost: a run's totals of the relaxations' work ([`RelaxWork`]) by why
+//! each relaxation was made and whether it found a plastic event ([`ExactCosts`]).
 //!
 //! A run adds every exact result of its own points ([`ExactCosts::add`]); the ranks' tables
 //! are merged for the summary. Counts are exact; core-seconds are each relaxation's own wall
@@ -9,37 +9,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::result::{Fallback, Provenance, StressResult};
-
-/// The work of one exact relaxation (substeps and the lowest-mode estimate included).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RelaxWork {
-    pub force_evaluations: u64,
-    /// Solves with a kept Hessian factor (`newton` directions and lowest-mode updates).
-    pub solves: u64,
-    /// Hessian factorisations tried, and those that found it indefinite.
-    pub factorisations: u64,
-    pub failed_factorisations: u64,
-    /// Neighbour lists built from scratch.
-    pub list_builds: u64,
-}
-
-impl RelaxWork {
-    /// Adds `o` to these counts.
-    pub fn add(&mut self, o: &Self) {
-        self.force_evaluations += o.force_evaluations;
-        self.solves += o.solves;
-        self.factorisations += o.factorisations;
-        self.failed_factorisations += o.failed_factorisations;
-        self.list_builds += o.list_builds;
-    }
-
-    /// Work in force evaluations, a factorisation counted as `per_factorisation` of them
-    /// (its Hessian assembly and Cholesky factorisation; docs/benchmarks.md measures ≈ 20).
-    pub fn weighted(&self, per_factorisation: f64) -> f64 {
-        self.force_evaluations as f64 + per_factorisation * self.factorisations as f64
-    }
-}
+use super::result::{Fallback, Provenance, RelaxWork, StressResult};
 
 /// Force evaluations a factorisation is counted as in [`RelaxWork::weighted`].
 pub const FACTORISATION_WEIGHT: f64 = 20.0;

@@ -34,9 +34,9 @@ pub mod stack;
 
 pub use cache::{CacheReport, CacheSettings, CacheStats, CachedService};
 pub use check::{MIN_DET_F, StressError};
-pub use cost::{ExactCosts, RelaxWork};
+pub use cost::ExactCosts;
 pub use exact::{ExactService, Guess, LowestMode, NonConvergencePolicy, ServiceSettings};
 pub use point::{PointCounters, PointState, Slots, random_rotation};
-pub use result::{EventSignals, Fallback, Predictor, Provenance, StressResult};
+pub use result::{EventSignals, Fallback, Predictor, Provenance, RelaxWork, StressResult};
 pub use service::StressService;
 pub use stack::{RunService, Service, ServiceReport, ServiceState};

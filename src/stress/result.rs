@@ -3,7 +3,6 @@
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
-use super::cost::RelaxWork;
 use crate::atomistic::minimise::MinimiseReport;
 
 /// How a stored cache entry extends its stress to a nearby strain (docs/cache.md).
@@ -92,6 +91,37 @@ impl EventSignals {
     /// Whether any criterion fired.
     pub fn any(self) -> bool {
         self.displacement || self.dissipation || self.stress_drop
+    }
+}
+
+/// The work of one exact relaxation (substeps and the lowest-mode estimate included).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RelaxWork {
+    pub force_evaluations: u64,
+    /// Solves with a kept Hessian factor (`newton` directions and lowest-mode updates).
+    pub solves: u64,
+    /// Hessian factorisations tried, and those that found it indefinite.
+    pub factorisations: u64,
+    pub failed_factorisations: u64,
+    /// Neighbour lists built from scratch.
+    pub list_builds: u64,
+}
+
+impl RelaxWork {
+    /// Adds `o` to these counts.
+    pub fn add(&mut self, o: &Self) {
+        self.force_evaluations += o.force_evaluations;
+        self.solves += o.solves;
+        self.factorisations += o.factorisations;
+        self.failed_factorisations += o.failed_factorisations;
+        self.list_builds += o.list_builds;
+    }
+
+    /// Work in force evaluations, a factorisation counted as `per_factorisation` of them
+    /// (its Hessian assembly and Cholesky factorisation: the weight of the ablation tables;
+    /// docs/benchmarks.md times one at about 35 force evaluations).
+    pub fn weighted(&self, per_factorisation: f64) -> f64 {
+        self.force_evaluations as f64 + per_factorisation * self.factorisations as f64
     }
 }
 

@@ -8,6 +8,7 @@ use crate::output::run_files::{OutputError, SOLVER_LOG};
 use crate::output::summary::{
     EventCounts, FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
 };
+use crate::parallel::Ranks;
 use crate::scene::error::RunError;
 use crate::scene::state::LoadStepLog;
 use crate::stress::cache::{CacheReport, CacheSamples, CacheStats};
@@ -154,16 +155,7 @@ impl Runner<'_> {
                 .collect();
             CacheReport::merged(&parts)
         });
-        let exact_costs = {
-            let bytes = rmp_serde::to_vec(&s.costs).expect("cost table serialises");
-            let mut all = ExactCosts::default();
-            for part in ranks.gather_bytes(&bytes).unwrap_or_default() {
-                if let Ok(t) = rmp_serde::from_slice::<ExactCosts>(&part) {
-                    all.merge(&t);
-                }
-            }
-            all
-        };
+        let exact_costs = gathered_costs(&s.costs, ranks);
         let rss = ranks.all_gather(&[peak_rss_mb()]);
         let rss: Vec<f64> = rss.iter().map(|r| r[0]).collect();
         let mut outputs = self
@@ -278,4 +270,16 @@ impl Runner<'_> {
         }
         Ok(())
     }
+}
+
+/// Every rank's cost table merged (on rank 0; the others get an empty one).
+fn gathered_costs(mine: &ExactCosts, ranks: &dyn Ranks) -> ExactCosts {
+    let bytes = rmp_serde::to_vec(mine).expect("cost table serialises");
+    let mut all = ExactCosts::default();
+    for part in ranks.gather_bytes(&bytes).unwrap_or_default() {
+        if let Ok(t) = rmp_serde::from_slice::<ExactCosts>(&part) {
+            all.merge(&t);
+        }
+    }
+    all
 }

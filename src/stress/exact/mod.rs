@@ -17,10 +17,9 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::check::{MIN_DET_F, StressError, checked_determinant};
-use super::cost::RelaxWork;
+use super::check::{MAX_SUBSTEPS, MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
-use super::result::{EventSignals, Provenance, StressResult};
+use super::result::{EventSignals, Provenance, RelaxWork, StressResult};
 use super::service::{StressService, each_point};
 use crate::atomistic::elastic::relaxed_tangent_kept;
 use crate::atomistic::minimise::{
@@ -316,7 +315,16 @@ impl ExactService {
             return self.relax(state, f, mode);
         }
         // Substeps along the straight path; the last one is the request itself.
-        let n = (jump / max).ceil() as usize;
+        let substeps = (jump / max).ceil();
+        if substeps > MAX_SUBSTEPS as f64 {
+            return Err(StressError::IncrementTooLarge {
+                point,
+                jump,
+                max,
+                substeps,
+            });
+        }
+        let n = substeps as usize;
         let start = state.last_f;
         let mut evaluations = 0;
         let mut seconds = 0.0;
