@@ -564,3 +564,73 @@ fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
         "{err}"
     );
 }
+
+/// `analyse curve` and `analyse compare` refuse a damaged stress_strain.csv, naming the file
+/// and line: a NaN or a number beyond f64 (read as infinite), time going backwards, fewer
+/// than two rows. None of them reports a table or a curve error with exit 0.
+#[test]
+fn analysis_refuses_damaged_curves_by_file_and_line() {
+    let dir = common::scratch("analyse-damaged");
+    let lib = common::save_library(&common::reference_library(), &dir);
+    let scene = common::small_box_scene(&dir, &lib, 0.02, 6);
+    let good = dir.join("good");
+    let (ok, _, err) = mstz(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        good.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(good.join("stress_strain.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines.len() >= 5, "{text}");
+    // a damaged copy of the run: its summary and the CSV made by `damage`
+    let damaged = |name: &str, damage: &dyn Fn(&mut Vec<String>)| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::copy(good.join("summary.json"), d.join("summary.json")).unwrap();
+        let mut rows: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+        damage(&mut rows);
+        std::fs::write(d.join("stress_strain.csv"), rows.join("\n") + "\n").unwrap();
+        d
+    };
+    let set_column = |rows: &mut Vec<String>, row: usize, col: usize, v: &str| {
+        let mut c: Vec<String> = rows[row].split(',').map(str::to_string).collect();
+        c[col] = v.to_string();
+        rows[row] = c.join(",");
+    };
+    let cases: Vec<(&str, std::path::PathBuf, &str)> = vec![
+        (
+            "nan",
+            damaged("nan", &|r| set_column(r, 3, 3, "NaN")),
+            ":4: column 4 is NaN",
+        ),
+        (
+            "huge",
+            damaged("huge", &|r| set_column(r, 2, 3, "1e400")),
+            ":3: column 4 is inf",
+        ),
+        ("order", damaged("order", &|r| r.swap(2, 3)), ":4: time"),
+        ("one", damaged("one", &|r| r.truncate(2)), "1 data rows"),
+        ("none", damaged("none", &|r| r.truncate(1)), "0 data rows"),
+    ];
+    for (name, d, says) in &cases {
+        let p = d.to_str().unwrap();
+        for args in [
+            vec!["analyse", "curve", p],
+            vec!["analyse", "compare", good.to_str().unwrap(), p],
+            vec!["analyse", "compare", p, good.to_str().unwrap()],
+        ] {
+            let (ok, out, err) = mstz(&args);
+            assert!(!ok, "{name}: {args:?} accepted: {out}");
+            assert!(
+                err.contains("stress_strain.csv") && err.contains(says),
+                "{name}: {args:?}: {err}"
+            );
+        }
+    }
+    // the undamaged run still reads
+    let (ok, _, err) = mstz(&["analyse", "curve", good.to_str().unwrap()]);
+    assert!(ok, "{err}");
+}

@@ -24,6 +24,22 @@ pub enum ReadError {
         line: usize,
         column: usize,
     },
+    #[error("{path}:{line}: column {column} is {value}, not a finite number")]
+    NotFinite {
+        path: String,
+        line: usize,
+        column: usize,
+        value: f64,
+    },
+    #[error("{path}:{line}: time {time:e} s is before the previous row's {previous:e} s")]
+    Backwards {
+        path: String,
+        line: usize,
+        time: f64,
+        previous: f64,
+    },
+    #[error("{path}: {rows} data rows; a curve needs at least two")]
+    TooShort { path: String, rows: usize },
     #[error("{path}: no map CSV files (set output.maps_at in the scene)")]
     NoMaps { path: String },
     #[error("{path}:{line}: expected {expected}")]
@@ -50,32 +66,63 @@ pub struct Row {
     pub leg: usize,
 }
 
-/// Reads the (time, strain, stress, leg) columns of a run's `stress_strain.csv`.
+/// The number in column `column` (0-based) of `line` (1-based) of `path`: it must parse and be
+/// finite (a NaN, an infinity or a value beyond f64's range is a damaged table, not data).
+fn finite_column(path: &Path, line: usize, c: &[&str], column: usize) -> Result<f64, ReadError> {
+    let v: f64 = c
+        .get(column)
+        .and_then(|v| v.trim().parse().ok())
+        .ok_or_else(|| ReadError::Column {
+            path: path.display().to_string(),
+            line,
+            column: column + 1,
+        })?;
+    if !v.is_finite() {
+        return Err(ReadError::NotFinite {
+            path: path.display().to_string(),
+            line,
+            column: column + 1,
+            value: v,
+        });
+    }
+    Ok(v)
+}
+
+/// Reads the (time, strain, stress, leg) columns of a run's `stress_strain.csv`, refusing a
+/// damaged table by file and line: a value that is not a finite number, time going
+/// backwards, fewer than two rows.
 pub fn read_rows(run: &Path) -> Result<Vec<Row>, ReadError> {
     let path = run.join("stress_strain.csv");
     let text = read_text(&path)?;
-    text.lines()
-        .enumerate()
-        .skip(1)
-        .map(|(i, line)| {
-            let c: Vec<&str> = line.split(',').collect();
-            let f = |k: usize| -> Result<f64, ReadError> {
-                c.get(k)
-                    .and_then(|v| v.parse().ok())
-                    .ok_or_else(|| ReadError::Column {
-                        path: path.display().to_string(),
-                        line: i + 1,
-                        column: k + 1,
-                    })
-            };
-            Ok(Row {
-                time_s: f(1)?,
-                strain: f(2)?,
-                stress_mpa: f(3)?,
-                leg: f(8)? as usize,
-            })
-        })
-        .collect()
+    let mut rows: Vec<Row> = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        let f = |k: usize| finite_column(&path, i + 1, &c, k);
+        let row = Row {
+            time_s: f(1)?,
+            strain: f(2)?,
+            stress_mpa: f(3)?,
+            leg: f(8)? as usize,
+        };
+        if let Some(last) = rows.last()
+            && row.time_s < last.time_s
+        {
+            return Err(ReadError::Backwards {
+                path: path.display().to_string(),
+                line: i + 1,
+                time: row.time_s,
+                previous: last.time_s,
+            });
+        }
+        rows.push(row);
+    }
+    if rows.len() < 2 {
+        return Err(ReadError::TooShort {
+            path: path.display().to_string(),
+            rows: rows.len(),
+        });
+    }
+    Ok(rows)
 }
 
 /// A run's nominal stress–strain curve, labelled, for a plot.
@@ -362,23 +409,21 @@ pub fn map_strain(name: &str) -> Option<&str> {
 pub type MapData = (Vec<(f64, f64, f64)>, f64);
 
 /// The rows of a CSV file after its header, as (1-based line number, the numbers of every
-/// column after the first — an id column); fields that are not numbers are left out, so the
-/// caller's length check names the line.
+/// column after the first — an id column); a field that is not a finite number is refused,
+/// naming its line and column.
 pub fn numeric_rows(path: &Path) -> Result<Vec<(usize, Vec<f64>)>, ReadError> {
     let text = read_text(path)?;
-    Ok(text
-        .lines()
+    text.lines()
         .enumerate()
         .skip(1)
         .map(|(i, line)| {
-            let v = line
-                .split(',')
-                .skip(1)
-                .filter_map(|x| x.parse().ok())
-                .collect();
-            (i + 1, v)
+            let c: Vec<&str> = line.split(',').collect();
+            let v = (1..c.len())
+                .map(|k| finite_column(path, i + 1, &c, k))
+                .collect::<Result<Vec<f64>, ReadError>>()?;
+            Ok((i + 1, v))
         })
-        .collect())
+        .collect()
 }
 
 /// Reads a map CSV (`element,x_m,z_m,value,volume_m3`) written next to each map PNG:
