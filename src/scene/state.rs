@@ -172,15 +172,15 @@ impl LoopState {
 }
 
 /// Bytes a point of `atoms` atoms keeps between relaxations under the factor budget: its
-/// packed f32 factor of the 3N×3N Hessian and its neighbour list (measured ≈ 370 bytes an
-/// atom for the default glass, 0.3 σ skin).
+/// packed f32 factor of the 3N×3N Hessian and its neighbour list (measured: 106.6 kB, 426
+/// bytes an atom, for the glasses of the default library with the 0.3 σ skin).
 pub fn kept_bytes_estimate(atoms: usize) -> f64 {
     let n = 3.0 * atoms as f64;
     2.0 * n * (n + 1.0) + LIST_BYTES_PER_ATOM * atoms as f64
 }
 
 /// Neighbour-list bytes per atom in [`kept_bytes_estimate`].
-pub const LIST_BYTES_PER_ATOM: f64 = 400.0;
+pub const LIST_BYTES_PER_ATOM: f64 = 430.0;
 
 /// The share of the factor budget [`FactorRecord::keep_budget`] leaves free after a step,
 /// for the factors the next step's relaxations make.

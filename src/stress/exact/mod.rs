@@ -400,8 +400,8 @@ impl ExactService {
             list_builds: ws.list.builds() - builds,
         };
         // (kept for the point's next relaxation; the run drops it under its budget, or when
-        // the point is served without one: a list is 50–100 kB, and a rebuilt one relaxes
-        // bitwise the same)
+        // the point is served without one: a list is about 107 kB for 250 atoms, and a
+        // rebuilt one relaxes bitwise the same)
         state.slots.relax.list.0 = Some(ws);
         self.store_history(state, &system, f, &relaxed, plastic);
         let n = system.len() as f64;
