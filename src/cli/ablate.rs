@@ -385,21 +385,7 @@ impl<'a> Table<'a> {
     fn costs_markdown(&self, md: &mut String) -> Result<()> {
         md.push_str("\n### What an exact answer costs\n\n| variant | exact relaxations | force evaluations each | solves each | factorisations each (failed) | list builds each | work each | ms each (core) |\n|---|---|---|---|---|---|---|---|\n");
         for r in self.rows {
-            let t = r.costs.total();
-            let n = t.count.max(1) as f64;
-            writeln!(
-                md,
-                "| {} | {} | {:.2} | {:.2} | {:.3} ({:.3}) | {:.3} | {:.2} | {:.3} |",
-                r.name,
-                t.count,
-                t.work.force_evaluations as f64 / n,
-                t.work.solves as f64 / n,
-                t.work.factorisations as f64 / n,
-                t.work.failed_factorisations as f64 / n,
-                t.work.list_builds as f64 / n,
-                t.weighted_per_relaxation(),
-                1e3 * t.core_seconds / n
-            )?;
+            writeln!(md, "| {} | {}", r.name, r.costs.total().cells())?;
         }
         writeln!(
             md,

@@ -30,6 +30,24 @@ impl CostRow {
         self.core_seconds += o.core_seconds;
     }
 
+    /// The table cells of the row, each closed by a bar: count, force evaluations, solves,
+    /// factorisations (failed), list builds and work per relaxation, then milliseconds per
+    /// relaxation.
+    pub fn cells(&self) -> String {
+        let n = self.count.max(1) as f64;
+        format!(
+            "{} | {:.2} | {:.2} | {:.3} ({:.3}) | {:.3} | {:.2} | {:.3} |",
+            self.count,
+            self.work.force_evaluations as f64 / n,
+            self.work.solves as f64 / n,
+            self.work.factorisations as f64 / n,
+            self.work.failed_factorisations as f64 / n,
+            self.work.list_builds as f64 / n,
+            self.weighted_per_relaxation(),
+            1e3 * self.core_seconds / n
+        )
+    }
+
     /// Work per relaxation in force evaluations ([`RelaxWork::weighted`]).
     pub fn weighted_per_relaxation(&self) -> f64 {
         self.work.weighted(FACTORISATION_WEIGHT) / self.count.max(1) as f64
@@ -114,21 +132,8 @@ impl ExactCosts {
         let mut out = String::from(
             "| exact relaxations | count | force evaluations each | solves each | factorisations each (failed) | list builds each | work each | ms each | core-s |\n|---|---|---|---|---|---|---|---|---|\n",
         );
-        let line = |name: &str, r: &CostRow| {
-            let n = r.count.max(1) as f64;
-            format!(
-                "| {name} | {} | {:.2} | {:.2} | {:.3} ({:.3}) | {:.3} | {:.2} | {:.3} | {:.1} |\n",
-                r.count,
-                r.work.force_evaluations as f64 / n,
-                r.work.solves as f64 / n,
-                r.work.factorisations as f64 / n,
-                r.work.failed_factorisations as f64 / n,
-                r.work.list_builds as f64 / n,
-                r.weighted_per_relaxation(),
-                1e3 * r.core_seconds / n,
-                r.core_seconds
-            )
-        };
+        let line =
+            |name: &str, r: &CostRow| format!("| {name} | {} {:.1} |\n", r.cells(), r.core_seconds);
         for (k, r) in &self.rows {
             out.push_str(&line(&k.replace('/', ", ").replace('_', " "), r));
         }
