@@ -399,10 +399,14 @@ impl ExactService {
             failed_factorisations: after.failed_factorisations - before.failed_factorisations,
             list_builds: ws.list.builds() - builds,
         };
-        // (kept for the point's next relaxation; the run drops it under its budget, or when
-        // the point is served without one: a list is about 107 kB for 250 atoms, and a
-        // rebuilt one relaxes bitwise the same)
-        state.slots.relax.list.0 = Some(ws);
+        // (kept for the point's next relaxation: a rebuilt one relaxes bitwise the same, and a
+        // list is about 107 kB for 250 atoms. With `newton` the run's factor budget holds it
+        // with the factor. Otherwise nothing bounds the lists, so none is kept after a point's
+        // first relaxation: on a large mesh every point relaxes at the first step and most are
+        // then served by the cache, and the run drops the lists of served points)
+        if self.settings.minimiser == MinimiserKind::Newton || state.counters.evaluations > 1 {
+            state.slots.relax.list.0 = Some(ws);
+        }
         self.store_history(state, &system, f, &relaxed, plastic);
         let n = system.len() as f64;
         Ok(StressResult {

@@ -19,7 +19,8 @@ pub struct RelaxSlot {
     /// The neighbour list of the last relaxation, reused while it stays valid (not saved: a
     /// list only decides which pairs are looked at, never the forces, so a rebuilt one gives
     /// bitwise the same relaxation). With `newton` it is kept with the factor, under the
-    /// factor budget (scene/state.rs); otherwise only while the point keeps relaxing.
+    /// factor budget (scene/state.rs); otherwise not after the point's first relaxation, and
+    /// only while it keeps relaxing.
     #[serde(skip)]
     pub list: KeptList,
     /// Set by the service when this point's relaxation made a factor the budget had no room
