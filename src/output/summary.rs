@@ -167,12 +167,12 @@ pub struct Summary {
     /// `"<reason>/event"` and `"<reason>/no_event"` (rank 0's summary holds every rank's).
     #[serde(default)]
     pub exact_costs: ExactCosts,
-    /// The step of the checkpoint this session resumed from.
+    /// The step of the checkpoint this invocation resumed from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resumed_from_step: Option<usize>,
     /// The step of the last checkpoint written (None: none written).
     pub last_checkpoint_step: Option<usize>,
-    /// The process's peak resident memory (MB, getrusage), over this session.
+    /// The process's peak resident memory (MB, getrusage), over this invocation of the process.
     #[serde(default)]
     pub peak_rss_mb: f64,
     /// The `newton` factors kept at the end, and dropped and rebuilt by the budget.
