@@ -29,6 +29,7 @@ pub mod reproduce;
 pub mod rs_cell;
 pub mod scene;
 pub mod stability;
+pub mod stop;
 pub mod stress;
 pub mod units;
 

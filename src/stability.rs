@@ -366,7 +366,7 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
             },
             None,
             matches!(
-                &r,
+                r.as_ref().map_err(RunError::cause),
                 Err(RunError::Setup(
                     crate::scene::run::SetupError::Unstable { .. }
                 ))
@@ -403,7 +403,10 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
                     Ok(s) => format!("completed {} steps", s.steps),
                 },
                 None,
-                matches!(&r, Err(RunError::Inverted { .. } | RunError::Stress { .. })) && clean,
+                matches!(
+                    r.as_ref().map_err(RunError::cause),
+                    Err(RunError::Inverted { .. } | RunError::Stress { .. })
+                ) && clean,
             )
         }
     }

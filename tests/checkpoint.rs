@@ -549,3 +549,133 @@ fn a_run_that_cannot_start_leaves_a_summary_with_its_stage() {
         "{s} {err}"
     );
 }
+
+/// A second resume of a folder that another one holds is refused without touching the
+/// folder, and its message points at no record of its own; the holder's resume goes on.
+#[test]
+fn a_resume_of_a_held_folder_leaves_the_folder_and_claims_no_record() {
+    let dir = scratch("checkpoint-resume-held");
+    let scene = scene(&dir, "lbfgs", false);
+    let reference = reference_run(&scene, &dir);
+    let out = dir.join("run");
+    let mut child = spawn(&scene, &out);
+    wait_for_checkpoint(&mut child, &out);
+    // SAFETY: signalling our own child process.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let before: Vec<Vec<u8>> = ["summary.json", "checkpoint.mstzckpt"]
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+        .collect();
+    let lock = std::fs::OpenOptions::new()
+        .write(true)
+        .open(out.join(".mstz.lock"))
+        .unwrap();
+    lock.lock().unwrap();
+    std::fs::write(out.join(".mstz.lock"), "4243").unwrap();
+    let (ok, err) = try_resume(&out);
+    assert!(!ok, "a held folder was resumed into");
+    assert!(err.contains("another mstz run (pid 4243)"), "{err}");
+    assert!(
+        !err.contains("summary.json says") && err.contains("wrote nothing"),
+        "{err}"
+    );
+    for (f, b) in ["summary.json", "checkpoint.mstzckpt"].iter().zip(&before) {
+        assert_eq!(&std::fs::read(out.join(f)).unwrap(), b, "{f} was touched");
+    }
+    drop(lock);
+    resume(&out);
+    assert_same(&reference, &out);
+}
+
+/// SIGTERM during a step that outlasts the grace (`MSTZ_STOP_GRACE_S`, here 0) ends the run
+/// within seconds: the step is abandoned, the last checkpoint kept and named, and the
+/// resume from it ends bitwise as the uninterrupted run.
+#[test]
+fn sigterm_inside_a_long_step_abandons_it_for_the_last_checkpoint() {
+    let dir = scratch("checkpoint-abandon");
+    let scene = scene(&dir, "lbfgs", false);
+    // (some 70 substeps a point make each step last a few seconds)
+    let extra = [
+        "--set",
+        "relaxation.max_increment=3e-5",
+        "--set",
+        "time.max_steps=3",
+    ];
+    let run = |out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_mstz"))
+            .args(["run", scene.to_str().unwrap(), "--out"])
+            .arg(out)
+            .arg("--quiet")
+            .args(extra)
+            .env("MSTZ_STOP_GRACE_S", "0")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let reference = dir.join("reference");
+    let output = run(&reference).wait_with_output().unwrap();
+    assert!(output.status.success(), "{output:?}");
+    let out = dir.join("run");
+    let mut child = run(&out);
+    wait_for_checkpoint(&mut child, &out);
+    std::thread::sleep(Duration::from_millis(100));
+    let signalled = Instant::now();
+    // SAFETY: signalling our own child process.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let output = child.wait_with_output().unwrap();
+    let took = signalled.elapsed();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    assert!(took < Duration::from_secs(5), "stopped after {took:?}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "interrupted", "{s}");
+    let message = s["message"].as_str().unwrap();
+    assert!(
+        message.contains("abandoned") && message.contains("the checkpoint of step 2"),
+        "{message}"
+    );
+    let (ok, so, se) = mstz(&["run", "--resume", out.to_str().unwrap(), "--quiet"]);
+    assert!(ok, "{so}{se}");
+    for f in ["stress_strain.csv", "final_stress.csv"] {
+        assert!(
+            std::fs::read(reference.join(f)).unwrap() == std::fs::read(out.join(f)).unwrap(),
+            "{f} differs between the uninterrupted and the resumed run"
+        );
+    }
+    let (a, b) = (summary(&reference), summary(&out));
+    for key in [
+        "steps",
+        "exact_relaxations",
+        "force_evaluations",
+        "substeps",
+    ] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+}
+
+#[test]
+fn a_stop_grace_that_is_not_a_number_of_seconds_is_refused_by_name() {
+    let dir = scratch("checkpoint-grace");
+    let scene = scene(&dir, "lbfgs", false);
+    for bad in ["abc", "-1", "nan", "", "1e9"] {
+        let output = Command::new(env!("CARGO_BIN_EXE_mstz"))
+            .args(["run", scene.to_str().unwrap(), "--out"])
+            .arg(dir.join("run"))
+            .args(["--quiet", "--overwrite"])
+            .env("MSTZ_STOP_GRACE_S", bad)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{bad:?} accepted");
+        assert!(
+            err.contains("MSTZ_STOP_GRACE_S") && err.contains(&format!("'{bad}'")),
+            "{bad:?}: {err}"
+        );
+    }
+}

@@ -69,9 +69,15 @@ impl Drop for Mount {
 }
 
 fn write_scene(dir: &Path) -> PathBuf {
+    write_scene_with(dir, "")
+}
+
+/// The scene with `extra` TOML appended.
+fn write_scene_with(dir: &Path, extra: &str) -> PathBuf {
     let lib = save_library(&common::reference_library(), dir);
     let path = dir.join("scene.toml");
-    std::fs::write(&path, SCENE.replace("LIB", &lib.display().to_string())).unwrap();
+    let text = SCENE.replace("LIB", &lib.display().to_string()) + extra;
+    std::fs::write(&path, text).unwrap();
     path
 }
 
@@ -129,6 +135,13 @@ fn a_full_disk_is_a_clear_error_and_the_last_checkpoint_resumes() {
         if !ok {
             hit += 1;
             assert!(log.contains("No space left on device"), "{log}");
+            // The message promises a summary.json only where there is one.
+            let recorded = out.join("summary.json").exists();
+            assert_eq!(
+                log.contains("summary.json says where it stopped"),
+                recorded,
+                "summary.json there: {recorded}; {log}"
+            );
             assert!(
                 log.contains(&mount.0.display().to_string()),
                 "the message names no path: {log}"
@@ -231,5 +244,67 @@ fn a_read_only_run_folder_is_a_clear_error_and_keeps_the_checkpoint() {
     mount.remount("rw");
     let (ok, so, se) = mstz(&["run", "--resume", out.to_str().unwrap(), "--quiet"]);
     assert!(ok, "{so}{se}");
+    same_outputs(&reference, &out);
+}
+
+/// A run interrupted after its first checkpoint in `out`, exiting with 130.
+fn interrupted_run(scene: &Path, out: &Path) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mstz"))
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !out.join("checkpoint.mstzckpt").exists() {
+        assert!(start.elapsed() < Duration::from_secs(60));
+        assert!(child.try_wait().unwrap().is_none(), "the run ended first");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // SAFETY: signalling our own child process.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+}
+
+#[test]
+fn a_resume_on_a_disk_with_room_for_one_checkpoint_rewrites_it_in_place() {
+    let dir = scratch("disk-one-checkpoint");
+    // (newton's kept factors make the checkpoint large beside the other outputs)
+    let scene = write_scene_with(&dir, "[relaxation]\nminimiser = \"newton\"\n");
+    let reference = dir.join("reference");
+    let (ok, log) = run(&scene, &reference);
+    assert!(ok, "{log}");
+    let Some(mount) = Mount::new(&dir.join("mnt"), 65536) else {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    };
+    let out = mount.0.join("run");
+    interrupted_run(&scene, &out);
+    let size_kb = std::fs::metadata(out.join("checkpoint.mstzckpt"))
+        .unwrap()
+        .len() as usize
+        / 1024;
+    // Room for the rest of the outputs (a few tens of kB) but not for a second checkpoint.
+    let free_kb = (size_kb / 2).max(128);
+    assert!(
+        free_kb < size_kb,
+        "a checkpoint of {size_kb} kB is too small to test"
+    );
+    let fill = 65536usize.saturating_sub(fs_used_kb(&mount.0) + free_kb);
+    std::fs::write(mount.0.join("filler"), vec![0u8; fill * 1024]).unwrap();
+    let (ok, so, se) = mstz(&["run", "--resume", out.to_str().unwrap(), "--quiet"]);
+    let log = format!("{so}{se}");
+    assert!(
+        ok,
+        "the resume failed with {free_kb} kB free beside a {size_kb} kB checkpoint: {log}"
+    );
+    assert!(log.contains("replaced in place"), "no word of it: {log}");
     same_outputs(&reference, &out);
 }

@@ -9,6 +9,7 @@ use mstz::output::summary::Summary;
 use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
 use mstz::scene::Scene;
 use mstz::scene::checkpoint::Checkpoint;
+use mstz::scene::error::NoRecord;
 use mstz::scene::run::{RunError, RunOptions, run_scene};
 use mstz::stress::cache::CacheFileError;
 
@@ -126,16 +127,58 @@ fn finish(result: Result<Summary>) -> Result<()> {
     result.map(|_| ())
 }
 
-/// Whether `e` is a run's interruption (its checkpoint written).
-pub fn interrupted(e: &anyhow::Error) -> bool {
-    matches!(
-        e.downcast_ref::<RunError>(),
-        Some(RunError::Interrupted { .. })
-    )
+/// Saves the cache file a scene names (`cache.save`), unless the run did not start: then the
+/// file is left to whoever holds the run folder.
+fn save_cache(service: &Service, scene: &Scene, result: &Result<Summary, RunError>) {
+    // (a run that did not start leaves the cache file to whoever holds the folder)
+    let started = !matches!(
+        result.as_ref().err().and_then(RunError::missing_record),
+        Some(NoRecord::FolderNotTaken | NoRecord::EarlierKept)
+    );
+    if let (Some(c), Some(file), true, true) = (
+        service.cache(),
+        &scene.cache.file,
+        scene.cache.save,
+        started,
+    ) {
+        match c.save(Path::new(file)) {
+            Ok(()) => eprintln!("saved the cache to {file}"),
+            Err(e) => eprintln!("warning: cannot save the cache: {e}"),
+        }
+    }
 }
 
-/// Ctrl-C asks the run to checkpoint and stop at the end of its step; a second Ctrl-C quits
-/// at once.
+/// A failed run's error, saying whether and where it is written down.
+fn failed(e: RunError, out: &Path) -> anyhow::Error {
+    let dir = out.display();
+    let said = match e.missing_record() {
+        None if matches!(e.cause(), RunError::Summary(_)) => {
+            format!("the run's summary.json could not be written; its other outputs are in {dir}")
+        }
+        None => format!(
+            "the run failed; what it produced so far is in {dir} (summary.json says where it stopped)"
+        ),
+        Some(NoRecord::FolderNotTaken) => {
+            format!("the run did not start; this attempt wrote nothing in {dir}")
+        }
+        Some(NoRecord::EarlierKept) => format!(
+            "the resume did not start; the run's checkpoint and summary.json in {dir} are as they were"
+        ),
+        Some(NoRecord::WriteFailed(why)) => format!(
+            "the run failed, and its summary.json could not be written ({why}); what it produced so far is in {dir}"
+        ),
+    };
+    anyhow::Error::new(e).context(said)
+}
+
+/// Whether `e` is a run's interruption (its checkpoint written).
+pub fn interrupted(e: &anyhow::Error) -> bool {
+    e.downcast_ref::<RunError>()
+        .is_some_and(RunError::is_interruption)
+}
+
+/// Ctrl-C asks the run to checkpoint and stop at the end of its step, or to give the step up
+/// after src/stop.rs's grace; a second Ctrl-C quits at once.
 fn install_interrupt_handler() {
     static INSTALLED: std::sync::Once = std::sync::Once::new();
     INSTALLED.call_once(|| {
@@ -147,7 +190,8 @@ fn install_interrupt_handler() {
             // (under mpirun every rank is signalled; rank 0 says so, and any rank's stop stops all)
             if mstz::parallel::world().is_root() {
                 eprintln!(
-                    "\ninterrupt (SIGINT, SIGTERM or SIGHUP): writing a checkpoint at the end of this step (a second one quits now)"
+                    "\ninterrupt (SIGINT, SIGTERM or SIGHUP): writing a checkpoint at the end of this step; a step not ended in {} s is abandoned for the last checkpoint (a second interrupt quits now)",
+                    mstz::stop::grace().as_secs_f64()
                 );
             }
             mstz::scene::run::request_stop();
@@ -275,21 +319,14 @@ pub fn run_loaded(
         );
     }
     let result = pool.install(|| run_scene(scene, scene_path, &library, &service, &options));
-    if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.save) {
-        match c.save(Path::new(file)) {
-            Ok(()) => eprintln!("saved the cache to {file}"),
-            Err(e) => eprintln!("warning: cannot save the cache: {e}"),
+    save_cache(&service, scene, &result);
+    if let Err(e) = result {
+        if e.is_interruption() {
+            return Err(anyhow::Error::new(e));
         }
+        return Err(failed(e, out));
     }
-    if let Err(e @ RunError::Interrupted { .. }) = result {
-        return Err(anyhow::Error::new(e));
-    }
-    let summary = result.with_context(|| {
-        format!(
-            "the run failed; what it produced so far is in {} (summary.json says where it stopped)",
-            out.display()
-        )
-    })?;
+    let summary = result.expect("errors returned above");
     if !root {
         return Ok(summary);
     }

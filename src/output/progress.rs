@@ -12,12 +12,14 @@ pub struct Progress {
     bar: ProgressBar,
     /// Print plain lines (the bar hides itself because stderr is not a terminal).
     lines: bool,
+    /// This process says warnings (rank 0), also with the bar hidden (`--quiet`).
+    speaks: bool,
     last_line: Instant,
 }
 
 impl Progress {
-    /// A bar for about `estimate` steps, drawn when `shown`.
-    pub fn new(shown: bool, estimate: u64) -> Self {
+    /// A bar for about `estimate` steps, drawn when `shown`; warnings said when `speaks`.
+    pub fn new(shown: bool, speaks: bool, estimate: u64) -> Self {
         let bar = if shown {
             let pb = ProgressBar::with_draw_target(Some(estimate), ProgressDrawTarget::stderr());
             pb.set_style(
@@ -34,6 +36,7 @@ impl Progress {
         Self {
             bar,
             lines: shown && !std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            speaks,
             last_line: Instant::now(),
         }
     }
@@ -44,6 +47,15 @@ impl Progress {
             eprintln!("{message}");
         } else {
             self.bar.println(message);
+        }
+    }
+
+    /// A warning: above the bar, or on stderr when the bar is hidden (also with `--quiet`).
+    pub fn warn(&self, message: String) {
+        if self.bar.is_hidden() && self.speaks {
+            eprintln!("{message}");
+        } else {
+            self.say(message);
         }
     }
 

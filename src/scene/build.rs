@@ -221,6 +221,24 @@ pub fn memory_available() -> Result<Option<f64>, SetupError> {
     Ok((pages > 0 && size > 0).then_some(pages as f64 * size as f64))
 }
 
+/// How long a step may go on after a stop before it is abandoned: `MSTZ_STOP_GRACE_S` when
+/// set (seconds ≥ 0; a batch job's time between SIGTERM and SIGKILL, less the checkpoint's
+/// write), else src/stop.rs's default.
+pub fn stop_grace() -> Result<std::time::Duration, SetupError> {
+    let Some(raw) = std::env::var_os("MSTZ_STOP_GRACE_S") else {
+        return Ok(crate::stop::GRACE);
+    };
+    let text = raw.to_string_lossy();
+    match text.trim().parse::<f64>() {
+        Ok(s) if (0.0..=86_400.0).contains(&s) => Ok(std::time::Duration::from_secs_f64(s)),
+        _ => Err(SetupError::Setting {
+            name: "MSTZ_STOP_GRACE_S",
+            value: text.into_owned(),
+            expected: "seconds from 0 to 86400, e.g. MSTZ_STOP_GRACE_S=5",
+        }),
+    }
+}
+
 /// Says what the run will hold and refuses one that would not fit in the memory available
 /// (unless `allow`).
 ///

@@ -75,15 +75,39 @@ pub struct Checkpoint {
 /// Errors reading a checkpoint; each names the file.
 pub type CheckpointError = FileError;
 
+/// How [`Checkpoint::save`] wrote the checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Saved {
+    /// Beside the last one, renamed over it once complete.
+    Beside,
+    /// In place of the last one, removed first: the disk had no room for two.
+    InPlace,
+}
+
 impl Checkpoint {
     /// The checkpoint path of run folder `dir`.
     pub fn path_in(dir: &Path) -> PathBuf {
         dir.join(FILE_NAME)
     }
 
-    /// Writes the checkpoint into run folder `dir` atomically (temporary file, fsync, rename).
-    pub fn save(&self, dir: &Path) -> Result<(), CheckpointError> {
-        framed::save(&Self::path_in(dir), MAGIC, VERSION, self)
+    /// Writes the checkpoint into run folder `dir` atomically (temporary file, fsync, rename),
+    /// or, where the disk holds no second copy, in place of the last one.
+    pub fn save(&self, dir: &Path) -> Result<Saved, CheckpointError> {
+        let path = Self::path_in(dir);
+        match framed::save(&path, MAGIC, VERSION, self) {
+            Err(FileError::Io { source, .. })
+                if source.kind() == std::io::ErrorKind::StorageFull && path.exists() =>
+            {
+                // No room for the new checkpoint beside the last one: replace it in place,
+                // in the space of one (a kill during this write would lose both).
+                std::fs::remove_file(&path).map_err(|source| FileError::Io {
+                    path: path.display().to_string(),
+                    source,
+                })?;
+                framed::save(&path, MAGIC, VERSION, self).map(|()| Saved::InPlace)
+            }
+            r => r.map(|()| Saved::Beside),
+        }
     }
 
     /// Reads the checkpoint of run folder `dir`, checking frame and contents.

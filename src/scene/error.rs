@@ -121,6 +121,21 @@ pub enum RunError {
         "interrupted at step {step}; checkpoint written; continue with `mstz run --resume {dir}`"
     )]
     Interrupted { step: usize, dir: String },
+    /// A stop came while a step was under way and the step had not ended within the grace
+    /// of src/stop.rs: the step was given up, the last checkpoint (if any) is the run's state.
+    #[error("{}", abandoned_message(*step, *checkpoint, dir))]
+    Abandoned {
+        step: usize,
+        /// The step of the last checkpoint written (or resumed from).
+        checkpoint: Option<usize>,
+        dir: String,
+    },
+    /// A failure that left no summary.json of its own: `record` says what the folder holds.
+    #[error("{error}")]
+    NotRecorded {
+        error: Box<RunError>,
+        record: NoRecord,
+    },
     /// Another rank failed (its own error, as it said it, is the message).
     #[error("rank {rank}: {message}")]
     OnRank {
@@ -130,9 +145,23 @@ pub enum RunError {
     },
 }
 
+/// Why a failed run's folder holds no summary.json of the attempt that failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NoRecord {
+    /// The folder was not taken (another run holds it, or it holds an earlier run's
+    /// outputs): nothing in it was written by this attempt.
+    FolderNotTaken,
+    /// A resume that could not start leaves the interrupted run's summary and checkpoint
+    /// as they were.
+    EarlierKept,
+    /// Writing summary.json failed, for this reason (no space, no permission, ...).
+    WriteFailed(String),
+}
+
 /// The stages [`RunError::stage`] names, for an error another rank reported.
-const STAGES: [&str; 12] = [
+const STAGES: [&str; 13] = [
     "scene",
+    "settings",
     "mesh",
     "grips",
     "time step",
@@ -175,6 +204,7 @@ impl RunError {
             ) => "checkpoint",
             Self::Setup(SetupError::Ranks(_) | SetupError::NotOnRanks { .. }) => "ranks",
             Self::OnRank { stage, .. } => stage,
+            Self::NotRecorded { error, .. } => error.stage(),
             Self::Setup(_) => "cells",
             Self::Output(_) | Self::Summary(_) => "outputs",
             Self::Checkpoint(_) => "checkpoint",
@@ -182,7 +212,64 @@ impl RunError {
             Self::Inverted { .. }
             | Self::Stress { .. }
             | Self::NoEquilibrium { .. }
-            | Self::Interrupted { .. } => "step",
+            | Self::Interrupted { .. }
+            | Self::Abandoned { .. } => "step",
         }
+    }
+
+    /// Whether the run stopped because a stop was asked for (its state kept in a checkpoint
+    /// where one was written).
+    pub fn is_interruption(&self) -> bool {
+        match self {
+            Self::NotRecorded { error, .. } => error.is_interruption(),
+            e => matches!(e, Self::Interrupted { .. } | Self::Abandoned { .. }),
+        }
+    }
+
+    /// The failure itself, without what became of its record.
+    pub fn cause(&self) -> &RunError {
+        match self {
+            Self::NotRecorded { error, .. } => error.cause(),
+            e => e,
+        }
+    }
+
+    /// Where the failure is written down: `None` when its summary.json is in the run
+    /// folder, else why not.
+    pub fn missing_record(&self) -> Option<&NoRecord> {
+        match self {
+            Self::NotRecorded { record, .. } => Some(record),
+            _ => None,
+        }
+    }
+
+    /// `self`, and whether `written` (the summary's write) failed.
+    pub(crate) fn recorded_by(self, written: Result<(), SummaryError>) -> Self {
+        match written {
+            Ok(()) => self,
+            Err(e) => self.unrecorded(NoRecord::WriteFailed(e.to_string())),
+        }
+    }
+
+    pub(crate) fn unrecorded(self, record: NoRecord) -> Self {
+        Self::NotRecorded {
+            error: Box::new(self),
+            record,
+        }
+    }
+}
+
+fn abandoned_message(step: usize, checkpoint: Option<usize>, dir: &str) -> String {
+    let grace = crate::stop::grace().as_secs_f64();
+    let head = format!(
+        "interrupted during step {step}, which had not ended {grace} s after the stop and was abandoned"
+    );
+    match checkpoint {
+        Some(c) => format!(
+            "{head}; the checkpoint of step {c} is kept: continue with `mstz run --resume {dir}`"
+        ),
+        None => format!(
+            "{head}; no checkpoint had been written (see checkpoint.every_minutes), so the run cannot be resumed"
+        ),
     }
 }

@@ -17,7 +17,7 @@ use super::error::RunError;
 use super::state::{FactorRecord, RankRecord};
 use crate::parallel::{Partition, Ranks};
 use crate::stress::cache::CacheCells;
-use crate::stress::{ExactCosts, PointState, RunService, StressResult};
+use crate::stress::{ExactCosts, PointState, RunService, StressError, StressResult};
 
 /// Numbers per point in a step's exchange.
 pub const RECORD: usize = 22;
@@ -25,6 +25,8 @@ pub const RECORD: usize = 22;
 const RELAXED: u64 = 1;
 const PLASTIC: u64 = 2;
 const FAILED: u64 = 4;
+/// With FAILED: the point was not relaxed because the step was abandoned (src/stop.rs).
+const ABANDONED: u64 = 8;
 
 /// What the balancing measures between two of its looks: each point's relaxation time and
 /// each rank's busy core time (busy seconds times its threads).
@@ -142,9 +144,13 @@ impl Points {
                     pack(&mut packed, &r, events)
                 }
                 Err(e) => {
+                    let abandoned = matches!(e, StressError::Interrupted { .. });
+                    let flags = FAILED | if abandoned { ABANDONED } else { 0 };
                     packed.extend(std::iter::repeat_n(0.0, RECORD - 2));
-                    packed.extend([FAILED as f64, events]);
-                    first_error.get_or_insert((g, e));
+                    packed.extend([flags as f64, events]);
+                    if !abandoned {
+                        first_error.get_or_insert((g, e));
+                    }
                 }
             }
         }
@@ -160,6 +166,7 @@ impl Points {
             costs,
         };
         let mut failed = None;
+        let mut abandoned = false;
         let mut busy_all = Vec::with_capacity(all.len());
         let w = &mut self.window;
         w.relaxation.resize(n, 0.0);
@@ -171,6 +178,10 @@ impl Points {
             w.core_busy[r] += tail[0] * tail[1];
             for (&g, x) in self.partition.owned[r].iter().zip(records.chunks(RECORD)) {
                 let flags = x[20] as u64;
+                if flags & ABANDONED != 0 {
+                    abandoned = true;
+                    continue;
+                }
                 if flags & FAILED != 0 {
                     failed = Some(failed.map_or(g, |f: usize| f.min(g)));
                     continue;
@@ -186,7 +197,15 @@ impl Points {
         }
         record.add_step(&busy_all);
         if let Some(element) = failed {
+            // (a point that failed on its own is the step's outcome, abandoned or not)
             return Err(self.step_failure(element, step, first_error, ranks));
+        }
+        if abandoned {
+            return Err(RunError::Abandoned {
+                step,
+                checkpoint: None,
+                dir: String::new(),
+            });
         }
         Ok(answers)
     }

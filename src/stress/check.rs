@@ -51,6 +51,11 @@ pub enum StressError {
         max: f64,
         substeps: f64,
     },
+    #[error(
+        "point {point}: not relaxed, the step was abandoned (a stop was asked for and the step had not ended within {grace:?})",
+        grace = crate::stop::grace()
+    )]
+    Interrupted { point: usize },
 }
 
 /// The checks of a requested deformation gradient: finite, and not inverted. Returns det F.

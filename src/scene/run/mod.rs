@@ -15,14 +15,13 @@ mod resume;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::build::{
     build_mesh, cell_choices, check_memory, diagnostics, grips, model_and_time_step,
 };
 use super::checkpoint::Checkpoint;
-pub use super::error::{RunError, SetupError};
+pub use super::error::{NoRecord, RunError, SetupError};
 use super::loading::{Leg, Program};
 use super::points::Points;
 use super::state::{FactorRecord, LoopState};
@@ -43,17 +42,15 @@ use crate::parallel::{Partition, Ranks};
 use crate::rs_cell::{Fingerprints, Library};
 use crate::stress::{ExactService, PointState, RunService};
 
-/// Set by a Ctrl-C handler: the run writes a checkpoint at the end of its step and stops.
-static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+pub use crate::stop::{request_stop, stop_requested};
 
-/// Asks a running scene to checkpoint and stop (safe to call from a signal handler thread).
-pub fn request_stop() {
-    STOP_REQUESTED.store(true, Ordering::SeqCst);
-}
-
-/// Whether a stop was requested.
-pub fn stop_requested() -> bool {
-    STOP_REQUESTED.load(Ordering::SeqCst)
+/// The warnings about a run's checkpoints, said once each.
+#[derive(Debug, Default)]
+struct Warned {
+    /// The `newton` factors are left out of checkpoints (`checkpoint.max_factor_mb`).
+    factors: bool,
+    /// Checkpoints are replaced in place (no room on the disk for two).
+    in_place: bool,
 }
 
 /// Options that are not part of the scene.
@@ -92,7 +89,10 @@ pub fn run_scene(
     });
     let took_folder = matches!(lock, Some(Ok(_)));
     let runner = match lock.transpose() {
-        Ok(lock) => Runner::new(scene, scene_path, library, options, lock, ranks),
+        Ok(lock) => super::build::stop_grace()
+            .map(crate::stop::set_grace)
+            .map_err(RunError::from)
+            .and_then(|()| Runner::new(scene, scene_path, library, options, lock, ranks)),
         Err(e) => Err(e.into()),
     };
     let mut runner = match agreed(ranks, runner) {
@@ -100,17 +100,30 @@ pub fn run_scene(
         Err(e) => {
             // A new run that could not start says so in its folder; a resume that could not
             // leaves the interrupted run's summary as it was.
-            if took_folder && options.resume.is_none() {
-                let summary =
-                    Summary::setup_failed(&scene.title, e.stage(), e.to_string(), wall.elapsed());
-                let _ = summary.write(out);
+            if !ranks.is_root() {
+                return Err(e);
             }
-            return Err(e);
+            if !took_folder {
+                return Err(e.unrecorded(NoRecord::FolderNotTaken));
+            }
+            if options.resume.is_some() {
+                return Err(e.unrecorded(NoRecord::EarlierKept));
+            }
+            let summary =
+                Summary::setup_failed(&scene.title, e.stage(), e.to_string(), wall.elapsed());
+            return Err(e.recorded_by(summary.write(out)));
         }
     };
     runner.points.gather_plastic_events(ranks);
     runner.s.phases.setup = wall.elapsed().as_secs_f64();
-    let result = runner.run(service);
+    let result = runner.run(service).map_err(|e| match e {
+        RunError::Abandoned { step, .. } => RunError::Abandoned {
+            step,
+            checkpoint: runner.last_checkpoint_step,
+            dir: out.display().to_string(),
+        },
+        e => e,
+    });
     let (status, message) = match &result {
         Ok(()) if runner.stopped_early => (
             Status::StoppedAtMaxSteps,
@@ -120,7 +133,7 @@ pub fn run_scene(
             )),
         ),
         Ok(()) => (Status::Completed, None),
-        Err(e @ RunError::Interrupted { .. }) => (Status::Interrupted, Some(e.to_string())),
+        Err(e) if e.is_interruption() => (Status::Interrupted, Some(e.to_string())),
         Err(e) => (Status::Failed, Some(e.to_string())),
     };
     // An interrupted run leaves the final outputs to the session that resumes it.
@@ -131,6 +144,7 @@ pub fn run_scene(
             runner.remove_checkpoint();
             Ok(s)
         }
+        (Err(e), Err(RunError::Summary(w))) => Err(e.recorded_by(Err(w))),
         (Err(e), _) => Err(e),
         (Ok(()), Err(e)) => Err(e),
     }
@@ -198,7 +212,8 @@ struct Runner<'a> {
     last_checkpoint_step: Option<usize>,
     resumed_from: Option<usize>,
     session_start: Instant,
-    factors_warned: bool,
+    /// The warnings about checkpoints said once.
+    warned: Warned,
     /// The quasi-static solver (none: explicit dynamics), and the rigid motions it holds.
     quasi: Option<QuasiStatic>,
     pinned: usize,
@@ -290,6 +305,7 @@ impl<'a> Runner<'a> {
             out: out.clone(),
             progress: Progress::new(
                 options.progress && scene.output.progress && ranks.is_root(),
+                ranks.is_root(),
                 estimate,
             ),
             program: Some(program),
@@ -304,7 +320,7 @@ impl<'a> Runner<'a> {
             last_checkpoint_step: None,
             resumed_from: None,
             session_start: Instant::now(),
-            factors_warned: false,
+            warned: Warned::default(),
             quasi,
             pinned: pinned.len(),
         };
@@ -344,7 +360,7 @@ impl<'a> Runner<'a> {
         }
         while !program.finished() {
             if self.s.step >= self.scene.time.max_steps {
-                self.progress.say(format!(
+                self.progress.warn(format!(
                     "stopping at time.max_steps = {} before the loading program ended",
                     self.scene.time.max_steps
                 ));

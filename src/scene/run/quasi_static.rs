@@ -55,6 +55,8 @@ struct Cells<'r> {
     sigma: Vec<Matrix3<f64>>,
     /// The service relaxes every point until the next commit ([`Material::refine`]).
     refined: bool,
+    /// A stop abandoned a trial (src/stop.rs): every later trial of the step fails at once.
+    abandoned: bool,
 }
 
 impl<'r> Cells<'r> {
@@ -143,6 +145,13 @@ impl Material for Cells<'_> {
     type Error = RunError;
 
     fn trial(&mut self, f: &[Matrix3<f64>]) -> Result<Response, RunError> {
+        if self.abandoned {
+            return Err(RunError::Abandoned {
+                step: self.step,
+                checkpoint: None,
+                dir: String::new(),
+            });
+        }
         self.points.local.clone_from(&self.committed);
         self.points
             .plastic_events
@@ -155,7 +164,8 @@ impl Material for Cells<'_> {
         let start = Instant::now();
         let answers = self
             .points
-            .evaluate(self.service, f, self.step, self.ranks, &mut s.ranks)?;
+            .evaluate(self.service, f, self.step, self.ranks, &mut s.ranks)
+            .inspect_err(|e| self.abandoned = matches!(e, RunError::Abandoned { .. }))?;
         s.phases.relaxation += start.elapsed().as_secs_f64();
         let cores = rayon::current_num_threads() * self.ranks.size();
         s.relaxation_times.add_times(&answers.times, cores);
@@ -257,6 +267,7 @@ impl<'r> Cells<'r> {
             trial_relaxed: Vec::new(),
             sigma,
             refined: false,
+            abandoned: false,
         }
     }
 }
@@ -396,6 +407,7 @@ impl Runner<'_> {
             sigma,
         );
         let outcome = solver.advance(&self.model, &mut eq, load, &mut cells, &mut reference);
+        let abandoned = cells.abandoned;
         if outcome.is_err() {
             // the points go back to the last converged load
             cells.points.local.clone_from(&cells.committed);
@@ -420,6 +432,13 @@ impl Runner<'_> {
                 let per_strain = self.grip_load(1.0);
                 record.equilibrium = Some(eq);
                 self.s.quasi = Some(record);
+                if abandoned {
+                    return Err(RunError::Abandoned {
+                        step: self.s.step,
+                        checkpoint: None,
+                        dir: String::new(),
+                    });
+                }
                 return Err(RunError::NoEquilibrium {
                     step: self.s.step,
                     from,

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use super::{Runner, agreed};
-use crate::scene::checkpoint::{Checkpoint, CheckpointRanks};
+use crate::scene::checkpoint::{Checkpoint, CheckpointRanks, Saved};
 use crate::scene::error::{RunError, SetupError};
 use crate::scene::loading::Program;
 use crate::stress::{PointState, RunService};
@@ -46,7 +46,7 @@ impl Runner<'_> {
         self.last_checkpoint_step = Some(self.s.step);
         self.progress.set_position(self.s.step);
         if ck.factors_dropped {
-            self.progress.say(
+            self.progress.warn(
                 "note: the checkpoint holds no newton Hessian factors (over checkpoint.max_factor_mb): the resumed run refactorises and may differ from an uninterrupted one within the relaxation tolerance".into(),
             );
         }
@@ -63,9 +63,9 @@ impl Runner<'_> {
             .map(|s| s.slots.relax.factor_bytes())
             .sum();
         let drop_factors = factor_bytes as f64 > self.scene.checkpoint.max_factor_mb * 1e6;
-        if drop_factors && !self.factors_warned {
-            self.factors_warned = true;
-            self.progress.say(format!(
+        if drop_factors && !self.warned.factors {
+            self.warned.factors = true;
+            self.progress.warn(format!(
                 "warning: the newton Hessian factors ({:.0} MB) exceed checkpoint.max_factor_mb and are left out of checkpoints: a resumed run would refactorise",
                 factor_bytes as f64 / 1e6
             ));
@@ -112,9 +112,16 @@ impl Runner<'_> {
         agreed(ranks, part.map_err(RunError::Checkpoint))?;
         let first = match ranks.is_root() {
             true => ck.save(&self.out),
-            false => Ok(()),
+            false => Ok(Saved::Beside),
         };
-        agreed(ranks, first.map_err(RunError::Checkpoint))?;
+        if agreed(ranks, first.map_err(RunError::Checkpoint))? == Saved::InPlace
+            && !self.warned.in_place
+        {
+            self.warned.in_place = true;
+            self.progress.warn(
+                "warning: no room on the disk for a new checkpoint beside the last: checkpoints are now replaced in place (a kill while one is written would lose it)".into(),
+            );
+        }
         if !ranks.is_root()
             && let Some(before) = self.last_checkpoint_step.filter(|&b| b != self.s.step)
         {

@@ -354,8 +354,11 @@ impl ExactService {
         f: &Matrix3<f64>,
         mode: LowestMode,
     ) -> Result<StressResult, StressError> {
-        let started = std::time::Instant::now();
         let point = state.point;
+        if crate::stop::abandon_step() {
+            return Err(StressError::Interrupted { point });
+        }
+        let started = std::time::Instant::now();
         let det = f.determinant();
         let mut system = state
             .system_at(f)
