@@ -383,3 +383,69 @@ fn stale_newton_beats_lbfgs_from_a_stale_factor() {
         );
     }
 }
+
+/// Every minimiser at the edges of the states a run allows (det F down to 0.2, large tilts):
+/// no runaway, no pair lost (the list's energy at the end is the brute-force one), never
+/// uphill, and the minimisers' energies close to one another (different minima of one
+/// glass differ by a few hundredths of ε per atom; FIRE's half step back once flung the atoms
+/// apart, to −0.04 ε per atom at shear 3 where the others end near −6.4).
+#[test]
+fn every_minimiser_stays_sane_at_the_bounds_of_f() {
+    let cases = [
+        (
+            "det F = 0.2, isotropic",
+            mat([0.5848, 0.0, 0.0, 0.0, 0.5848, 0.0, 0.0, 0.0, 0.5848]),
+        ),
+        (
+            "det F = 0.2, uniaxial",
+            mat([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.2]),
+        ),
+        (
+            "shear 3",
+            mat([1.0, 0.0, 3.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+        ),
+        (
+            "shear 2 and stretch",
+            mat([1.4, 2.0, 0.0, 0.0, 0.9, -1.5, 0.0, 0.0, 1.1]),
+        ),
+    ];
+    let pot = LennardJones::kob_andersen_smooth();
+    let settings = MinimiseSettings {
+        ftol: 1e-8,
+        max_iterations: 3000,
+        max_evaluations: 6000,
+        ..Default::default()
+    };
+    for (name, f) in cases {
+        let mut start = reference_glass();
+        start.deform(&f).unwrap();
+        let mut energies = Vec::new();
+        for kind in MinimiserKind::all() {
+            let mut sys = start.clone();
+            let mut ws = Workspace::new(pot.cutoff(), DEFAULT_SKIN);
+            let report =
+                relax_fixed_cell(&pot, &mut sys, &mut ws, kind.build().as_mut(), &settings);
+            assert!(!report.stop.is_broken(), "{name}, {kind:?}: {report:?}");
+            let e = energy(&pot, &sys);
+            let (e_ref, _) = brute_force(&pot, &sys);
+            assert!(
+                e.is_finite() && (e - e_ref).abs() <= 1e-10 * e_ref.abs().max(1.0),
+                "{name}, {kind:?}: list energy {e} against brute force {e_ref}"
+            );
+            assert!(
+                e <= report.initial_energy * (1.0 + 1e-12 * report.initial_energy.signum()),
+                "{name}, {kind:?}: uphill from {} to {e}",
+                report.initial_energy
+            );
+            energies.push((kind, e / sys.len() as f64));
+        }
+        let lowest = energies.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        for (kind, e) in &energies {
+            // (at 5× compression none converges in the budget: 5 % apart there)
+            assert!(
+                e - lowest < 0.2 + 0.05 * lowest.abs(),
+                "{name}, {kind:?}: {e} ε per atom, the lowest minimiser {lowest}"
+            );
+        }
+    }
+}

@@ -1,7 +1,9 @@
 //! Relaxation of the atoms of a system at fixed cell: the [`Objective`] that connects the
 //! energy kernel to the minimisers.
 
-use super::minimise::{MinimiseReport, MinimiseSettings, Minimiser, Objective, minimise};
+use super::minimise::{
+    MinimiseReport, MinimiseSettings, Minimiser, Objective, StopReason, minimise,
+};
 use super::potential::PairPotential;
 use super::system::{Request, System, Workspace};
 use crate::atomistic::cell::Cell;
@@ -84,8 +86,23 @@ pub fn relax_fixed_cell<P: PairPotential>(
 ) -> MinimiseReport {
     let x0: Vec<f64> = system.positions.as_flattened().to_vec();
     let mut problem = FixedCellProblem::new(potential, &system.cell, &system.types, workspace);
-    let (state, report) = minimise(minimiser, &mut problem, x0, settings);
+    let (state, mut report) = minimise(minimiser, &mut problem, x0, settings);
     let (chunks, _) = state.x.as_chunks::<3>();
+    let h = system.cell.matrix();
+    let longest = (0..3).map(|k| h.column(k).norm()).fold(0.0, f64::max);
+    if report.stop != StopReason::NonFinite && largest_travel(&system.positions, chunks) > longest {
+        report.stop = StopReason::Runaway;
+    }
     system.positions.copy_from_slice(chunks);
     report
+}
+
+/// The largest distance an atom moved between `before` and `after` (NaN: infinite).
+fn largest_travel(before: &[[f64; 3]], after: &[[f64; 3]]) -> f64 {
+    before
+        .iter()
+        .zip(after)
+        .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt())
+        .map(|d| if d.is_nan() { f64::INFINITY } else { d })
+        .fold(0.0, f64::max)
 }

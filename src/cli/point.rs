@@ -88,6 +88,13 @@ pub fn run(args: PointArgs) -> Result<()> {
         let t0 = std::time::Instant::now();
         let r = relax_fixed_cell(&potential, &mut system, &mut ws, m.as_mut(), &settings);
         relax_seconds = t0.elapsed().as_secs_f64();
+        if r.stop.is_broken() {
+            anyhow::bail!(
+                "the relaxation broke down ({:?} after {} force evaluations): no state to report; try another --minimiser",
+                r.stop,
+                r.evaluations
+            );
+        }
         if !r.stop.is_converged() {
             eprintln!(
                 "warning: relaxation stopped without converging ({:?}, max force {:.3e} > ftol {:.1e})",
@@ -101,6 +108,12 @@ pub fn run(args: PointArgs) -> Result<()> {
     let n = system.len();
     let stress = voigt(&ev.cauchy_stress(&system.cell));
     let max_force = max_atom_force(&forces);
+    if !(ev.energy.is_finite() && max_force.is_finite() && stress.iter().all(|v| v.is_finite())) {
+        anyhow::bail!(
+            "the cell's energy, stress or forces are not finite (energy {:e}, max force {max_force:e}): atoms overlap or the state is corrupt",
+            ev.energy
+        );
+    }
     if args.json {
         let mut obj = json!({
             "natoms": n,

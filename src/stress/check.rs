@@ -42,6 +42,10 @@ pub enum StressError {
     #[error("point {point}: relaxation produced non-finite positions or stress")]
     NonFinite { point: usize },
     #[error(
+        "point {point}: the minimiser ran away (an atom moved farther than the cell's longest edge); try another relaxation.minimiser"
+    )]
+    Runaway { point: usize },
+    #[error(
         "point {point}: F changed by {jump:e} in one request, {substeps} substeps of relaxation.max_increment = {max} (at most {limit}); reduce the loading rate or the time step",
         limit = MAX_SUBSTEPS
     )]

@@ -21,6 +21,8 @@ pub struct Fire {
     n_pos: usize,
     n_neg: usize,
     iter: usize,
+    /// The time step the last move was made with (below `dt` where `max_step` capped it).
+    last_step: f64,
     v: Vec<f64>,
     x_new: Vec<f64>,
     g_new: Vec<f64>,
@@ -43,6 +45,7 @@ impl Default for Fire {
             n_pos: 0,
             n_neg: 0,
             iter: 0,
+            last_step: 0.0,
             v: Vec::new(),
             x_new: Vec::new(),
             g_new: Vec::new(),
@@ -61,6 +64,7 @@ impl Minimiser for Fire {
         self.n_pos = 0;
         self.n_neg = 0;
         self.iter = 0;
+        self.last_step = 0.0;
         self.v = vec![0.0; state.x.len()];
     }
 
@@ -90,8 +94,9 @@ impl Minimiser for Fire {
                 self.dt = (self.dt * self.f_dec).max(self.dt_min);
                 self.alpha = self.alpha_start;
             }
-            // half step back, then stop
-            let half = 0.5 * self.dt;
+            // half of the last move back, then stop (half of the step it was made with: at
+            // large forces `v` is far above what `max_step` let the atoms move)
+            let half = 0.5 * self.last_step;
             state
                 .x
                 .iter_mut()
@@ -120,6 +125,7 @@ impl Minimiser for Fire {
         if vmax * step > settings.max_step {
             step = settings.max_step / vmax;
         }
+        self.last_step = step;
         self.x_new.clear();
         self.x_new
             .extend(state.x.iter().zip(&self.v).map(|(x, v)| x + step * v));

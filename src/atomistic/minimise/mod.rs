@@ -79,11 +79,19 @@ pub enum StopReason {
     NonFinite,
     /// FIRE: too many consecutive uphill steps.
     TooManyUphillSteps,
+    /// An atom moved farther than the cell's longest edge: the minimiser ran away (a
+    /// relaxation at fixed cell moves atoms by about one diameter at a plastic event).
+    Runaway,
 }
 
 impl StopReason {
     pub fn is_converged(self) -> bool {
         self == Self::Converged
+    }
+
+    /// Whether the relaxation's end state is no state at all (non-finite, or atoms gone).
+    pub fn is_broken(self) -> bool {
+        matches!(self, Self::NonFinite | Self::Runaway)
     }
 }
 

@@ -461,7 +461,7 @@ impl ExactService {
             }
         };
         if !report.stop.is_converged()
-            && report.stop != StopReason::NonFinite
+            && !report.stop.is_broken()
             && s.on_nonconvergence == NonConvergencePolicy::RetryThenFail
         {
             state.counters.retries += 1;
@@ -470,8 +470,10 @@ impl ExactService {
         state.counters.evaluations += 1;
         state.counters.force_evaluations += report.evaluations as u64;
         let point = state.point;
-        if report.stop == StopReason::NonFinite {
-            return Err(StressError::NonFinite { point });
+        match report.stop {
+            StopReason::NonFinite => return Err(StressError::NonFinite { point }),
+            StopReason::Runaway => return Err(StressError::Runaway { point }),
+            _ => {}
         }
         if !report.stop.is_converged() {
             if s.on_nonconvergence != NonConvergencePolicy::Accept {
