@@ -449,3 +449,34 @@ fn every_minimiser_stays_sane_at_the_bounds_of_f() {
         }
     }
 }
+
+/// A triclinic box tilted by whole box lengths is the same lattice (LAMMPS flips such a box):
+/// read back, its energy is the unflipped one's, where the raw cell's widths had nearly
+/// vanished.
+#[test]
+fn a_data_file_tilted_by_whole_box_lengths_is_the_same_glass() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ka250_glass.data");
+    let pot = LennardJones::kob_andersen_smooth();
+    let plain = mstz::io::lammps_data::read_data_file(&path, 2).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let h = plain.cell.matrix();
+    let (lx, ly) = (h[(0, 0)], h[(1, 1)]);
+    let (xy, xz, yz) = (h[(0, 1)], h[(0, 2)], h[(1, 2)]);
+    // c + 3b − 40a and b + 7a: the same lattice, skewed by tens of box lengths
+    let (xy2, xz2, yz2) = (xy + 7.0 * lx, xz + 3.0 * xy - 40.0 * lx, yz + 3.0 * ly);
+    let tilted = text
+        .lines()
+        .map(|l| match l.ends_with("xy xz yz") {
+            true => format!("{xy2:e} {xz2:e} {yz2:e} xy xz yz"),
+            false => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let dir = common::scratch("tilted-data");
+    let tilted_path = dir.join("tilted.data");
+    std::fs::write(&tilted_path, tilted).unwrap();
+    let reduced = mstz::io::lammps_data::read_data_file(&tilted_path, 2).unwrap();
+    let (e0, e1) = (energy(&pot, &plain), energy(&pot, &reduced));
+    assert!((e0 - e1).abs() < 1e-9 * e0.abs(), "{e0} against {e1}");
+    assert!((reduced.cell.volume() - plain.cell.volume()).abs() < 1e-9 * plain.cell.volume());
+}

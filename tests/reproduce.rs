@@ -256,11 +256,33 @@ fn mistakes_in_a_manifest_are_named() {
         ("name = \"b\"", "name = \"../b\"", "run '../b'"),
         ("caption = \"{name}:\"", "caption = \"{name:\"", "no '}'"),
         ("file = \"a.png\"", "file = \"a.png\"\ncolour = 3", "colour"),
+        (
+            "[mode.quick]\n",
+            "[mode.full]\nruns = \"r\"\nfallback = \"quick\"\n[mode.quick]\nfallback = \"full\"\n",
+            "a fallback is one level",
+        ),
     ];
     for (from, to, want) in cases {
         let e = refused(from, to);
         assert!(e.contains(want), "{to:?}: {e}");
     }
+}
+
+#[test]
+fn a_manifest_without_runs_is_refused() {
+    let dir = common::scratch("reproduce-no-runs");
+    std::fs::write(dir.join("scene.toml"), "").unwrap();
+    let text = manifest_text(&dir);
+    let (head, rest) = text.split_once("[[run]]").unwrap();
+    let (_, sections) = rest.split_once("[[section]]").unwrap();
+    let text = head.replace("[mode.quick]", "run = []\n[mode.quick]") + "[[section]]" + sections;
+    let path = dir.join("empty.toml");
+    std::fs::write(&path, text).unwrap();
+    let e = Manifest::load(&path).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        e.contains("empty.toml") && e.contains("names no run"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -658,3 +658,22 @@ fn exact_answers_are_accounted_by_reason_and_served_points_keep_their_lists() {
         }
     }
 }
+
+/// A seed takes every u64: in the file, and through `--set`, where one beyond TOML's
+/// integers (2⁶³ − 1) arrives as digits; anything else is named as no seed.
+#[test]
+fn every_u64_is_a_seed_and_nothing_else_is() {
+    let with_seed = BASE.replace(
+        "orientation = \"random\"",
+        "orientation = \"random\"\nseed = 18446744073709551615",
+    );
+    let s = Scene::parse(&with_seed, Path::new("scene.toml"), &[]).unwrap();
+    assert_eq!(s.cells.seed, u64::MAX);
+    let set = ["cells.seed=18446744073709551615".to_string()];
+    let s = Scene::parse(BASE, Path::new("scene.toml"), &set).unwrap();
+    assert_eq!(s.cells.seed, u64::MAX);
+    for bad in ["-1", "1.5", "18446744073709551616", "abc"] {
+        let e = parse_err(BASE, &[&format!("cells.seed={bad}")]);
+        assert!(e.contains("is not a seed") && e.contains(bad), "{bad}: {e}");
+    }
+}

@@ -32,13 +32,37 @@ pub enum ConfigError {
 /// the line and key).
 pub fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
     let name = || path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        path: name(),
-        source,
-    })?;
+    let text = read_text(path)?;
     toml::from_str(&text).map_err(|e: toml::de::Error| ConfigError::Parse {
         path: name(),
         message: toml_message(&text, &e),
+    })
+}
+
+/// The error of a config value: `field` (a dotted key) and what is wrong with it.
+pub fn value_error(field: &str, message: &str) -> ConfigError {
+    ConfigError::Value {
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// The text of the TOML (or other small text) file at `path`: at most 64 MB, UTF-8, no NUL.
+pub fn read_text(path: &Path) -> Result<String, ConfigError> {
+    let name = || path.display().to_string();
+    let input = crate::io::Input {
+        limit: 64 << 20,
+        magic: b"",
+        text: true,
+        kind: "a text file",
+    };
+    let bytes = crate::io::read_input(path, input).map_err(|source| ConfigError::Io {
+        path: name(),
+        source,
+    })?;
+    crate::io::utf8_text(bytes).map_err(|(line, column)| ConfigError::Parse {
+        path: name(),
+        message: format!("line {line}, column {column}: not UTF-8 text"),
     })
 }
 

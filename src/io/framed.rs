@@ -107,7 +107,14 @@ pub fn load_versions<T: DeserializeOwned>(
     kind: &'static str,
 ) -> Result<(u32, T), FileError> {
     let p = || path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| FileError::Io { path: p(), source })?;
+    let input = super::Input {
+        limit: 1 << 40,
+        magic,
+        text: false,
+        kind,
+    };
+    let bytes =
+        super::read_input(path, input).map_err(|source| FileError::Io { path: p(), source })?;
     let (version, payload) = unframe_versions(&bytes, magic, versions, kind)
         .map_err(|source| FileError::Frame { path: p(), source })?;
     let value = rmp_serde::from_slice(payload).map_err(|e| FileError::Decode {

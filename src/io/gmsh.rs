@@ -54,7 +54,13 @@ pub enum GmshError {
 /// Reads the Gmsh 4.1 file at `path`; `scale` is metres per mesh unit (1e-3 for millimetres).
 pub fn read_msh(path: &Path, scale: f64) -> Result<Mesh, GmshError> {
     let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| GmshError::Io {
+    let input = super::Input {
+        limit: 1 << 34,
+        magic: b"$MeshFormat",
+        text: false,
+        kind: "a Gmsh mesh",
+    };
+    let bytes = super::read_input(path, input).map_err(|source| GmshError::Io {
         path: name.clone(),
         source,
     })?;
@@ -389,6 +395,8 @@ fn node_table(
 /// `(dim, tag)`, the node tags of its elements.
 struct ElementData {
     tets: Vec<[u64; 4]>,
+    /// Each tetrahedron's element tag, for messages in the file's own numbering.
+    tags: Vec<u64>,
     groups: BTreeMap<(i32, i32), BTreeSet<u64>>,
 }
 
@@ -409,6 +417,7 @@ fn collect_elements(
     let physical = entity_physical_tags(msh);
     let mut data = ElementData {
         tets: Vec::new(),
+        tags: Vec::new(),
         groups: BTreeMap::new(),
     };
     for block in &elements.element_blocks {
@@ -437,6 +446,7 @@ fn collect_elements(
                     ))
                 })?;
                 data.tets.push(tet);
+                data.tags.push(element.element_tag);
             }
         }
         for &group in physical.get(&(dim, entity)).into_iter().flatten() {
@@ -515,7 +525,38 @@ fn build_mesh(
             .or_default()
             .extend(members.iter().filter_map(|n| index.get(n).copied()));
     }
-    Ok(Mesh::new(name, nodes, tets, sets)?)
+    let invalid = |message: String| GmshError::Invalid {
+        name: name.to_string(),
+        message,
+    };
+    let mesh = Mesh::new(name, nodes, tets.clone(), sets).map_err(|e| match e {
+        MeshError::Degenerate {
+            element, volume, ..
+        } => invalid(format!(
+            "element {} (a tetrahedron) is degenerate (volume {volume:e} m^3)",
+            data.tags[element]
+        )),
+        e => e.into(),
+    })?;
+    // Gmsh writes every tetrahedron with one orientation: one that `Mesh::new` turned while
+    // most stayed (or stayed while most turned) has a node moved across a face. A mirrored
+    // mesh, every tetrahedron turned, is fine.
+    let turned: Vec<bool> = tets.iter().zip(&mesh.tets).map(|(a, b)| a != b).collect();
+    let n_turned = turned.iter().filter(|&&t| t).count();
+    if n_turned > 0 && n_turned < tets.len() {
+        let minority = n_turned <= tets.len() - n_turned;
+        let k = turned
+            .iter()
+            .position(|&t| t == minority)
+            .expect("both occur");
+        return Err(invalid(format!(
+            "element {} (a tetrahedron) is inverted: {} of the mesh's {} tetrahedra are oriented against the others, so the mesh is tangled (a node moved across a face?)",
+            data.tags[k],
+            n_turned.min(tets.len() - n_turned),
+            tets.len()
+        )));
+    }
+    Ok(mesh)
 }
 
 /// At most `max` characters of `s`, for quoting bad input in messages.

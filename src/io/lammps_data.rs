@@ -25,11 +25,19 @@ fn err(path: &Path, line: usize, message: impl Into<String>) -> AtomisticError {
 
 /// Read a LAMMPS data file (atomic style) with at most `max_types` atom types.
 pub fn read_data_file(path: &Path, max_types: usize) -> Result<System, AtomisticError> {
-    let text = std::fs::read(path).map_err(|e| AtomisticError::Io {
+    let input = super::Input {
+        // (an atom line of a data file written by LAMMPS or mstz is well under 200 bytes)
+        limit: 200 * MAX_ATOMS as u64 + (1 << 20),
+        magic: b"",
+        text: true,
+        kind: "a LAMMPS data file",
+    };
+    let bytes = super::read_input(path, input).map_err(|e| AtomisticError::Io {
         path: path.display().to_string(),
         source: e,
     })?;
-    let text = String::from_utf8(text).map_err(|e| err(path, 0, format!("not UTF-8 text: {e}")))?;
+    let text = super::utf8_text(bytes)
+        .map_err(|(line, column)| err(path, line, format!("not UTF-8 text (column {column})")))?;
     parse_data(&text, path, max_types)
 }
 
@@ -44,7 +52,14 @@ fn parse_f64(s: Option<&str>, path: &Path, line: usize, what: &str) -> Result<f6
     Ok(v)
 }
 
-fn parse_int(s: Option<&str>, path: &Path, line: usize, what: &str) -> Result<i64, AtomisticError> {
+/// An integer, as wide as a file may write one (an atom count of 2⁶⁴ − 1 is a count too
+/// large, not a word that is no integer; callers check the range).
+fn parse_int(
+    s: Option<&str>,
+    path: &Path,
+    line: usize,
+    what: &str,
+) -> Result<i128, AtomisticError> {
     let s = s.ok_or_else(|| err(path, line, format!("missing {what}")))?;
     s.parse()
         .map_err(|_| err(path, line, format!("{what}: '{s}' is not an integer")))
@@ -92,10 +107,31 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
                 seen_atoms = true;
                 k = read_atoms(&lines, k, path, &header, &mut atoms)?;
             }
-            // Skip the section body: masses are taken as 1 (reduced units).
-            "Masses" | "Velocities" => k = skip_section(&lines, k),
+            "Masses" => {
+                let end = skip_section(&lines, k);
+                check_masses(&lines[..end], k, path)?;
+                k = end;
+            }
+            // (a relaxation has no velocities; the run's dynamics are the finite elements')
+            "Velocities" => k = skip_section(&lines, k),
+            other if seen_atoms && other.parse::<i64>().is_ok() => {
+                return Err(err(
+                    path,
+                    lineno,
+                    format!(
+                        "an atom line after the Atoms section's {} atoms (the header's 'N atoms' count)",
+                        header.natoms
+                    ),
+                ));
+            }
             other => {
-                return Err(err(path, lineno, format!("unsupported section '{other}'")));
+                return Err(err(
+                    path,
+                    lineno,
+                    format!(
+                        "unsupported section '{other}' (atom_style atomic: Atoms, Masses, Velocities)"
+                    ),
+                ));
             }
         }
     }
@@ -149,6 +185,7 @@ fn parse_header(
     let mut ntypes: Option<usize> = None;
     let mut bounds: [Option<(f64, f64)>; 3] = [None, None, None];
     let mut tilt = (0.0, 0.0, 0.0);
+    let mut tilt_line = 0;
     let mut k = 1;
     while k < lines.len() {
         let l = strip(lines[k]);
@@ -164,7 +201,7 @@ fn parse_header(
         match words.as_slice() {
             [n, "atoms"] => {
                 let v = parse_int(Some(n), path, lineno, "atom count")?;
-                if v <= 0 || v > MAX_ATOMS as i64 {
+                if v <= 0 || v > MAX_ATOMS as i128 {
                     return Err(err(
                         path,
                         lineno,
@@ -175,7 +212,7 @@ fn parse_header(
             }
             [n, "atom", "types"] => {
                 let v = parse_int(Some(n), path, lineno, "atom type count")?;
-                if v <= 0 || v as usize > max_types {
+                if v <= 0 || v > max_types as i128 {
                     return Err(err(
                         path,
                         lineno,
@@ -189,6 +226,7 @@ fn parse_header(
                 bounds[axis] = Some(bound);
             }
             [xy, xz, yz, "xy", "xz", "yz"] => {
+                tilt_line = lineno;
                 tilt = (
                     parse_f64(Some(xy), path, lineno, "xy")?,
                     parse_f64(Some(xz), path, lineno, "xz")?,
@@ -227,8 +265,9 @@ fn parse_header(
         lohi[1].1 - lohi[1].0,
         lohi[2].1 - lohi[2].0,
     );
+    let tilt = reduced_tilt(tilt, (lx, ly), path, tilt_line)?;
     let h = Matrix3::new(lx, tilt.0, tilt.1, 0.0, ly, tilt.2, 0.0, 0.0, lz);
-    let cell = Cell::new(h).map_err(|e| err(path, k, e.to_string()))?;
+    let cell = Cell::new(h).map_err(|e| err(path, tilt_line.max(1), e.to_string()))?;
     let origin = Vector3::new(lohi[0].0, lohi[1].0, lohi[2].0);
     let header = Header {
         natoms,
@@ -238,6 +277,42 @@ fn parse_header(
         origin,
     };
     Ok((header, k))
+}
+
+/// The most box lengths a tilt may span: beyond it the reduction below loses digits.
+const MAX_TILT_LENGTHS: f64 = 1e3;
+
+/// The tilts `(xy, xz, yz)` brought within half a box length, as LAMMPS flips a triclinic box:
+/// the same lattice, so the same periodic glass (atoms keep their positions), with cell
+/// widths that do not vanish. A tilt of more than [`MAX_TILT_LENGTHS`] box lengths is refused
+/// at its line.
+fn reduced_tilt(
+    (mut xy, mut xz, mut yz): (f64, f64, f64),
+    (lx, ly): (f64, f64),
+    path: &Path,
+    line: usize,
+) -> Result<(f64, f64, f64), AtomisticError> {
+    for (name, t, l, ln) in [
+        ("xy", xy, lx, "lx"),
+        ("xz", xz, lx, "lx"),
+        ("yz", yz, ly, "ly"),
+    ] {
+        if t.abs() > MAX_TILT_LENGTHS * l {
+            return Err(err(
+                path,
+                line,
+                format!(
+                    "tilt {name} = {t:e} spans more than {MAX_TILT_LENGTHS} box lengths ({ln} = {l:e}): not a cell to reduce without losing precision"
+                ),
+            ));
+        }
+    }
+    let n = (yz / ly).round();
+    yz -= n * ly;
+    xz -= n * xy;
+    xz -= (xz / lx).round() * lx;
+    xy -= (xy / lx).round() * lx;
+    Ok((xy, xz, yz))
 }
 
 /// A `lo hi xlo xhi` line: the axis and its bounds.
@@ -336,7 +411,7 @@ fn parse_atom(
         ));
     }
     let id = parse_int(Some(w[0]), path, lineno, "atom id")?;
-    if id < 1 || id as usize > natoms {
+    if id < 1 || id > natoms as i128 {
         return Err(err(
             path,
             lineno,
@@ -344,7 +419,7 @@ fn parse_atom(
         ));
     }
     let t = parse_int(Some(w[1]), path, lineno, "atom type")?;
-    if t < 1 || t as usize > ntypes {
+    if t < 1 || t > ntypes as i128 {
         return Err(err(
             path,
             lineno,
@@ -382,6 +457,29 @@ fn parse_atom(
 }
 
 /// Skips a section's body from line index `k`; returns the index of the next keyword.
+/// The `Masses` section's lines `k..` of `lines`: every mass must be 1, the unit mass of the
+/// reduced units mstz works in (all of a cell's atoms move with unit mass), so that a file
+/// with other masses is refused instead of read as something it is not.
+fn check_masses(lines: &[&str], k: usize, path: &Path) -> Result<(), AtomisticError> {
+    for (i, line) in lines.iter().enumerate().skip(k) {
+        let l = strip(line);
+        let mut w = l.split_whitespace();
+        let Some(ty) = w.next() else { continue };
+        let lineno = i + 1;
+        let mass = parse_f64(w.next(), path, lineno, "mass")?;
+        if mass != 1.0 {
+            return Err(err(
+                path,
+                lineno,
+                format!(
+                    "atom type {ty} has mass {mass}: mstz works in reduced Lennard-Jones units with unit mass for every type; write the file with masses 1 (the Kob-Andersen glass) or without a Masses section"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn skip_section(lines: &[&str], mut k: usize) -> usize {
     let mut started = false;
     while k < lines.len() {

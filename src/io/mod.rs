@@ -8,8 +8,88 @@ pub mod lammps_dump;
 pub mod vtu;
 pub mod vtu_read;
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::Path;
+
+/// What an input file must look like before it is read whole: at most `limit` bytes, opening
+/// with `magic` (where its format has one), and without NUL bytes when it is `text`. Checked
+/// as it is read, so `/dev/zero`, a FIFO or the wrong file is refused after its first bytes
+/// instead of filling the memory.
+#[derive(Debug, Clone, Copy)]
+pub struct Input<'a> {
+    pub limit: u64,
+    pub magic: &'a [u8],
+    pub text: bool,
+    /// What the file should be, for the messages ("a LAMMPS data file").
+    pub kind: &'a str,
+}
+
+/// Reads the file at `path` as `input` says (its error, of kind `InvalidData` or
+/// `FileTooLarge`, says what is wrong and where).
+pub fn read_input(path: &Path, input: Input<'_>) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error, ErrorKind};
+    let mut file = std::fs::File::open(path)?;
+    let mut bytes = Vec::new();
+    let mut chunk = vec![0u8; 1 << 16];
+    loop {
+        let n = match file.read(&mut chunk) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        let at = bytes.len();
+        bytes.extend_from_slice(&chunk[..n]);
+        let opening = bytes.len().min(input.magic.len());
+        if bytes[..opening] != input.magic[..opening] {
+            return Err(Error::new(
+                ErrorKind::InvalidData,
+                format!(
+                    "not {}: bad magic (expected '{}' at the start, line 1)",
+                    input.kind,
+                    String::from_utf8_lossy(input.magic)
+                ),
+            ));
+        }
+        if input.text
+            && let Some(k) = chunk[..n].iter().position(|&b| b == 0)
+        {
+            let line = 1 + bytes[..at + k].iter().filter(|&&b| b == b'\n').count();
+            return Err(Error::new(
+                ErrorKind::InvalidData,
+                format!(
+                    "not {}: a NUL byte at line {line} (binary data, or a device such as /dev/zero)",
+                    input.kind
+                ),
+            ));
+        }
+        if bytes.len() as u64 > input.limit {
+            return Err(Error::new(
+                ErrorKind::FileTooLarge,
+                format!(
+                    "more than {} MB: too large for {}",
+                    input.limit / 1_000_000,
+                    input.kind
+                ),
+            ));
+        }
+    }
+    Ok(bytes)
+}
+
+/// `bytes` as UTF-8 text, or the line and column (from 1) of the first byte that is not.
+pub fn utf8_text(bytes: Vec<u8>) -> Result<String, (usize, usize)> {
+    String::from_utf8(bytes).map_err(|e| {
+        let bad = e.utf8_error().valid_up_to();
+        let before = &e.as_bytes()[..bad];
+        let line_start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |k| k + 1);
+        let line = 1 + before.iter().filter(|&&b| b == b'\n').count();
+        (line, bad - line_start + 1)
+    })
+}
 
 /// Write `bytes` to `path` atomically: a temporary file beside it, fsync, rename. A failure
 /// leaves any previous file untouched and no partial file behind.

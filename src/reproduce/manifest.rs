@@ -254,11 +254,34 @@ impl Manifest {
             )));
         }
         for (m, mode) in &self.mode {
-            if let Some(f) = &mode.fallback
-                && (f == m || !self.mode.contains_key(f))
-            {
-                return Err(bad(format!("mode.{m}.fallback: no other mode '{f}'")));
+            let Some(f) = &mode.fallback else { continue };
+            match self.mode.get(f) {
+                Some(_) if f == m => {
+                    return Err(bad(format!("mode.{m}.fallback: no other mode '{f}'")));
+                }
+                None => return Err(bad(format!("mode.{m}.fallback: no other mode '{f}'"))),
+                // (a page shows a mode's runs or its fallback's, no further: a chain, or a
+                // cycle, would promise runs it never looks for)
+                Some(other) if other.fallback.is_some() => {
+                    return Err(bad(format!(
+                        "mode.{m}.fallback: mode '{f}' falls back to '{}' in turn; a fallback is one level (give '{m}' the mode whose runs it should show)",
+                        other.fallback.as_deref().unwrap_or_default()
+                    )));
+                }
+                Some(_) => {}
             }
+        }
+        if self.runs.is_empty() {
+            return Err(bad(
+                "run: the manifest names no run (its [[run]] tables)".into()
+            ));
+        }
+        if let Some(m) = self
+            .mode
+            .keys()
+            .find(|m| !self.runs.iter().any(|r| r.in_mode(m)))
+        {
+            return Err(bad(format!("mode.{m}: no run is made in this mode")));
         }
         let mut seen = std::collections::BTreeSet::new();
         for r in &self.runs {

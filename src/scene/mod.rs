@@ -21,6 +21,7 @@ pub mod error;
 pub mod loading;
 pub mod points;
 pub mod run;
+mod solver_spec;
 pub mod state;
 mod validate;
 
@@ -33,10 +34,7 @@ pub use config::*;
 impl Scene {
     /// Reads a scene file and applies `key.path=value` overrides.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = crate::error::base::read_text(path)?;
         Self::parse(&text, path, overrides)
     }
 
