@@ -18,7 +18,7 @@ use mstz::atomistic::{
     Cell as Periodic, CutoffKind, LennardJones, Mixture, PairPotential, Request, System, Workspace,
 };
 use mstz::io::lammps_data::{read_data_file, write_data_file};
-use mstz::stress::MIN_DET_F;
+use mstz::stress::{MAX_DET_F, MIN_DET_F};
 
 use crate::{array, array33, matrix, to_py};
 
@@ -145,8 +145,8 @@ impl Cell {
         })
     }
 
-    /// The cell mapped affinely by `f` (identity for none), refusing an inverted or
-    /// crushed one.
+    /// The cell mapped affinely by `f` (identity for none), refusing an inverted, crushed or
+    /// torn one.
     fn deformed(&self, f: Option<Vec<f64>>) -> PyResult<(System, Matrix3<f64>)> {
         let f = match f {
             Some(v) => matrix(&v, "F")?,
@@ -156,6 +156,11 @@ impl Cell {
         if det > 0.0 && det < MIN_DET_F {
             return Err(PyValueError::new_err(format!(
                 "F: det F = {det:e} is below {MIN_DET_F} (the cell would be crushed)"
+            )));
+        }
+        if det > MAX_DET_F {
+            return Err(PyValueError::new_err(format!(
+                "F: det F = {det:e} is above {MAX_DET_F} (the cell would be torn apart)"
             )));
         }
         let mut system = self.system.clone();

@@ -11,7 +11,7 @@ use mstz::atomistic::relax::relax_fixed_cell;
 use mstz::atomistic::system::{DEFAULT_SKIN, max_atom_force};
 use mstz::atomistic::voigt::voigt;
 use mstz::atomistic::{Request, Workspace};
-use mstz::stress::MIN_DET_F;
+use mstz::stress::{MAX_DET_F, MIN_DET_F};
 
 #[derive(Debug, clap::Args)]
 pub struct PointArgs {
@@ -72,6 +72,11 @@ pub fn run(args: PointArgs) -> Result<()> {
         if det < MIN_DET_F {
             bail!(
                 "--deform: det F = {det:e} is below {MIN_DET_F} (the cell would be crushed; `mstz run` refuses it too)"
+            );
+        }
+        if det > MAX_DET_F {
+            bail!(
+                "--deform: det F = {det:e} is above {MAX_DET_F} (the cell would be torn apart; `mstz run` refuses it too)"
             );
         }
         system.deform(&f)?;

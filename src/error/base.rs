@@ -41,10 +41,7 @@ pub fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Confi
 
 /// The error of a config value: `field` (a dotted key) and what is wrong with it.
 pub fn value_error(field: &str, message: &str) -> ConfigError {
-    ConfigError::Value {
-        field: field.into(),
-        message: message.into(),
-    }
+    ConfigError::value(field, message)
 }
 
 /// The text of the TOML (or other small text) file at `path`: at most 64 MB, UTF-8, no NUL.

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::loading::{Leg, Program};
 pub use super::solver_spec::{SolverKind, SolverSpec, Stabilization};
-use crate::atomistic::minimise::{MinimiseSettings, MinimiserKind, StaleNewton};
+use crate::atomistic::minimise::{MAX_ITERATIONS, MinimiseSettings, MinimiserKind, StaleNewton};
 use crate::diagnostics::DiagnosticsSpec;
 use crate::error::base::ConfigError;
 pub(super) use crate::error::base::value_error;
@@ -285,8 +285,14 @@ impl RelaxationSpec {
                 ));
             }
         }
-        if self.max_iterations == 0 {
-            return Err(value_error("relaxation.max_iterations", "must be >= 1"));
+        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
+            return Err(value_error(
+                "relaxation.max_iterations",
+                &format!(
+                    "must be in 1..={MAX_ITERATIONS}, found {}",
+                    self.max_iterations
+                ),
+            ));
         }
         Ok(ServiceSettings {
             minimiser: self.minimiser,

@@ -10,6 +10,10 @@ use crate::atomistic::minimise::StopReason;
 /// refused rather than relaxed into overflow.
 pub const MIN_DET_F: f64 = 0.2;
 
+/// Above this det F a cell is torn apart (its volume eight times the glass's, the atoms
+/// beyond one another's reach): the request is refused rather than relaxed into a gas.
+pub const MAX_DET_F: f64 = 8.0;
+
 /// The most substeps one request is split into (`relaxation.max_increment`); a larger jump of
 /// F is refused before any relaxation: at the default 0.02 that is a change of 20 in a
 /// component of F, thousands of times an explicit step's.
@@ -27,6 +31,11 @@ pub enum StressError {
         min = MIN_DET_F
     )]
     Degenerate { point: usize, det: f64 },
+    #[error(
+        "point {point}: det F = {det:e} is above {max} (the cell would be torn apart); reduce the time step or the loading rate",
+        max = MAX_DET_F
+    )]
+    TornApart { point: usize, det: f64 },
     #[error("point {point}: its stored state holds non-finite positions or F (corrupt history)")]
     CorruptState { point: usize },
     #[error(

@@ -33,7 +33,7 @@ pub mod service;
 pub mod stack;
 
 pub use cache::{CacheReport, CacheSettings, CacheStats, CachedService};
-pub use check::{MIN_DET_F, StressError};
+pub use check::{MAX_DET_F, MIN_DET_F, StressError};
 pub use cost::ExactCosts;
 pub use exact::{ExactService, Guess, LowestMode, NonConvergencePolicy, ServiceSettings};
 pub use point::{PointCounters, PointState, Slots, random_rotation};

@@ -79,6 +79,8 @@ pub enum StopReason {
     NonFinite,
     /// FIRE: too many consecutive uphill steps.
     TooManyUphillSteps,
+    /// A stop asked for the step to be abandoned (src/stop.rs) while this relaxation ran.
+    Abandoned,
     /// An atom moved farther than the cell's longest edge: the minimiser ran away (a
     /// relaxation at fixed cell moves atoms by about one diameter at a plastic event).
     Runaway,
@@ -91,7 +93,7 @@ impl StopReason {
 
     /// Whether the relaxation's end state is no state at all (non-finite, or atoms gone).
     pub fn is_broken(self) -> bool {
-        matches!(self, Self::NonFinite | Self::Runaway)
+        matches!(self, Self::NonFinite | Self::Runaway | Self::Abandoned)
     }
 }
 
@@ -118,6 +120,10 @@ impl Default for MinimiseSettings {
     }
 }
 
+/// The most iterations one relaxation may be given (a relaxation of 250 atoms needs tens to
+/// a few thousand; a million takes about a minute).
+pub const MAX_ITERATIONS: usize = 1_000_000;
+
 impl MinimiseSettings {
     /// The settings of one relaxation to `ftol` in at most `max_iterations` iterations (and
     /// twice as many force evaluations, plus 100), as `mstz point` and `mstz aqs` take them;
@@ -129,8 +135,11 @@ impl MinimiseSettings {
                 format!("must be finite and > 0, found {ftol}"),
             ));
         }
-        if max_iterations == 0 {
-            return Err(ConfigError::value("max_iterations", "must be >= 1"));
+        if !(1..=MAX_ITERATIONS).contains(&max_iterations) {
+            return Err(ConfigError::value(
+                "max_iterations",
+                format!("must be in 1..={MAX_ITERATIONS}, found {max_iterations}"),
+            ));
         }
         Ok(Self {
             ftol,
@@ -285,6 +294,10 @@ pub fn minimise(
         }
         if state.evaluations >= settings.max_evaluations {
             break StopReason::MaxEvaluations;
+        }
+        // (a long relaxation gives way to a stop that abandons the step: src/stop.rs)
+        if iterations % 1024 == 1023 && crate::stop::abandon_step() {
+            break StopReason::Abandoned;
         }
         if iterations == 0 {
             minimiser.reset(&state);

@@ -17,7 +17,7 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::check::{MAX_SUBSTEPS, MIN_DET_F, StressError, checked_determinant};
+use super::check::{MAX_DET_F, MAX_SUBSTEPS, MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
 use super::result::{EventSignals, Provenance, RelaxWork, StressResult};
 use super::service::{StressService, each_point};
@@ -304,6 +304,9 @@ impl ExactService {
         if det < MIN_DET_F {
             return Err(StressError::Degenerate { point, det });
         }
+        if det > MAX_DET_F {
+            return Err(StressError::TornApart { point, det });
+        }
         if state.scaled.iter().flatten().any(|x| !x.is_finite())
             || state.last_f.iter().any(|x| !x.is_finite())
         {
@@ -473,6 +476,7 @@ impl ExactService {
         match report.stop {
             StopReason::NonFinite => return Err(StressError::NonFinite { point }),
             StopReason::Runaway => return Err(StressError::Runaway { point }),
+            StopReason::Abandoned => return Err(StressError::Interrupted { point }),
             _ => {}
         }
         if !report.stop.is_converged() {
