@@ -634,3 +634,33 @@ fn analysis_refuses_damaged_curves_by_file_and_line() {
     let (ok, _, err) = mstz(&["analyse", "curve", good.to_str().unwrap()]);
     assert!(ok, "{err}");
 }
+
+/// A device or a stream given as an input is refused after its first bytes, not read until
+/// the memory runs out: /dev/zero as a data file, a scene, a mesh and a library.
+#[test]
+fn an_endless_input_is_refused_at_its_first_bytes() {
+    let dir = common::scratch("cli-dev-zero");
+    let out = dir.join("x.mstzlib");
+    let o = out.to_str().unwrap();
+    let cases: [&[&str]; 5] = [
+        &["library", "import", "/dev/zero", "--out", o],
+        &["point", "--cell", "/dev/zero"],
+        &["run", "/dev/zero"],
+        &["mesh", "info", "/dev/zero"],
+        &["library", "list", "--library", "/dev/zero"],
+    ];
+    for args in cases {
+        let start = std::time::Instant::now();
+        let (ok, _, err) = mstz(args);
+        assert!(!ok, "{args:?} accepted /dev/zero");
+        assert!(
+            err.contains("/dev/zero") && (err.contains("NUL byte") || err.contains("bad magic")),
+            "{args:?}: {err}"
+        );
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(10),
+            "{args:?}: slow"
+        );
+    }
+    assert!(!out.exists(), "an output was written");
+}

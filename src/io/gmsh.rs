@@ -21,7 +21,7 @@ use mshio::{ElementType, MshFile, MshParserError};
 use nalgebra::Vector3;
 use thiserror::Error;
 
-use crate::fe::mesh::{Mesh, MeshError};
+use crate::fe::mesh::{Mesh, MeshError, signed_volume};
 
 /// Errors reading a Gmsh file; each message starts with the file name.
 #[derive(Debug, Error)]
@@ -538,25 +538,43 @@ fn build_mesh(
         )),
         e => e.into(),
     })?;
-    // Gmsh writes every tetrahedron with one orientation: one that `Mesh::new` turned while
-    // most stayed (or stayed while most turned) has a node moved across a face. A mirrored
-    // mesh, every tetrahedron turned, is fine.
-    let turned: Vec<bool> = tets.iter().zip(&mesh.tets).map(|(a, b)| a != b).collect();
-    let n_turned = turned.iter().filter(|&&t| t).count();
-    if n_turned > 0 && n_turned < tets.len() {
-        let minority = n_turned <= tets.len() - n_turned;
-        let k = turned
-            .iter()
-            .position(|&t| t == minority)
-            .expect("both occur");
+    if let Some((a, b)) = overlapping_neighbours(&mesh.nodes, &tets) {
         return Err(invalid(format!(
-            "element {} (a tetrahedron) is inverted: {} of the mesh's {} tetrahedra are oriented against the others, so the mesh is tangled (a node moved across a face?)",
-            data.tags[k],
-            n_turned.min(tets.len() - n_turned),
-            tets.len()
+            "elements {} and {} (tetrahedra) lie on the same side of the face they share: the mesh is tangled (a node moved across a face?)",
+            data.tags[a], data.tags[b]
         )));
     }
     Ok(mesh)
+}
+
+/// Two tetrahedra (indices into `tets`) that share a face and lie on the same side of it, or
+/// a face shared by more than two: a tangled mesh, whatever the orientation each is
+/// written in (a mesh written with mixed orientations but no overlap is fine).
+fn overlapping_neighbours(nodes: &[Vector3<f64>], tets: &[[u32; 4]]) -> Option<(usize, usize)> {
+    // face → the first tetrahedron on it, its opposite node, and whether a second came
+    let mut faces: HashMap<[u32; 3], (usize, u32, bool)> = HashMap::with_capacity(2 * tets.len());
+    for (k, t) in tets.iter().enumerate() {
+        for skip in 0..4 {
+            let mut face = [t[(skip + 1) % 4], t[(skip + 2) % 4], t[(skip + 3) % 4]];
+            face.sort_unstable();
+            let opposite = t[skip];
+            match faces.get_mut(&face) {
+                None => {
+                    faces.insert(face, (k, opposite, false));
+                }
+                // (a third tetrahedron on a face overlaps one of the two)
+                Some((first, _, true)) => return Some((*first, k)),
+                Some((first, opp, closed)) => {
+                    let side = |v: u32| signed_volume(nodes, &[face[0], face[1], face[2], v]) > 0.0;
+                    if side(*opp) == side(opposite) {
+                        return Some((*first, k));
+                    }
+                    *closed = true;
+                }
+            }
+        }
+    }
+    None
 }
 
 /// At most `max` characters of `s`, for quoting bad input in messages.

@@ -40,8 +40,10 @@ pub fn read_input(path: &Path, input: Input<'_>) -> std::io::Result<Vec<u8>> {
         };
         let at = bytes.len();
         bytes.extend_from_slice(&chunk[..n]);
-        let opening = bytes.len().min(input.magic.len());
-        if bytes[..opening] != input.magic[..opening] {
+        // (leading blank lines are the parser's to judge; the opening is checked after them)
+        let lead = bytes.iter().take_while(|b| b.is_ascii_whitespace()).count();
+        let opening = (bytes.len() - lead).min(input.magic.len());
+        if bytes[lead..lead + opening] != input.magic[..opening] {
             return Err(Error::new(
                 ErrorKind::InvalidData,
                 format!(

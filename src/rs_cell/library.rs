@@ -428,7 +428,13 @@ impl Library {
 
     /// Read and check `path`.
     pub fn load(path: &Path) -> Result<Self, LibraryError> {
-        let bytes = std::fs::read(path).map_err(|e| LibraryError::Io {
+        let input = crate::io::Input {
+            limit: 1 << 40,
+            magic: LIBRARY_MAGIC,
+            text: false,
+            kind: "an mstz library",
+        };
+        let bytes = crate::io::read_input(path, input).map_err(|e| LibraryError::Io {
             path: path.display().to_string(),
             source: e,
         })?;
