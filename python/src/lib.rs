@@ -13,7 +13,8 @@ use pyo3::prelude::*;
 use nalgebra::Matrix3;
 
 /// A Rust error as a Python exception with its whole message: `FileNotFoundError` or
-/// `OSError` when an I/O error caused it, `ValueError` otherwise.
+/// `OSError` when an I/O error caused it, `ValueError` otherwise (also for a file that is not
+/// of the kind asked for).
 pub(crate) fn py_error(e: &(dyn std::error::Error + 'static)) -> PyErr {
     let mut message = e.to_string();
     let mut cause = e.source();
@@ -33,6 +34,10 @@ pub(crate) fn py_error(e: &(dyn std::error::Error + 'static)) -> PyErr {
     }
     match io {
         Some(std::io::ErrorKind::NotFound) => PyFileNotFoundError::new_err(message),
+        // (a file read but not of its kind: its content is wrong, not the I/O)
+        Some(std::io::ErrorKind::InvalidData | std::io::ErrorKind::FileTooLarge) => {
+            PyValueError::new_err(message)
+        }
         Some(_) => PyOSError::new_err(message),
         None => PyValueError::new_err(message),
     }

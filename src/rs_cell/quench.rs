@@ -165,7 +165,9 @@ pub fn random_glass_start<R: Rng>(
     }
     let mut system = System::new(cell, types, positions)?;
     let mut ws = Workspace::new(potential.cutoff(), DEFAULT_SKIN);
+    // (the back step of the FIRE every library was built with: see Fire::legacy_back_step)
     let mut fire = Fire::default();
+    fire.legacy_back_step = true;
     let settings = MinimiseSettings {
         ftol: 1e-2,
         max_iterations: 5000,

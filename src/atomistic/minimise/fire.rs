@@ -16,6 +16,10 @@ pub struct Fire {
     pub alpha_start: f64,
     pub f_alpha: f64,
     pub max_uphill: usize,
+    /// Step back half of `dt·v` after an uphill move, as FIRE did before it stepped back half
+    /// the move it made: only the library's quench sets it, so that the default library's
+    /// glasses stay those every figure was measured on (src/rs_cell/quench.rs).
+    pub legacy_back_step: bool,
     dt: f64,
     alpha: f64,
     n_pos: usize,
@@ -40,6 +44,7 @@ impl Default for Fire {
             alpha_start: 0.25,
             f_alpha: 0.99,
             max_uphill: 2000,
+            legacy_back_step: false,
             dt: 0.005,
             alpha: 0.25,
             n_pos: 0,
@@ -96,7 +101,12 @@ impl Minimiser for Fire {
             }
             // half of the last move back, then stop (half of the step it was made with: at
             // large forces `v` is far above what `max_step` let the atoms move)
-            let half = 0.5 * self.last_step;
+            let half = 0.5
+                * if self.legacy_back_step {
+                    self.dt
+                } else {
+                    self.last_step
+                };
             state
                 .x
                 .iter_mut()
