@@ -51,11 +51,11 @@ pub fn stop_requested() -> bool {
 /// Whether the step in progress should be abandoned: a stop was asked for more than
 /// [`grace`] ago.
 pub fn abandon_step() -> bool {
-    past_grace(
-        REQUESTED_AT.load(Ordering::Relaxed),
-        epoch().elapsed(),
-        grace(),
-    )
+    // (asked once a relaxation: no clock read while no stop was asked for)
+    match REQUESTED_AT.load(Ordering::Relaxed) {
+        0 => false,
+        requested => past_grace(requested, epoch().elapsed(), grace()),
+    }
 }
 
 /// Whether a request recorded as `requested` (see [`REQUESTED_AT`]) is `grace` old at `now`.

@@ -263,6 +263,20 @@ fn ctrl_c_and_sigterm_checkpoint_and_exit_with_130_and_the_cache_resumes_exactly
     }
 }
 
+/// Holds run folder `out`'s lock as another run with process id `pid` would; released when
+/// the file is dropped.
+fn hold_folder(out: &Path, pid: u32) -> std::fs::File {
+    let lock = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(out.join(".mstz.lock"))
+        .unwrap();
+    lock.lock().unwrap();
+    std::fs::write(out.join(".mstz.lock"), pid.to_string()).unwrap();
+    lock
+}
+
 /// One run per folder: a folder another live run holds is refused, naming it and the
 /// holder; once it is free the run goes ahead, and the temporary file a killed writer left
 /// behind is removed.
@@ -272,14 +286,7 @@ fn a_folder_another_run_holds_is_refused_and_stale_temporaries_are_removed() {
     let scene = scene(&dir, "lbfgs", false);
     let out = dir.join("run");
     std::fs::create_dir_all(&out).unwrap();
-    let lock = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .open(out.join(".mstz.lock"))
-        .unwrap();
-    lock.lock().unwrap();
-    std::fs::write(out.join(".mstz.lock"), "4242").unwrap();
+    let lock = hold_folder(&out, 4242);
     let args = |out: &Path| {
         vec![
             "run".to_string(),
@@ -569,12 +576,7 @@ fn a_resume_of_a_held_folder_leaves_the_folder_and_claims_no_record() {
         .iter()
         .map(|f| std::fs::read(out.join(f)).unwrap())
         .collect();
-    let lock = std::fs::OpenOptions::new()
-        .write(true)
-        .open(out.join(".mstz.lock"))
-        .unwrap();
-    lock.lock().unwrap();
-    std::fs::write(out.join(".mstz.lock"), "4243").unwrap();
+    let lock = hold_folder(&out, 4243);
     let (ok, err) = try_resume(&out);
     assert!(!ok, "a held folder was resumed into");
     assert!(err.contains("another mstz run (pid 4243)"), "{err}");

@@ -199,27 +199,7 @@ fn a_read_only_run_folder_is_a_clear_error_and_keeps_the_checkpoint() {
     };
     // A run interrupted with Ctrl-C after its first checkpoint.
     let out = mount.0.join("run");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mstz"))
-        .args([
-            "run",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while !out.join("checkpoint.mstzckpt").exists() {
-        assert!(start.elapsed() < Duration::from_secs(60));
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    // SAFETY: signalling our own child process.
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGINT);
-    }
-    assert_eq!(child.wait().unwrap().code(), Some(130));
+    interrupted_run(&scene, &out);
     let before = std::fs::read(out.join("checkpoint.mstzckpt")).unwrap();
     mount.remount("ro");
     let (ok, so, se) = mstz(&["run", "--resume", out.to_str().unwrap(), "--quiet"]);
