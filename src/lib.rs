@@ -18,10 +18,12 @@
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod analysis;
 pub mod atomistic;
 pub mod diagnostics;
 pub mod error;
 pub mod fe;
+pub mod files;
 pub mod io;
 pub mod output;
 pub mod parallel;
@@ -32,5 +34,3 @@ pub mod stability;
 pub mod stop;
 pub mod stress;
 pub mod units;
-
-pub use error::{Error, Result};

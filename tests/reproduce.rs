@@ -157,7 +157,8 @@ fn a_tiny_reproduction_runs_and_writes_its_page() {
     // error against b is `mstz analyse compare`'s, to the digit.
     let b = dir.join("runs/b");
     let fast = dir.join("runs/a-fast");
-    let c = mstz::scene::compare::compare(&b, &fast, mstz::scene::compare::Until::Peak).unwrap();
+    let c =
+        mstz::analysis::compare::compare(&b, &fast, mstz::analysis::compare::Until::Peak).unwrap();
     assert!(c.curve_error > 1e-3, "{}", c.curve_error);
     for want in [
         "| a-slow | 6 | 1,500 |".to_string(),

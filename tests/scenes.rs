@@ -28,7 +28,7 @@ fn every_shipped_scene_parses_and_builds_its_mesh() {
         }
         if name.starts_with("ablation-") {
             // Every variant of a shipped ablation is a valid scene.
-            let spec = mstz::scene::ablation::AblationSpec::load(&path)
+            let spec = mstz::analysis::ablation::AblationSpec::load(&path)
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
             let scene_path = Scene::resolve(&path, &spec.scene);
             for v in &spec.variants {
@@ -568,8 +568,8 @@ fn the_newton_factor_budget_drops_and_rebuilds_factors_deterministically() {
         csv(&two),
         "1 and 2 threads differ under the budget"
     );
-    let c =
-        mstz::scene::compare::compare(&unlimited, &one, mstz::scene::compare::Until::End).unwrap();
+    let c = mstz::analysis::compare::compare(&unlimited, &one, mstz::analysis::compare::Until::End)
+        .unwrap();
     assert!(
         c.curve_error < 2e-2,
         "curve error {} against the unlimited run",

@@ -463,3 +463,100 @@ fn every_file_a_source_comment_names_exists() {
         missing.join("\n")
     );
 }
+
+/// The layers of the library, bottom first: a top-level module imports only from the layers
+/// below its own. The physics (atomistic and fe, io, rs_cell, stress) stands on the base
+/// alone; the scenes run it; analysis reads what the scenes wrote; the CLI (src/cli, the
+/// binary) is above everything.
+const LAYERS: &[&[&str]] = &[
+    &["files", "stop", "parallel"],
+    &["error"],
+    &["units"],
+    &["atomistic", "fe"],
+    &["io"],
+    &["rs_cell"],
+    &["stress"],
+    &["output"],
+    &["diagnostics"],
+    &["scene"],
+    &["analysis", "stability"],
+    &["reproduce"],
+];
+
+/// The top-level modules the code of a file names (`crate::name`, `crate::{a, b::c}`), with
+/// the line of each.
+fn crate_paths(code: &str) -> Vec<(String, usize)> {
+    let mut out = Vec::new();
+    for (at, _) in code.match_indices("crate::") {
+        if code[..at]
+            .chars()
+            .last()
+            .is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '$')
+        {
+            continue;
+        }
+        let line = code[..at].lines().count().max(1);
+        let rest = &code[at + "crate::".len()..];
+        let tree = match rest.strip_prefix('{') {
+            Some(_) => {
+                let mut depth = 0;
+                let end = rest
+                    .char_indices()
+                    .find(|&(_, c)| {
+                        depth += i32::from(c == '{') - i32::from(c == '}');
+                        depth == 0
+                    })
+                    .map_or(rest.len(), |(k, _)| k + 1);
+                expand(&rest[..end])
+            }
+            None => vec![rest.to_string()],
+        };
+        for path in tree {
+            let name: String = path
+                .trim()
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            out.push((name, line));
+        }
+    }
+    out
+}
+
+#[test]
+fn each_layer_imports_only_from_the_layers_below_it() {
+    let layer_of = |m: &str| LAYERS.iter().position(|l| l.contains(&m));
+    let mut bad = Vec::new();
+    for p in sources() {
+        let module = module_of(&p);
+        let Some(top) = module.first().filter(|m| m.as_str() != "cli") else {
+            continue; // lib.rs, main.rs and the CLI
+        };
+        let Some(own) = layer_of(top) else {
+            bad.push(format!("{}: module `{top}` is in no layer", rel(&p)));
+            continue;
+        };
+        let code = code_of(&std::fs::read_to_string(&p).unwrap());
+        for (name, line) in crate_paths(&code) {
+            if name == *top {
+                continue;
+            }
+            match layer_of(&name) {
+                Some(l) if l < own => {}
+                _ => bad.push(format!(
+                    "{}:{line}: `{top}` imports `crate::{name}`, which is not below it",
+                    rel(&p)
+                )),
+            }
+        }
+    }
+    assert!(bad.is_empty(), "layering:\n{}", bad.join("\n"));
+    assert_eq!(
+        crate_paths("use crate::{a, b::{c}};\nx = $crate::c + crate::io::f;"),
+        [
+            ("a".to_string(), 1),
+            ("b".to_string(), 1),
+            ("io".to_string(), 2)
+        ]
+    );
+}

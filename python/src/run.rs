@@ -8,8 +8,8 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
+use mstz::analysis::run_folder::{RunFolder, Table};
 use mstz::io::vtu_read::{VtuArray, VtuGrid, VtuValues};
-use mstz::output::run_folder::{RunFolder, Table};
 use mstz::stress::aqs::{AqsError, AqsPath, run_aqs};
 use mstz::stress::{ExactService, PointState, ServiceSettings, StressError};
 
@@ -141,7 +141,7 @@ pub fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDic
         .detach(|| {
             let run = RunFolder::read(&dir)?;
             let snapshots = run.read_snapshots()?;
-            Ok::<_, mstz::output::run_folder::RunFolderError>((run, snapshots))
+            Ok::<_, mstz::analysis::run_folder::RunFolderError>((run, snapshots))
         })
         .map_err(to_py)?;
     let d = PyDict::new(py);

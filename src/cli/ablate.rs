@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+use mstz::analysis::ablation::{AblationSpec, NoiseFloor, Role};
+use mstz::analysis::compare::{Until, compare, read_curve};
 use mstz::output::plots::{Band, Labelled, Series, line_plot_with_band, scatter_plot};
 use mstz::output::summary::{EventCounts, RelaxationTimes, Summary};
 use mstz::scene::Scene;
-use mstz::scene::ablation::{AblationSpec, NoiseFloor, Role};
-use mstz::scene::compare::{Until, compare, read_curve};
 use mstz::stress::cost::FACTORISATION_WEIGHT;
 use mstz::stress::{CacheReport, ExactCosts};
 

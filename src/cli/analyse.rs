@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use mstz::output::markdown::{bands_table, legs_table};
+use mstz::analysis::compare::{Until, compare};
+use mstz::analysis::markdown::{bands_table, legs_table};
+use mstz::analysis::{curve_series, leg_summaries, read_rows, run_bands};
 use mstz::output::plots::stress_strain_plot;
 use mstz::output::summary::Summary;
-use mstz::scene::analysis::{curve_series, leg_summaries, read_rows, run_bands};
-use mstz::scene::compare::{Until, compare};
 
 #[derive(Debug, clap::Subcommand)]
 pub enum AnalyseCommand {

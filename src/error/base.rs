@@ -47,17 +47,17 @@ pub fn value_error(field: &str, message: &str) -> ConfigError {
 /// The text of the TOML (or other small text) file at `path`: at most 64 MB, UTF-8, no NUL.
 pub fn read_text(path: &Path) -> Result<String, ConfigError> {
     let name = || path.display().to_string();
-    let input = crate::io::Input {
+    let input = crate::files::Input {
         limit: 64 << 20,
         magic: b"",
         text: true,
         kind: "a text file",
     };
-    let bytes = crate::io::read_input(path, input).map_err(|source| ConfigError::Io {
+    let bytes = crate::files::read_input(path, input).map_err(|source| ConfigError::Io {
         path: name(),
         source,
     })?;
-    crate::io::utf8_text(bytes).map_err(|(line, column)| ConfigError::Parse {
+    crate::files::utf8_text(bytes).map_err(|(line, column)| ConfigError::Parse {
         path: name(),
         message: format!("line {line}, column {column}: not UTF-8 text"),
     })

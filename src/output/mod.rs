@@ -1,8 +1,7 @@
-//! Run outputs: the growing files of a run folder, the summary, progress, and plots.
+//! Run outputs: the growing files of a run folder, the summary, progress, and plots. Reading
+//! a run folder back is the [`crate::analysis`] layer's.
 
-pub mod markdown;
 pub mod plots;
 pub mod progress;
 pub mod run_files;
-pub mod run_folder;
 pub mod summary;

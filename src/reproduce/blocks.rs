@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use super::manifest::{Block, Section};
 use super::page::{Page, thousands};
 use super::{ReproduceError, Reproduction};
-use crate::output::markdown::{bands_table, legs_table};
-use crate::scene::analysis::{leg_summaries, map_strain, read_rows, run_bands};
+use crate::analysis::markdown::{bands_table, legs_table};
+use crate::analysis::{leg_summaries, map_strain, read_rows, run_bands};
 
 /// Writes the page of `r` (every section, or with `only` the sections of that example and of
 /// none, the others kept from the page as it was); returns its path.

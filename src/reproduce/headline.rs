@@ -2,7 +2,7 @@
 //! measured by an ablation (`mstz ablate`), against its exact reference and noise floor; and,
 //! for each headline run with an exact run of the same scene beside it, the two compared up
 //! to the marks of the manifest (nominal strains and the exact run's peak), with a noise
-//! floor where a second exact run was made. Every error is scene/compare.rs's curve error.
+//! floor where a second exact run was made. Every error is analysis/compare.rs's curve error.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -10,10 +10,10 @@ use std::path::Path;
 use super::ReproduceError;
 use super::manifest::{AblationRef, ExactRef, Headline, Mark};
 use super::page::{Page, thousands};
+use crate::analysis::ablation::{AblationSpec, Role};
+use crate::analysis::compare::{Until, compare, curve_error_until, read_curve};
+use crate::analysis::{Row, read_rows, run_bands};
 use crate::output::summary::Summary;
-use crate::scene::ablation::{AblationSpec, Role};
-use crate::scene::analysis::{Row, read_rows, run_bands};
-use crate::scene::compare::{Until, compare, curve_error_until, read_curve};
 
 /// The headline block `h` of `page`.
 pub(super) fn render(h: &Headline, page: &Page) -> Result<String, ReproduceError> {
@@ -114,7 +114,7 @@ fn exact_text(
     md.push_str(&page.curves(&e.figure, &title, &series, false)?);
     if let Ok(bands) = run_bands(&exact, 0.9, None) {
         md.push_str("Bands of the exact run (same analysis as the cached run's):\n\n");
-        md.push_str(&crate::output::markdown::bands_table(&bands));
+        md.push_str(&crate::analysis::markdown::bands_table(&bands));
         md.push('\n');
     }
     Ok(md)
@@ -196,7 +196,7 @@ fn costs(exact: &Path, cached: &Path, er: &[Row]) -> Result<String, ReproduceErr
 }
 
 /// The curve error of `run` against `reference` up to each mark the shared time passes, and
-/// over all of it (scene/compare.rs's definition; each file read once).
+/// over all of it (analysis/compare.rs's definition; each file read once).
 fn errors(h: &Headline, reference: &Path, run: &Path) -> Result<String, ReproduceError> {
     let rows = read_rows(reference)?;
     let ref_curve: Vec<(f64, f64)> = rows.iter().map(|r| (r.time_s, r.stress_mpa)).collect();

@@ -4,7 +4,7 @@
 //! docs/validation.md.
 //!
 //! Every number on the page is measured here, by the same code as `mstz analyse`: leg tables
-//! (scene/analysis.rs), band geometry, and run against run by scene/compare.rs, the one
+//! (analysis/legs.rs), band geometry, and run against run by analysis/compare.rs, the one
 //! curve-error definition. The manifest holds only data and prose.
 //!
 //! - manifest.rs: the manifest's types and their checks;
@@ -45,11 +45,11 @@ pub enum ReproduceError {
         source: template::TemplateError,
     },
     #[error(transparent)]
-    Read(#[from] crate::scene::analysis::ReadError),
+    Read(#[from] crate::analysis::ReadError),
     #[error(transparent)]
     Summary(#[from] SummaryError),
     #[error(transparent)]
-    Compare(#[from] crate::scene::compare::CompareError),
+    Compare(#[from] crate::analysis::compare::CompareError),
     #[error(transparent)]
     Plot(#[from] crate::output::plots::PlotError),
     #[error("{path}: {source}")]

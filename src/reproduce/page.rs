@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use super::template::{self, PageVars, RunVars};
 use super::{Found, ReproduceError, Reproduction};
+use crate::analysis::curve_series;
 use crate::output::plots::stress_strain_plot;
-use crate::scene::analysis::curve_series;
 
 /// One page being written.
 pub struct Page<'r, 'a> {

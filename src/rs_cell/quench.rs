@@ -321,3 +321,36 @@ pub fn quench_glass<R: Rng>(
         md_steps: done,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    /// The integrator the quench runs on, from the quench's own start.
+    fn nve_conserves_energy() {
+        let pot = LennardJones::kob_andersen_smooth();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let sys = random_glass_start(&pot, 250, 1.2, &mut rng).unwrap();
+        let mut md = Md::new(&pot, sys, 0.001, 0.3);
+        md.thermalise(0.5, &mut rng);
+        // equilibrate a little so the start is not a special configuration
+        for _ in 0..500 {
+            md.step(&pot, 0.5, &mut rng);
+        }
+        let e0 = md.potential_energy + md.kinetic_energy();
+        let mut drift: f64 = 0.0;
+        for _ in 0..4000 {
+            md.step(&pot, 0.5, &mut rng);
+            let e = md.potential_energy + md.kinetic_energy();
+            drift = drift.max((e - e0).abs());
+        }
+        let per_atom = drift / 250.0;
+        assert!(
+            per_atom < 2e-4,
+            "NVE energy fluctuation {per_atom} per atom"
+        );
+    }
+}

@@ -4,18 +4,16 @@
 //! - [`validate`]: the checks of a parsed scene;
 //! - [`build`]: the scene made into a mesh, point states, grips and a stress service;
 //! - [`run`]: the explicit loop, and [`state`] the loop's state a [`checkpoint`] saves;
-//! - [`loading`]: the loading program;
-//! - [`analysis`]: a run's curve and bands, [`compare`]: two runs against each other,
-//!   [`ablation`]: one scene in several variants.
+//! - [`loading`]: the loading program.
+//!
+//! What is read back from a finished run (curves, bands, comparisons, ablations) is the
+//! [`crate::analysis`] layer's.
 //!
 //! `--set key.path=value` overrides are applied to the parsed TOML before it is checked, so
 //! they are checked the same way as the file.
 
-pub mod ablation;
-pub mod analysis;
 pub mod build;
 pub mod checkpoint;
-pub mod compare;
 pub mod config;
 pub mod error;
 pub mod loading;

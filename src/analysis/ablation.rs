@@ -7,7 +7,7 @@
 //! guess or the minimiser: trajectories after plastic events are chaotic, so the largest error
 //! of these runs is the error below which differences mean nothing).
 //!
-//! Each variant is compared with the reference by scene/compare.rs (the curve and field
+//! Each variant is compared with the reference by analysis/compare.rs (the curve and field
 //! errors, as `mstz analyse compare` reports them).
 
 use std::path::{Path, PathBuf};

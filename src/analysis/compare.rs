@@ -13,7 +13,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::analysis::{ReadError, Row, read_rows};
+use super::rows::{ReadError, Row, read_rows};
 use crate::output::summary::{Status, Summary, SummaryError};
 
 /// Why two runs could not be compared.
@@ -139,7 +139,7 @@ pub fn read_curve(run: &Path) -> Result<Vec<(f64, f64)>, ReadError> {
 /// Final element stresses (MPa, Voigt) of `final_stress.csv`.
 pub fn read_final_stress(run: &Path) -> Result<Vec<[f64; 6]>, ReadError> {
     let path = run.join("final_stress.csv");
-    super::analysis::numeric_rows(&path)?
+    super::rows::numeric_rows(&path)?
         .into_iter()
         .map(|(line, v)| {
             <[f64; 6]>::try_from(v).map_err(|_| ReadError::Shape {

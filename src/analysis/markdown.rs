@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use crate::scene::analysis::{Bands, LegSummary};
+use crate::analysis::{Bands, LegSummary};
 
 /// The table of a run's loading legs (`mstz analyse curve`).
 pub fn legs_table(legs: &[LegSummary]) -> String {

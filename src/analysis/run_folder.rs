@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use super::summary::Summary;
 use crate::diagnostics::snapshots::{SnapshotError, Snapshots};
 use crate::io::vtu_read::{VtuGrid, VtuReadError, read_pvd, read_vtu};
+use crate::output::summary::Summary;
 
 /// Where the followed cells' snapshots of a run with `[diagnostics]` are saved.
 pub const SNAPSHOTS_FILE: &str = "clusters/snapshots.mstzsnap";
