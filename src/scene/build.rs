@@ -10,9 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::checkpoint::Checkpoint;
 use super::error::{RunError, SetupError};
-use super::state::{LIST_BYTES_PER_ATOM, kept_bytes_estimate};
 use super::{Assignment, Ends, Grips, MeshSpec, Orientation, Scene};
-use crate::atomistic::minimise::MinimiserKind;
 use crate::diagnostics::snapshots::Recorder;
 use crate::error::base::ConfigError;
 use crate::fe::dynamics::Model;
@@ -20,7 +18,9 @@ use crate::fe::grips::{self, GripError, GripSpec};
 use crate::fe::{Mesh, box_mesh};
 use crate::parallel::Ranks;
 use crate::rs_cell::Library;
-use crate::stress::{CachedService, ExactService, PointState, Service, random_rotation};
+use crate::stress::{
+    CachedService, ExactService, PointState, RunService, Service, random_rotation,
+};
 
 /// The stress service the scene asks for: exact relaxation, with the cache in front when
 /// `cache.enabled` (the minimiser parsed and the settings checked once, here).
@@ -150,9 +150,9 @@ pub fn model_and_time_step(
 pub struct MemoryEstimate {
     /// The points' states: positions now and one step back, and their records.
     pub points: f64,
-    /// What the points keep between relaxations: with `newton`, the Hessian factors (packed
-    /// f32 lower triangle of the 3N×3N Hessian) and neighbour lists, at most
-    /// `relaxation.factor_memory_mb`; otherwise the neighbour lists of every point.
+    /// What the points keep between relaxations (the exact service's factor pool: with
+    /// `newton`, the Hessian factors and neighbour lists, at most
+    /// `relaxation.factor_memory_mb`; otherwise the neighbour lists of every point).
     pub factors: f64,
     /// The cache store at its capacity.
     pub cache: f64,
@@ -164,35 +164,20 @@ impl MemoryEstimate {
     }
 }
 
-/// Bytes a cache entry takes with its kd-tree node (key, value, tangent, path, curvature).
-const CACHE_ENTRY_BYTES: f64 = 700.0;
-
-/// The memory a run of `scene` on `states` will hold.
-pub fn memory_estimate(scene: &Scene, states: &[PointState]) -> MemoryEstimate {
-    let atoms = |s: &PointState| s.types.len() as f64;
-    let points = states.iter().map(|s| 2048.0 + 48.0 * atoms(s)).sum();
-    let factors = if scene.relaxation.minimiser == MinimiserKind::Newton {
-        let all: f64 = states
-            .iter()
-            .map(|s| kept_bytes_estimate(s.types.len()))
-            .sum();
-        // the budget holds them at every step, but for the factors being made at a time:
-        // one per thread (scene/state.rs)
-        let one = all / states.len().max(1) as f64;
-        let threads = rayon::current_num_threads() as f64;
-        all.min(scene.relaxation.factor_memory_mb * 1e6 + threads * one)
-    } else {
-        states.iter().map(|s| LIST_BYTES_PER_ATOM * atoms(s)).sum()
-    };
-    let cache = if scene.cache.enabled {
-        scene.cache.capacity as f64 * CACHE_ENTRY_BYTES
-    } else {
-        0.0
-    };
+/// The memory a run of `service` on `states` will hold: the points' own, and what each layer
+/// of the service says it keeps.
+pub fn memory_estimate(service: &dyn RunService, states: &[PointState]) -> MemoryEstimate {
+    let points = states
+        .iter()
+        .map(|s| 2048.0 + 48.0 * s.types.len() as f64)
+        .sum();
+    let threads = rayon::current_num_threads();
     MemoryEstimate {
         points,
-        factors,
-        cache,
+        factors: service
+            .exact()
+            .map_or(0.0, |e| e.pool().memory_estimate(states, threads)),
+        cache: service.cache().map_or(0.0, |c| c.memory_estimate()),
     }
 }
 
@@ -246,12 +231,12 @@ pub fn stop_grace() -> Result<std::time::Duration, SetupError> {
 /// memory available is shared by the ranks on a node ([`crate::parallel::ranks_on_node`]),
 /// and rank 0 says its estimate.
 pub fn check_memory(
-    scene: &Scene,
+    service: &dyn RunService,
     states: &[PointState],
     allow: bool,
     ranks: &dyn Ranks,
 ) -> Result<(), SetupError> {
-    let m = memory_estimate(scene, states);
+    let m = memory_estimate(service, states);
     let gib = |b: f64| b / (1u64 << 30) as f64;
     let per_rank = if ranks.size() > 1 { " per rank" } else { "" };
     if ranks.is_root() {

@@ -31,9 +31,10 @@ use crate::parallel::Partition;
 use crate::stress::{PointState, ServiceState};
 
 const MAGIC: &[u8; 8] = b"MSTZCKPT";
-/// Version 4: the run's identity and the CSV's checksum in `files` (version 3: the points' service
-/// slots and the service state typed).
-const VERSION: u32 = 4;
+/// Version 5: the factor budget's record in the points' slots and its totals in the service
+/// state (version 4: the run's identity and the CSV's checksum in `files`; version 3: the
+/// points' service slots and the service state typed).
+const VERSION: u32 = 5;
 
 /// The checkpoint's file name in a run folder.
 pub const FILE_NAME: &str = "checkpoint.mstzckpt";
@@ -66,8 +67,8 @@ pub struct Checkpoint {
     pub recorder: Option<Recorder>,
     /// The `newton` factors were left out (over `checkpoint.max_factor_mb`).
     pub factors_dropped: bool,
-    /// The ranks' partition (none: a run of one process). The points, the service state
-    /// and the factor record are the writing rank's.
+    /// The ranks' partition (none: a run of one process). The points and the service state
+    /// are the writing rank's.
     #[serde(default)]
     pub ranks: Option<CheckpointRanks>,
 }

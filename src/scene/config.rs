@@ -14,7 +14,9 @@ use crate::error::base::ConfigError;
 pub(super) use crate::error::base::value_error;
 use crate::fe::NotchedBar;
 use crate::io::vtu::VtuEncoding;
-use crate::stress::exact::{DEFAULT_PLASTIC_DISSIPATION, DEFAULT_PLASTIC_STRESS_DROP};
+use crate::stress::exact::{
+    DEFAULT_FACTOR_MEMORY_MB, DEFAULT_PLASTIC_DISSIPATION, DEFAULT_PLASTIC_STRESS_DROP,
+};
 use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
 use crate::units::Units;
 
@@ -257,10 +259,6 @@ fn is_default_stress_drop(v: &f64) -> bool {
     *v == DEFAULT_PLASTIC_STRESS_DROP
 }
 
-/// The default budget of kept `newton` factors: the fine notched bar (9,358 points of
-/// 1.1 MB) keeps under a third of its factors and stays within 4 GB.
-pub const DEFAULT_FACTOR_MEMORY_MB: f64 = 3000.0;
-
 impl RelaxationSpec {
     pub fn service_settings(&self) -> Result<ServiceSettings, ConfigError> {
         positive("relaxation.ftol", self.ftol)?;
@@ -326,6 +324,7 @@ impl RelaxationSpec {
                 }
                 c
             },
+            factor_memory_mb: self.factor_memory_mb,
         })
     }
 }

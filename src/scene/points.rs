@@ -14,7 +14,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::error::RunError;
-use super::state::{FactorRecord, RankRecord};
+use super::state::RankRecord;
 use crate::parallel::{Partition, Ranks};
 use crate::stress::cache::CacheCells;
 use crate::stress::{ExactCosts, PointState, RunService, StressError, StressResult};
@@ -40,7 +40,7 @@ struct Window {
 /// cache branches of their cells.
 #[derive(Serialize, Deserialize)]
 struct Migrants {
-    points: Vec<(PointState, usize, bool)>,
+    points: Vec<PointState>,
     cache: Option<CacheCells>,
 }
 
@@ -242,15 +242,14 @@ impl Points {
     /// Weighs the points by their cost since the last look (their relaxation time, plus an
     /// even share of the ranks' other busy time), relieves the slowest ranks of whole groups
     /// ([`Partition::relieved`]) when that cuts the slowest rank's load by at least
-    /// `min_gain`, and moves the points that change rank with their factor-budget records
-    /// (`factors`, this rank's) and their cells' cache branches.
+    /// `min_gain`, and moves the points that change rank (their slots hold what the service
+    /// keeps of them) and their cells' cache branches.
     /// Every rank decides from the same gathered numbers, so all make the same deal. Returns
     /// the points moved.
     pub fn rebalance(
         &mut self,
         service: &dyn RunService,
         ranks: &dyn Ranks,
-        factors: &mut FactorRecord,
         by_cell: bool,
         min_gain: f64,
     ) -> usize {
@@ -281,40 +280,32 @@ impl Points {
         let moved = (0..n)
             .filter(|&g| deal.owner[g] != self.partition.owner[g])
             .count();
-        self.migrate(deal, service, ranks, factors);
+        self.migrate(deal, service, ranks);
         moved
     }
 
     /// Moves the points whose owner `deal` changes, and makes `deal` the partition.
-    fn migrate(
-        &mut self,
-        deal: Partition,
-        service: &dyn RunService,
-        ranks: &dyn Ranks,
-        factors: &mut FactorRecord,
-    ) {
+    fn migrate(&mut self, deal: Partition, service: &dyn RunService, ranks: &dyn Ranks) {
         let me = self.rank;
         let mut kept = Vec::new();
-        let mut leaving: Vec<Vec<(PointState, usize, bool)>> = vec![Vec::new(); ranks.size()];
-        let local = std::mem::take(&mut self.local);
-        for (i, state) in local.into_iter().enumerate() {
+        let mut leaving: Vec<Vec<PointState>> = vec![Vec::new(); ranks.size()];
+        for state in std::mem::take(&mut self.local) {
             let to = deal.owner[state.point];
-            let item = (state, factors.last_relaxed[i], factors.dropped[i]);
             match to == me {
-                true => kept.push(item),
-                false => leaving[to].push(item),
+                true => kept.push(state),
+                false => leaving[to].push(state),
             }
         }
         let outgoing: Vec<Vec<u8>> = leaving
             .into_iter()
             .map(|points| {
-                let mut cells: Vec<usize> = points.iter().map(|p| p.0.cell_id).collect();
+                let mut cells: Vec<usize> = points.iter().map(|p| p.cell_id).collect();
                 cells.sort_unstable();
                 cells.dedup();
                 // (a cell's points all move together when the cache groups them by cell)
                 let cache = match cells.is_empty() {
                     true => None,
-                    false => service.take_cells(&cells),
+                    false => service.cache().map(|c| c.take_cells(&cells)),
                 };
                 let batch = Migrants { points, cache };
                 rmp_serde::to_vec(&batch).expect("points serialise")
@@ -327,16 +318,22 @@ impl Points {
         {
             let batch: Migrants = rmp_serde::from_slice(bytes).expect("a rank's own encoding");
             kept.extend(batch.points);
-            if let Some(cache) = batch.cache {
-                service.put_cells(cache);
+            if let (Some(cells), Some(cache)) = (batch.cache, service.cache()) {
+                cache.put_cells(cells);
             }
         }
-        kept.sort_by_key(|p| p.0.point);
-        factors.last_relaxed = kept.iter().map(|p| p.1).collect();
-        factors.dropped = kept.iter().map(|p| p.2).collect();
-        self.local = kept.into_iter().map(|p| p.0).collect();
+        kept.sort_by_key(|p| p.point);
+        self.local = kept;
         self.partition = deal;
         assert_eq!(self.local.len(), self.partition.owned[me].len());
+    }
+
+    /// The flags of this rank's points, in their order, from flags of all points.
+    pub fn local_flags(&self, all: &[bool]) -> Vec<bool> {
+        self.partition.owned[self.rank]
+            .iter()
+            .map(|&g| all[g])
+            .collect()
     }
 
     /// The sum over all points of a counter of theirs.

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::fe::dynamics::Kinematics;
 use crate::fe::implicit::Equilibrium;
 use crate::output::summary::{Phases, RelaxationTimes};
-use crate::stress::{ExactCosts, PointState};
+use crate::stress::ExactCosts;
 
 /// The run loop's variables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,11 +39,6 @@ pub struct LoopState {
     pub phases: Phases,
     /// Wall time of the run over all its sessions before this one (s).
     pub wall_seconds: f64,
-    /// The `newton` factor budget's record (of this rank's points, in their order): the step
-    /// of each point's last exact relaxation,
-    /// whether its factor was dropped, and the factors dropped and rebuilt so far.
-    #[serde(default)]
-    pub factors: FactorRecord,
     /// The ranks' busy times and imbalance.
     #[serde(default)]
     pub ranks: RankRecord,
@@ -116,22 +111,9 @@ impl LoadStepLog {
     }
 }
 
-/// What the `newton` factor budget keeps track of ([`FactorRecord::keep_budget`]).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct FactorRecord {
-    pub last_relaxed: Vec<usize>,
-    pub dropped: Vec<bool>,
-    pub dropped_total: u64,
-    pub rebuilt_total: u64,
-    /// Relaxations whose new factor was not kept (no room in the budget).
-    #[serde(default)]
-    pub not_kept_total: u64,
-}
-
 impl LoopState {
-    /// A mesh of `nodes` nodes and `elements` elements at rest, before the first step, of
-    /// which this rank holds `points` quadrature points.
-    pub fn at_rest(nodes: usize, elements: usize, points: usize) -> Self {
+    /// A mesh of `nodes` nodes and `elements` elements at rest, before the first step.
+    pub fn at_rest(nodes: usize, elements: usize) -> Self {
         Self {
             step: 0,
             time: 0.0,
@@ -151,11 +133,6 @@ impl LoopState {
             curve: vec![(0.0, 0.0)],
             phases: Phases::default(),
             wall_seconds: 0.0,
-            factors: FactorRecord {
-                last_relaxed: vec![0; points],
-                dropped: vec![false; points],
-                ..FactorRecord::default()
-            },
             ranks: RankRecord::default(),
             quasi: None,
             costs: ExactCosts::default(),
@@ -168,84 +145,6 @@ impl LoopState {
             && self.sigma.len() == elements
             && self.kin.u.len() == self.kin.v.len()
             && self.kin.u.len() == self.f_int.len()
-    }
-}
-
-/// Bytes a point of `atoms` atoms keeps between relaxations under the factor budget: its
-/// packed f32 factor of the 3N×3N Hessian and its neighbour list (measured: 106.6 kB, 426
-/// bytes an atom, for the glasses of the default library with the 0.3 σ skin).
-pub fn kept_bytes_estimate(atoms: usize) -> f64 {
-    let n = 3.0 * atoms as f64;
-    2.0 * n * (n + 1.0) + LIST_BYTES_PER_ATOM * atoms as f64
-}
-
-/// Neighbour-list bytes per atom in [`kept_bytes_estimate`].
-pub const LIST_BYTES_PER_ATOM: f64 = 430.0;
-
-/// The share of the factor budget [`FactorRecord::keep_budget`] leaves free after a step,
-/// for the factors the next step's relaxations make.
-pub const FACTOR_RESERVE: f64 = 0.1;
-
-impl FactorRecord {
-    /// Before a step: how many new `newton` factors the budget has room for, in factors of
-    /// the largest cell. The service keeps the first ones its relaxations make, in its order
-    /// of relaxation, and drops the rest ([`crate::stress::ExactService::relax_batch`]), so a
-    /// run is the same on any number of threads and the factors held never exceed the budget
-    /// by more than a chunk's.
-    pub fn factor_room(states: &[PointState], budget: f64) -> usize {
-        let held: usize = states.iter().map(|p| p.slots.relax.kept_bytes()).sum();
-        let one = states
-            .iter()
-            .map(|p| kept_bytes_estimate(p.types.len()))
-            .fold(1.0, f64::max);
-        let room = ((budget - held as f64) / one).max(0.0).floor();
-        if room >= usize::MAX as f64 {
-            usize::MAX
-        } else {
-            room as usize
-        }
-    }
-
-    /// After a step: clears the marks of the factors the service dropped.
-    pub fn end_grants(states: &mut [PointState]) {
-        states
-            .iter_mut()
-            .for_each(|p| p.slots.relax.no_new_factor = false);
-    }
-
-    /// Holds the points' kept `newton` factors and neighbour lists within `budget` bytes
-    /// less the reserve ([`FACTOR_RESERVE`]) after a step: those of the points relaxed
-    /// longest ago (then the lowest point index) go first, the list with the factor.
-    /// Sequential and in point order, so a run is the same on any number of threads.
-    pub fn keep_budget(&mut self, states: &mut [PointState], budget: f64) {
-        let budget = budget * (1.0 - FACTOR_RESERVE);
-        let mut held = 0usize;
-        for (i, p) in states.iter().enumerate() {
-            if self.dropped[i] && p.slots.relax.factor.is_some() {
-                self.dropped[i] = false;
-                self.rebuilt_total += 1;
-            }
-            held += p.slots.relax.kept_bytes();
-        }
-        if held as f64 <= budget {
-            return;
-        }
-        let mut order: Vec<usize> = (0..states.len())
-            .filter(|&i| states[i].slots.relax.kept_bytes() > 0)
-            .collect();
-        order.sort_by_key(|&i| (self.last_relaxed[i], i));
-        for i in order {
-            if held as f64 <= budget {
-                break;
-            }
-            let relax = &mut states[i].slots.relax;
-            held -= relax.kept_bytes();
-            if relax.factor.is_some() {
-                self.dropped[i] = true;
-                self.dropped_total += 1;
-            }
-            relax.drop_kept();
-        }
     }
 }
 

@@ -131,6 +131,7 @@ impl Runner<'_> {
         let ranks = self.ranks;
         let local = &self.points.local;
         let count = |f: fn(&PointState) -> u64| local.iter().map(f).sum::<u64>();
+        let report = service.report();
         let totals = ranks.sum(&[
             count(|p| p.counters.substeps),
             count(|p| p.counters.factorisations),
@@ -138,14 +139,14 @@ impl Runner<'_> {
             count(|p| p.counters.plastic_events),
             count(|p| p.types.len() as u64),
             count(|p| u64::from(p.slots.relax.factor.is_some())),
-            s.factors.dropped_total,
-            s.factors.rebuilt_total,
-            s.factors.not_kept_total,
+            report.factors.dropped,
+            report.factors.rebuilt,
+            report.factors.not_kept,
             count(|p| p.counters.displacement_events),
             count(|p| p.counters.dissipation_events),
             count(|p| p.counters.stress_drop_events),
         ]);
-        let cache = service.cache_parts().map(|mine| {
+        let cache = report.cache.map(|mine| {
             let bytes = rmp_serde::to_vec(&mine).expect("cache counters serialise");
             let parts: Vec<(CacheStats, CacheSamples)> = ranks
                 .gather_bytes(&bytes)

@@ -24,9 +24,8 @@ use super::checkpoint::Checkpoint;
 pub use super::error::{NoRecord, RunError, SetupError};
 use super::loading::{Leg, Program};
 use super::points::Points;
-use super::state::{FactorRecord, LoopState};
+use super::state::LoopState;
 use super::{DampingReference, Scene};
-use crate::atomistic::minimise::MinimiserKind;
 use crate::diagnostics::snapshots::Recorder;
 use crate::fe::dynamics::Model;
 use crate::fe::explicit::{Explicit, Inverted};
@@ -92,7 +91,7 @@ pub fn run_scene(
         Ok(lock) => super::build::stop_grace()
             .map(crate::stop::set_grace)
             .map_err(RunError::from)
-            .and_then(|()| Runner::new(scene, scene_path, library, options, lock, ranks)),
+            .and_then(|()| Runner::new(scene, scene_path, library, service, options, lock, ranks)),
         Err(e) => Err(e.into()),
     };
     let mut runner = match agreed(ranks, runner) {
@@ -224,6 +223,7 @@ impl<'a> Runner<'a> {
         scene: &'a Scene,
         scene_path: &Path,
         library: &Library,
+        service: &dyn RunService,
         options: &RunOptions,
         lock: Option<FolderLock>,
         ranks: &'a dyn Ranks,
@@ -244,7 +244,7 @@ impl<'a> Runner<'a> {
             .map(|&e| PointState::new(e, &library.cells[cells[e]], choices[e].1))
             .collect();
         let (model, dt, dt_stable) = model_and_time_step(scene, library, mesh, &choices)?;
-        check_memory(scene, &local, options.allow_memory, ranks)?;
+        check_memory(service, &local, options.allow_memory, ranks)?;
         let grips = grips(scene, &model.mesh)?;
         let (speed, rate) = scene.loading.speed_and_rate(grips.gauge)?;
         let out = &options.out_dir;
@@ -288,7 +288,7 @@ impl<'a> Runner<'a> {
             scene,
             // (absolute, so that the checkpoint resumes from any working directory)
             scene_path: std::path::absolute(scene_path).unwrap_or_else(|_| scene_path.into()),
-            s: LoopState::at_rest(model.nodes(), model.elements(), local.len()),
+            s: LoopState::at_rest(model.nodes(), model.elements()),
             model,
             grips,
             drive: Drive {
@@ -454,10 +454,9 @@ impl<'a> Runner<'a> {
         }
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
 
-        let newton = self.scene.relaxation.minimiser == MinimiserKind::Newton;
-        let budget = self.scene.relaxation.factor_memory_mb * 1e6;
-        if newton {
-            service.set_factor_room(FactorRecord::factor_room(&self.points.local, budget));
+        let pool = service.exact().map(ExactService::pool);
+        if let Some(pool) = pool {
+            pool.before_batch(&self.points.local);
         }
         let relax_start = Instant::now();
         let answers = self
@@ -468,17 +467,9 @@ impl<'a> Runner<'a> {
         s.relaxation_times.add_times(&answers.times, cores);
 
         let fe_start = Instant::now();
-        let points = &mut self.points;
-        for (i, &element) in points.partition.owned[points.rank].iter().enumerate() {
-            let relax = &mut points.local[i].slots.relax;
-            if answers.relaxed[element] {
-                s.factors.last_relaxed[i] = s.step;
-                s.factors.not_kept_total += u64::from(relax.no_new_factor);
-            } else if !newton {
-                // (without the factor budget, which holds lists with the factors, a served
-                // point keeps no neighbour list: it may not relax again for long)
-                relax.list.0 = None;
-            }
+        if let Some(pool) = pool {
+            let relaxed = self.points.local_flags(&answers.relaxed);
+            pool.after_batch(&mut self.points.local, &relaxed, s.step);
         }
         s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
         s.force_evals += answers.force_evals;
@@ -508,25 +499,20 @@ impl<'a> Runner<'a> {
         s.trough = s.trough.min(s.stress_mpa);
         s.curve.push((s.strain, s.stress_mpa));
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
-        if newton {
-            FactorRecord::end_grants(&mut self.points.local);
-        }
         self.after_equilibrium(service);
         Ok(())
     }
 
-    /// After a step's stresses are in: the `newton` factor budget, and the balance of the
-    /// ranks when due.
+    /// After a step's stresses are in: the exact service's factor budget, and the balance of
+    /// the ranks when due.
     fn after_equilibrium(&mut self, service: &dyn RunService) {
-        if self.scene.relaxation.minimiser == MinimiserKind::Newton {
-            let budget = self.scene.relaxation.factor_memory_mb * 1e6;
-            self.s.factors.keep_budget(&mut self.points.local, budget);
+        if let Some(exact) = service.exact() {
+            exact.pool().keep_budget(&mut self.points.local);
         }
         let b = &self.scene.balance;
         if self.ranks.size() > 1 && b.every_steps > 0 && self.s.step.is_multiple_of(b.every_steps) {
             let by_cell = self.scene.cache.enabled;
-            let factors = &mut self.s.factors;
-            let moved = (self.points).rebalance(service, self.ranks, factors, by_cell, b.min_gain);
+            let moved = (self.points).rebalance(service, self.ranks, by_cell, b.min_gain);
             if moved > 0 {
                 self.s.ranks.migrations += moved as u64;
                 self.progress.say(format!(

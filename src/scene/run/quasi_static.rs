@@ -18,14 +18,13 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use super::Runner;
-use crate::atomistic::minimise::MinimiserKind;
 use crate::fe::implicit::{Equilibrium, Material, Response, StepFailure, StepReport, Tangent};
 use crate::parallel::Ranks;
 use crate::scene::Scene;
 use crate::scene::error::RunError;
 use crate::scene::loading::{Leg, Program};
 use crate::scene::points::{Points, StepAnswers};
-use crate::scene::state::{FactorRecord, LoadStepLog, LoopState, QuasiRecord};
+use crate::scene::state::{LoadStepLog, LoopState, QuasiRecord};
 use crate::stress::{PointState, RunService};
 
 /// The cells of a run as the quasi-static solver's material.
@@ -36,8 +35,6 @@ struct Cells<'r> {
     ranks: &'r dyn Ranks,
     step: usize,
     stress_pa: f64,
-    /// The `newton` factor budget (bytes), if the minimiser keeps factors.
-    budget: Option<f64>,
     /// The points' states and plastic-event counts at the last converged load.
     committed: Vec<PointState>,
     committed_events: Vec<u64>,
@@ -60,6 +57,13 @@ struct Cells<'r> {
 }
 
 impl<'r> Cells<'r> {
+    /// While `on`, the cache (if any) relaxes every point and serves none.
+    fn exact_only(&self, on: bool) {
+        if let Some(cache) = self.service.cache() {
+            cache.set_exact_only(on);
+        }
+    }
+
     /// Numbers per point in the tangents' exchange: a flag and the 81 components.
     const TANGENT_RECORD: usize = 82;
 
@@ -82,7 +86,7 @@ impl<'r> Cells<'r> {
             .with_max_len(1)
             .map(|(state, &g)| {
                 due(g)
-                    .then(|| service.point_tangent(state, &f[g]))
+                    .then(|| service.exact().and_then(|e| e.tangent(state, &f[g])))
                     .flatten()
             })
             .collect();
@@ -156,9 +160,8 @@ impl Material for Cells<'_> {
         self.points
             .plastic_events
             .clone_from(&self.committed_events);
-        if let Some(budget) = self.budget {
-            let room = FactorRecord::factor_room(&self.points.local, budget);
-            self.service.set_factor_room(room);
+        if let Some(exact) = self.service.exact() {
+            exact.pool().before_batch(&self.points.local);
         }
         let s = &mut *self.s;
         let start = Instant::now();
@@ -189,25 +192,19 @@ impl Material for Cells<'_> {
 
     fn commit(&mut self) {
         let points = &mut *self.points;
-        for (i, &g) in points.partition.owned[points.rank].iter().enumerate() {
-            let relax = &mut points.local[i].slots.relax;
-            if self.trial_relaxed[g] {
-                self.s.factors.last_relaxed[i] = self.step;
-                self.s.factors.not_kept_total += u64::from(relax.no_new_factor);
-            } else if self.budget.is_none() {
-                // (lists are held with the factors under the budget; without it a served
-                // point keeps none)
-                relax.list.0 = None;
-            }
+        if let Some(exact) = self.service.exact() {
+            let relaxed = points.local_flags(&self.trial_relaxed);
+            exact
+                .pool()
+                .after_batch(&mut points.local, &relaxed, self.step);
         }
-        FactorRecord::end_grants(&mut points.local);
         self.committed.clone_from(&points.local);
         self.committed_events.clone_from(&points.plastic_events);
         std::mem::swap(&mut self.tangents, &mut self.trial_tangents);
         std::mem::swap(&mut self.tangent_at, &mut self.trial_tangent_at);
         self.sigma.clone_from(&self.trial_sigma);
         if std::mem::take(&mut self.refined) {
-            self.service.set_exact_only(false);
+            self.exact_only(false);
         }
     }
 
@@ -217,7 +214,7 @@ impl Material for Cells<'_> {
         if self.refined || self.trial_relaxed.iter().all(|&r| r) {
             return false;
         }
-        self.service.set_exact_only(true);
+        self.exact_only(true);
         self.refined = true;
         true
     }
@@ -226,7 +223,7 @@ impl Material for Cells<'_> {
 impl Drop for Cells<'_> {
     fn drop(&mut self) {
         if self.refined {
-            self.service.set_exact_only(false);
+            self.exact_only(false);
         }
     }
 }
@@ -245,7 +242,6 @@ impl<'r> Cells<'r> {
         tangent_at: Vec<Matrix3<f64>>,
         sigma: Vec<Matrix3<f64>>,
     ) -> Self {
-        let newton = scene.relaxation.minimiser == MinimiserKind::Newton;
         let committed = points.local.clone();
         let committed_events = points.plastic_events.clone();
         Self {
@@ -255,7 +251,6 @@ impl<'r> Cells<'r> {
             service,
             ranks,
             stress_pa,
-            budget: newton.then_some(scene.relaxation.factor_memory_mb * 1e6),
             committed,
             committed_events,
             trial_tangents: tangents.clone(),

@@ -35,13 +35,6 @@ impl Runner<'_> {
         }
         self.points.local = ck.points.clone();
         self.s = ck.state.clone();
-        // (a checkpoint written before the factor budget kept no record of it)
-        let n = self.points.local.len();
-        let f = &mut self.s.factors;
-        if f.last_relaxed.len() != n || f.dropped.len() != n {
-            f.last_relaxed = vec![0; n];
-            f.dropped = vec![false; n];
-        }
         self.resumed_from = Some(self.s.step);
         self.last_checkpoint_step = Some(self.s.step);
         self.progress.set_position(self.s.step);

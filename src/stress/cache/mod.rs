@@ -131,6 +131,13 @@ impl CachedService {
         }
     }
 
+    /// The bytes the store holds at its capacity (an entry with its kd-tree node: key, value,
+    /// tangent, path, curvature).
+    pub fn memory_estimate(&self) -> f64 {
+        const ENTRY_BYTES: f64 = 700.0;
+        self.settings.capacity as f64 * ENTRY_BYTES
+    }
+
     /// While `on`, every point is relaxed exactly ([`Fallback::Requested`]); the lookups are
     /// still made, so each relaxation is stored and checks the prediction it replaced.
     pub fn set_exact_only(&self, on: bool) {

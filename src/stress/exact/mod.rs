@@ -11,10 +11,10 @@
 //! in the point's [`RelaxSlot`] and is set up in [`ExactService::minimise`].
 
 mod mode;
+pub mod pool;
 pub mod slot;
 
 use nalgebra::{Matrix3, Vector3};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::check::{MAX_DET_F, MAX_SUBSTEPS, MIN_DET_F, StressError, checked_determinant};
@@ -29,6 +29,9 @@ use crate::atomistic::relax::relax_fixed_cell;
 use crate::atomistic::system::{DEFAULT_SKIN, first_piola_kirchhoff};
 use crate::atomistic::{LennardJones, PairPotential, Request, System, Workspace};
 
+pub use pool::{
+    DEFAULT_FACTOR_MEMORY_MB, FACTOR_CHUNK, FactorPool, FactorTotals, kept_bytes_estimate,
+};
 pub use slot::{KeptList, RelaxSlot};
 
 /// What to do when a relaxation stops on its budget instead of the force tolerance.
@@ -91,6 +94,9 @@ pub struct ServiceSettings {
     /// less than this factor (the kept factor has gone stale). Higher: fewer factorisations
     /// (≈ 20 force evaluations' worth each), more steps on a stale factor.
     pub refactor_contraction: f64,
+    /// `newton` only: the most memory (MB, per process) the points' kept Hessian factors and
+    /// neighbour lists may hold after a step of a run ([`FactorPool`]; `inf`: no limit).
+    pub factor_memory_mb: f64,
 }
 
 /// Default of [`ServiceSettings::plastic_dissipation`] (reduced energy per atom).
@@ -110,6 +116,7 @@ impl Default for ServiceSettings {
             guess: Guess::CauchyBorn,
             max_increment: 0.02,
             refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
+            factor_memory_mb: DEFAULT_FACTOR_MEMORY_MB,
         }
     }
 }
@@ -143,29 +150,13 @@ impl LowestMode {
     }
 }
 
-/// Points relaxed at a time when the `newton` factor room is short
-/// ([`ExactService::relax_batch`]): enough to keep every thread of a node busy, few enough that
-/// their factors (1.1 MB each for 250 atoms) stay small beside the budget.
-pub const FACTOR_CHUNK: usize = 128;
-
 /// Exact relaxation of every request.
 #[derive(Debug, Clone)]
 pub struct ExactService {
     pub potential: LennardJones,
     pub settings: ServiceSettings,
-    /// How many points without a `newton` factor may keep the one their relaxation makes in
-    /// the next batch ([`ExactService::set_factor_room`]).
-    factor_room: FactorRoom,
-}
-
-/// A count the run sets between batches (atomic only so the service stays `Sync`).
-#[derive(Debug, Default)]
-struct FactorRoom(std::sync::atomic::AtomicUsize);
-
-impl Clone for FactorRoom {
-    fn clone(&self) -> Self {
-        Self(self.0.load(std::sync::atomic::Ordering::Relaxed).into())
-    }
+    /// What the service keeps of its points between relaxations, and its budget.
+    pool: FactorPool,
 }
 
 impl StressService for ExactService {
@@ -174,7 +165,7 @@ impl StressService for ExactService {
         states: &mut [PointState],
         fs: &[Matrix3<f64>],
     ) -> Vec<Result<StressResult, StressError>> {
-        if self.factor_room() == usize::MAX {
+        if self.unlimited_room() {
             return each_point(self, states, fs);
         }
         assert_eq!(states.len(), fs.len(), "one F per point");
@@ -207,77 +198,7 @@ impl ExactService {
         Self {
             potential,
             settings,
-            factor_room: FactorRoom(usize::MAX.into()),
-        }
-    }
-
-    /// Lets at most `room` points that hold no `newton` factor keep the one their relaxation
-    /// makes, in each batch from now on (the run's factor budget; unlimited by default).
-    pub fn set_factor_room(&self, room: usize) {
-        (self.factor_room.0).store(room, std::sync::atomic::Ordering::Relaxed);
-    }
-
-    fn factor_room(&self) -> usize {
-        self.factor_room
-            .0
-            .load(std::sync::atomic::Ordering::Relaxed)
-    }
-
-    /// Relaxes `items` (point index and state), one rayon job each, and returns the results
-    /// in the items' order. Within the factor room, all at once. Otherwise in chunks of
-    /// [`FACTOR_CHUNK`], in the items' order: after each chunk the new `newton` factors are
-    /// kept in that order while the room lasts, and the others dropped (the point's
-    /// `no_new_factor` says so). At most a chunk's factors are ever held beyond the room, and
-    /// which are kept does not depend on the threads.
-    pub fn relax_batch<R: Send>(
-        &self,
-        items: Vec<(usize, &mut PointState)>,
-        relax: impl Fn(usize, &mut PointState) -> R + Sync,
-    ) -> Vec<(usize, R)> {
-        let room = self.factor_room();
-        let factorless = items
-            .iter()
-            .filter(|(_, s)| s.slots.relax.factor.is_none())
-            .count();
-        if factorless <= room {
-            return items
-                .into_par_iter()
-                .with_max_len(1)
-                .map(|(i, s)| (i, relax(i, s)))
-                .collect();
-        }
-        let mut out = Vec::with_capacity(items.len());
-        let mut kept = 0usize;
-        let mut rest = items.into_iter();
-        loop {
-            let chunk: Vec<(usize, &mut PointState)> = rest.by_ref().take(FACTOR_CHUNK).collect();
-            if chunk.is_empty() {
-                return out;
-            }
-            let had: Vec<bool> = chunk
-                .iter()
-                .map(|(_, s)| s.slots.relax.factor.is_some())
-                .collect();
-            let done: Vec<(usize, R, &mut PointState)> = chunk
-                .into_par_iter()
-                .with_max_len(1)
-                .map(|(i, s)| {
-                    let r = relax(i, s);
-                    (i, r, s)
-                })
-                .collect();
-            for ((i, r, s), had) in done.into_iter().zip(had) {
-                let slot = &mut s.slots.relax;
-                if !had && slot.factor.is_some() {
-                    if kept < room {
-                        kept += 1;
-                    } else {
-                        slot.drop_kept();
-                        slot.no_new_factor = true;
-                    }
-                }
-                out.push((i, r));
-            }
+            pool: FactorPool::new(settings.minimiser, settings.factor_memory_mb),
         }
     }
 

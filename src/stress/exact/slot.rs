@@ -19,14 +19,21 @@ pub struct RelaxSlot {
     /// The neighbour list of the last relaxation, reused while it stays valid (not saved: a
     /// list only decides which pairs are looked at, never the forces, so a rebuilt one gives
     /// bitwise the same relaxation). With `newton` it is kept with the factor, under the
-    /// factor budget (scene/state.rs); otherwise not after the point's first relaxation, and
-    /// only while it keeps relaxing.
+    /// factor budget (stress/exact/pool.rs); otherwise not after the point's first
+    /// relaxation, and only while it keeps relaxing.
     #[serde(skip)]
     pub list: KeptList,
     /// Set by the service when this point's relaxation made a factor the budget had no room
-    /// for, which it dropped (counted and cleared by the run after each step; scene/state.rs).
+    /// for, which it dropped (counted and cleared after the batch: stress/exact/pool.rs).
     #[serde(skip)]
     pub no_new_factor: bool,
+    /// The step of the point's last exact relaxation: the factor budget drops the factors of
+    /// the points relaxed longest ago first.
+    #[serde(default)]
+    pub last_relaxed: usize,
+    /// The budget dropped this point's factor (a later one is counted as rebuilt).
+    #[serde(default)]
+    pub dropped: bool,
 }
 
 impl RelaxSlot {
