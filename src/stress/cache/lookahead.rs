@@ -8,7 +8,7 @@
 
 use super::predict::CellCurvature;
 use super::settings::CacheSettings;
-use super::track::CacheTrack;
+use super::track::{CacheTrack, ModeEstimate};
 use crate::atomistic::voigt::V6;
 use crate::stress::result::Fallback;
 
@@ -34,9 +34,10 @@ pub(super) fn beyond(
     e: &V6,
     curvature: Option<&CellCurvature>,
 ) -> bool {
-    let own = track
-        .lookahead_limit
-        .is_some_and(|l| (e - V6::from(track.mode_e)).norm() > l);
+    let own = match (track.lookahead_limit, track.mode) {
+        (Some(l), Some(m)) => (e - V6::from(m.e)).norm() > l,
+        _ => false,
+    };
     let virgin = settings.lookahead > 0.0
         && track.branch == 0
         && track.mode_estimates < 2
@@ -63,28 +64,32 @@ pub(super) fn estimate_recent(
     settings.lookahead > 0.0
         && settings.lookahead_spacing > 0.0
         && why != Fallback::Lookahead
-        && track.mode_estimates > 0
-        && (e - V6::from(track.mode_e)).norm() < near
+        && track
+            .mode
+            .is_some_and(|m| (e - V6::from(m.e)).norm() < near)
 }
 
 /// A new estimate λ at `e` on the point's branch: the limit extrapolated from the last one.
 pub(super) fn update(settings: &CacheSettings, track: &mut CacheTrack, e: &V6, lambda: f64) {
-    track.lookahead_limit = lookahead_limit(
-        (track.mode_estimates > 0).then_some(track.last_lambda),
-        lambda,
-        (e - V6::from(track.mode_e)).norm(),
-    )
+    track.lookahead_limit = match track.mode {
+        Some(m) => lookahead_limit(Some(m.lambda), lambda, (e - V6::from(m.e)).norm()),
+        None => lookahead_limit(None, lambda, 0.0),
+    }
     .map(|d| settings.lookahead * d);
-    track.last_lambda = lambda;
-    track.mode_e = (*e).into();
+    track.mode = Some(ModeEstimate {
+        lambda,
+        e: (*e).into(),
+    });
     track.mode_estimates = track.mode_estimates.saturating_add(1);
 }
 
 /// A plastic event at `e` opened a new basin: its estimates start with `lambda` (if made).
 pub(super) fn restart(track: &mut CacheTrack, e: &V6, lambda: Option<f64>) {
-    track.last_lambda = lambda.unwrap_or(0.0);
+    track.mode = lambda.map(|lambda| ModeEstimate {
+        lambda,
+        e: (*e).into(),
+    });
     track.lookahead_limit = None;
-    track.mode_e = (*e).into();
     track.mode_estimates = u32::from(lambda.is_some());
 }
 

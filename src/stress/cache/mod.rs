@@ -49,7 +49,7 @@ pub use persist::{CacheCells, CacheCheckpoint, CacheFileError, CacheInfo, Restor
 pub use policy::{Decision, Guarded, NearestOnly, PolicyKind, Query, ServePolicy};
 pub use settings::CacheSettings;
 pub use stats::{CacheReport, CacheSamples, CacheStats, ServedAcross};
-pub use track::CacheTrack;
+pub use track::{CacheTrack, ExactState, ModeEstimate, PathPoint, PredictionError};
 
 pub use crate::stress::result::Predictor;
 
@@ -205,12 +205,9 @@ impl CachedService {
     }
 
     fn radius(&self, state: &PointState) -> f64 {
-        let r = state.slots.cache.radius;
-        if r > 0.0 {
-            r
-        } else {
-            self.settings.trust_radius
-        }
+        (state.slots.cache.radius)
+            .filter(|r| *r > 0.0)
+            .unwrap_or(self.settings.trust_radius)
     }
 
     /// Deterministic re-check draw for this point's n-th query.
@@ -258,10 +255,8 @@ impl CachedService {
             }
             _ => 0.0,
         };
-        let own_error = match prediction {
-            Some((_, d0)) if track.last_error_distance > 0.0 => {
-                track.last_error * (d0 / track.last_error_distance).powi(2)
-            }
+        let own_error = match (prediction, track.last_error) {
+            (Some((_, d0)), Some(last)) => last.error * (d0 / last.distance).powi(2),
             _ => 0.0,
         };
         let query = Query {
@@ -419,18 +414,14 @@ impl CachedService {
             }
             if served > 0 {
                 let track = &state.slots.cache;
-                let gap = if track.has_last {
-                    (e - V6::from(track.last_e)).norm()
-                } else {
-                    f64::NAN
-                };
+                let gap =
+                    (track.last.as_ref()).map_or(f64::NAN, |last| (e - V6::from(last.at.e)).norm());
                 store.samples.crossings.push([served as f64, gap, err]);
             }
         }
-        let tangent = if state.slots.cache.has_last {
-            m6_from(&state.slots.cache.last_c)
-        } else {
-            self.cell_tangent(state.cell_id)
+        let tangent = match &state.slots.cache.last {
+            Some(last) => m6_from(&last.c),
+            None => self.cell_tangent(state.cell_id),
         };
         let (radius, tangent, direction, curvature) = if result.plastic_event {
             self.open_branch(store, state, &e, result);
@@ -446,17 +437,21 @@ impl CachedService {
             (radius, tangent, direction, curvature)
         };
         let track = &mut state.slots.cache;
-        track.radius = radius;
-        track.has_last = true;
-        track.last_e = e.into();
-        track.last_s = s_exact.into();
-        track.last_c = tangent.as_slice().to_vec();
+        track.radius = Some(radius);
+        let c = tangent.as_slice().to_vec();
+        track.last = Some(ExactState {
+            at: PathPoint {
+                e: e.into(),
+                s: s_exact.into(),
+            },
+            c: c.clone(),
+        });
         store.insert(
             Entry {
                 branch: (state.cell_id, track.branch),
                 e: e.into(),
                 s: s_exact.into(),
-                c: track.last_c.clone(),
+                c,
                 t: direction.into(),
                 b: curvature.into(),
             },
@@ -483,9 +478,8 @@ impl CachedService {
             (*e).into(),
             result.energy_per_atom,
         );
-        track.last_error = 0.0;
-        track.last_error_distance = 0.0;
-        track.has_prev = false;
+        track.last_error = None;
+        track.prev = None;
         lookahead::restart(track, e, result.lowest_eigenvalue);
     }
 
@@ -509,9 +503,10 @@ impl CachedService {
             store.samples.recheck.push(err);
         }
         if d > 0.0 {
-            let track = &mut state.slots.cache;
-            track.last_error = err;
-            track.last_error_distance = d;
+            state.slots.cache.last_error = Some(PredictionError {
+                error: err,
+                distance: d,
+            });
             if err > s.tolerance {
                 radius = (0.5 * radius.min(d)).max(s.min_radius);
             } else if err < 0.25 * s.tolerance && d >= 0.5 * radius {
@@ -533,11 +528,11 @@ impl CachedService {
     ) -> (M6, V6, V6) {
         let (mut direction, mut curvature) = (V6::zeros(), V6::zeros());
         let track = &mut state.slots.cache;
-        if !track.has_last {
+        let Some(last) = track.last.as_ref().map(|l| l.at) else {
             return (tangent, direction, curvature);
-        }
-        let last_e = V6::from(track.last_e);
-        let last_s = V6::from(track.last_s);
+        };
+        let last_e = V6::from(last.e);
+        let last_s = V6::from(last.s);
         let de = e - last_e;
         let ds = s_exact - last_s;
         let n2 = de.norm_squared();
@@ -546,9 +541,9 @@ impl CachedService {
             direction = de / h2;
             let mut change = ds;
             if self.settings.predictor == Predictor::PathQuadratic
-                && track.has_prev
+                && let Some(prev) = track.prev
                 && let Some(b) = path_curvature(
-                    (&V6::from(track.prev_e), &V6::from(track.prev_s)),
+                    (&V6::from(prev.e), &V6::from(prev.s)),
                     (&last_e, &last_s),
                     (e, s_exact),
                 )
@@ -564,9 +559,7 @@ impl CachedService {
             }
             tangent += (change - tangent * de) * de.transpose() / n2;
         }
-        track.has_prev = true;
-        track.prev_e = track.last_e;
-        track.prev_s = track.last_s;
+        track.prev = Some(last);
         (tangent, direction, curvature)
     }
 

@@ -14,32 +14,56 @@ pub struct CacheTrack {
     /// Branch id: 0 is the cell's virgin branch; others are `(point << 32) | counter`.
     pub branch: u64,
     pub branch_counter: u32,
-    /// Current trust radius (0: not yet set).
-    pub radius: f64,
-    /// Last exact result: E' and S' (cell frame, Mandel), its tangent, and whether set.
-    pub has_last: bool,
-    pub last_e: [f64; 6],
-    pub last_s: [f64; 6],
-    pub last_c: Vec<f64>,
-    /// Last observed prediction error and the distance it was predicted over.
-    pub last_error: f64,
-    pub last_error_distance: f64,
+    /// The point's own trust radius (none: the settings' initial one).
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// The last exact state (none before the point's first exact relaxation).
+    #[serde(default)]
+    pub last: Option<ExactState>,
     /// The exact state before the last one on the same branch (for the path's curvature).
     #[serde(default)]
-    pub has_prev: bool,
+    pub prev: Option<PathPoint>,
+    /// The last observed prediction error on the branch (none since it opened).
     #[serde(default)]
-    pub prev_e: [f64; 6],
+    pub last_error: Option<PredictionError>,
+    /// The branch's last lowest-eigenvalue estimate (none: not estimated on it).
     #[serde(default)]
-    pub prev_s: [f64; 6],
-    /// Lowest eigenvalue at the last estimate on the branch (0: unknown) and how far from
-    /// that estimate's strain `mode_e` the point may be served before the extrapolated
-    /// instability (none: no limit); `mode_estimates` counts the branch's estimates.
-    #[serde(default)]
-    pub last_lambda: f64,
-    #[serde(default)]
-    pub lookahead_limit: Option<f64>,
-    #[serde(default)]
-    pub mode_e: [f64; 6],
+    pub mode: Option<ModeEstimate>,
+    /// Estimates made on the branch.
     #[serde(default)]
     pub mode_estimates: u32,
+    /// How far from the last estimate's strain the point may be served before the
+    /// extrapolated instability (none: no limit).
+    #[serde(default)]
+    pub lookahead_limit: Option<f64>,
+}
+
+/// A point on a branch's path: E' and S' (cell frame, Mandel).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PathPoint {
+    pub e: [f64; 6],
+    pub s: [f64; 6],
+}
+
+/// A point's last exact state: where it was on its path, and the tangent there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExactState {
+    pub at: PathPoint,
+    /// The tangent dS'/dE' (6×6, column-major).
+    pub c: Vec<f64>,
+}
+
+/// A prediction checked against the exact answer: its error and the strain distance it was
+/// predicted over (> 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PredictionError {
+    pub error: f64,
+    pub distance: f64,
+}
+
+/// A lowest-eigenvalue estimate and the strain E' where it was made.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModeEstimate {
+    pub lambda: f64,
+    pub e: [f64; 6],
 }
