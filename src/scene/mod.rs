@@ -16,6 +16,7 @@ pub mod build;
 pub mod checkpoint;
 pub mod config;
 pub mod error;
+pub mod exchange;
 pub mod loading;
 pub mod points;
 pub mod run;

@@ -2,8 +2,8 @@
 //! ([`Partition`]), and what every rank knows of all of them after each step.
 //!
 //! Each step, [`Points::evaluate`] hands the rank's own points to the stress service, packs
-//! each point's answer into [`RECORD`] numbers (P, σ, the relaxation's time, flags, force
-//! evaluations, plastic events so far), and gathers every rank's records; every rank then
+//! each point's answer as a [`PointRecord`] (scene/exchange.rs: P, σ, the relaxation's time,
+//! force evaluations, its outcome, plastic events so far), and gathers every rank's records; every rank then
 //! holds the whole mesh's stresses, unpacked in mesh order, and steps the mesh identically.
 //! The records are copies of the numbers the service returned, so a run is bitwise the same
 //! on any number of ranks (parallel/mod.rs).
@@ -14,19 +14,11 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use super::error::RunError;
+use super::exchange::PointRecord;
 use super::state::RankRecord;
 use crate::parallel::{Partition, Ranks};
 use crate::stress::cache::CacheCells;
-use crate::stress::{ExactCosts, PointState, RunService, StressError, StressResult};
-
-/// Numbers per point in a step's exchange.
-pub const RECORD: usize = 22;
-
-const RELAXED: u64 = 1;
-const PLASTIC: u64 = 2;
-const FAILED: u64 = 4;
-/// With FAILED: the point was not relaxed because the step was abandoned (src/stop.rs).
-const ABANDONED: u64 = 8;
+use crate::stress::{ExactCosts, PointState, RunService, StressError};
 
 /// What the balancing measures between two of its looks: each point's relaxation time and
 /// each rank's busy core time (busy seconds times its threads).
@@ -36,7 +28,7 @@ struct Window {
     core_busy: Vec<f64>,
 }
 
-/// Points on their way to another rank: states with their factor-budget records, and the
+/// Points on their way to another rank: their states (the services' slots in them), and the
 /// cache branches of their cells.
 #[derive(Serialize, Deserialize)]
 struct Migrants {
@@ -133,21 +125,19 @@ impl Points {
         let fs: Vec<Matrix3<f64>> = self.owned().iter().map(|&g| f[g]).collect();
         let results = service.evaluate_batch(&mut self.local, &fs);
         let busy = start.elapsed().as_secs_f64();
-        let mut packed = Vec::with_capacity(RECORD * results.len() + 1);
+        let mut packed = Vec::with_capacity(PointRecord::LEN * results.len() + 2);
         let mut first_error = None;
         let mut costs = ExactCosts::default();
         for ((r, s), &g) in results.into_iter().zip(&self.local).zip(self.owned()) {
-            let events = s.counters.plastic_events as f64;
+            let events = s.counters.plastic_events;
             match r {
                 Ok(r) => {
                     costs.add(&r);
-                    pack(&mut packed, &r, events)
+                    PointRecord::answered(&r, events).pack(&mut packed);
                 }
                 Err(e) => {
                     let abandoned = matches!(e, StressError::Interrupted { .. });
-                    let flags = FAILED | if abandoned { ABANDONED } else { 0 };
-                    packed.extend(std::iter::repeat_n(0.0, RECORD - 2));
-                    packed.extend([flags as f64, events]);
+                    PointRecord::failed(abandoned, events).pack(&mut packed);
                     if !abandoned {
                         first_error.get_or_insert((g, e));
                     }
@@ -176,23 +166,24 @@ impl Points {
             let (records, tail) = part.split_at(part.len() - 2);
             busy_all.push(tail[0]);
             w.core_busy[r] += tail[0] * tail[1];
-            for (&g, x) in self.partition.owned[r].iter().zip(records.chunks(RECORD)) {
-                let flags = x[20] as u64;
-                if flags & ABANDONED != 0 {
+            let owned = self.partition.owned[r].iter();
+            for (&g, x) in owned.zip(records.chunks(PointRecord::LEN)) {
+                let x = PointRecord::unpack(x);
+                if x.outcome.abandoned {
                     abandoned = true;
                     continue;
                 }
-                if flags & FAILED != 0 {
+                if x.outcome.failed {
                     failed = Some(failed.map_or(g, |f: usize| f.min(g)));
                     continue;
                 }
-                answers.p[g] = Matrix3::from_column_slice(&x[0..9]);
-                answers.sigma[g] = Matrix3::from_column_slice(&x[9..18]);
-                answers.times[g] = (x[18], flags & PLASTIC != 0);
-                w.relaxation[g] += x[18];
-                answers.relaxed[g] = flags & RELAXED != 0;
-                answers.force_evals += x[19] as u64;
-                self.plastic_events[g] = x[21] as u64;
+                answers.p[g] = x.p;
+                answers.sigma[g] = x.sigma;
+                answers.times[g] = (x.seconds, x.outcome.plastic);
+                w.relaxation[g] += x.seconds;
+                answers.relaxed[g] = x.outcome.relaxed;
+                answers.force_evals += x.evaluations;
+                self.plastic_events[g] = x.plastic_events;
             }
         }
         record.add_step(&busy_all);
@@ -341,16 +332,4 @@ impl Points {
         let mine: u64 = self.local.iter().map(counter).sum();
         ranks.sum(&[mine])[0]
     }
-}
-
-/// One point's answer as [`RECORD`] numbers.
-fn pack(out: &mut Vec<f64>, r: &StressResult, plastic_events: f64) {
-    out.extend_from_slice(r.p.as_slice());
-    out.extend_from_slice(r.sigma.as_slice());
-    out.push(r.seconds);
-    out.push(r.relax.evaluations as f64);
-    let flags =
-        u64::from(r.provenance.is_relaxed()) * RELAXED + u64::from(r.plastic_event) * PLASTIC;
-    out.push(flags as f64);
-    out.push(plastic_events);
 }
