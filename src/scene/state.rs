@@ -63,6 +63,9 @@ pub struct QuasiRecord {
     pub point_evaluations: u64,
     /// One line per load step (`solver.csv`).
     pub log: Vec<LoadStepLog>,
+    /// The rigid motions the grips leave free, held by the solver.
+    #[serde(default)]
+    pub rigid_motions_held: usize,
 }
 
 /// A load step's record.

@@ -176,7 +176,7 @@ impl Runner<'_> {
             quadrature_points: self.points.cells.len(),
             atoms_total: totals[4] as usize,
             steps: s.step,
-            dt_seconds: self.explicit.dt,
+            dt_seconds: self.dt,
             dt_stable_seconds: self.dt_stable,
             simulated_seconds: s.time,
             wall_seconds: s.wall_seconds + wall.as_secs_f64(),
@@ -196,7 +196,7 @@ impl Runner<'_> {
             peak_nominal_stress_mpa: s.peak,
             min_nominal_stress_mpa: s.trough,
             nominal_strain_rate_per_second: self.rate,
-            grip_speed_m_per_s: self.drive.speed,
+            grip_speed_m_per_s: self.speed,
             gauge_length_m: self.grips.gauge,
             loaded_area_m2: self.grips.area,
             library_cells_used: self.cells_used,
@@ -236,7 +236,7 @@ impl Runner<'_> {
                 pseudo_steps: q.log.iter().map(|l| l.pseudo_steps).sum(),
                 evaluations: q.log.iter().map(|l| l.evaluations).sum(),
                 max_residual: q.log.iter().map(|l| l.residual).fold(0.0, f64::max),
-                rigid_motions_held: self.pinned,
+                rigid_motions_held: q.rigid_motions_held,
             }),
         }
     }

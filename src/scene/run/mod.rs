@@ -9,29 +9,30 @@
 //! `summary.json` (output/summary.rs) says how it ended. What changes from step to step is
 //! one [`LoopState`] (scene/state.rs), which a checkpoint saves whole.
 
+mod explicit;
 mod finish;
 mod quasi_static;
 mod resume;
+mod solver;
+
+use solver::{MacroSolver, Stepped};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use super::Scene;
 use super::build::{
     build_mesh, cell_choices, check_memory, diagnostics, grips, model_and_time_step,
 };
 use super::checkpoint::Checkpoint;
 pub use super::error::{NoRecord, RunError, SetupError};
-use super::loading::{Leg, Program};
-use super::points::Points;
+use super::loading::Program;
+use super::points::{Points, StepAnswers};
 use super::state::LoopState;
-use super::{DampingReference, Scene};
 use crate::diagnostics::snapshots::Recorder;
 use crate::fe::dynamics::Model;
-use crate::fe::explicit::{Explicit, Inverted};
-use crate::fe::grips::{Drive, Grips};
-use crate::fe::implicit::QuasiStatic;
-use crate::fe::supports::hold_rigid_motions;
+use crate::fe::grips::Grips;
 use crate::output::progress::Progress;
 use crate::output::run_files::{
     FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, take_folder,
@@ -115,7 +116,8 @@ pub fn run_scene(
     };
     runner.points.gather_plastic_events(ranks);
     runner.s.phases.setup = wall.elapsed().as_secs_f64();
-    let result = runner.run(service).map_err(|e| match e {
+    let mut solver = solver::solver_for(&runner);
+    let result = runner.run(&mut *solver, service).map_err(|e| match e {
         RunError::Abandoned { step, .. } => RunError::Abandoned {
             step,
             checkpoint: runner.last_checkpoint_step,
@@ -147,6 +149,30 @@ pub fn run_scene(
         (Err(e), _) => Err(e),
         (Ok(()), Err(e)) => Err(e),
     }
+}
+
+/// Evaluates this rank's `points` at `f` with `service` (the factor pool granting its room
+/// first) and gathers every point's answer; the state counts the relaxations, force
+/// evaluations, costs and relaxation time.
+fn evaluate_points(
+    points: &mut Points,
+    s: &mut LoopState,
+    service: &dyn RunService,
+    ranks: &dyn Ranks,
+    f: &[nalgebra::Matrix3<f64>],
+) -> Result<StepAnswers, RunError> {
+    if let Some(exact) = service.exact() {
+        exact.pool().before_batch(&points.local);
+    }
+    let start = Instant::now();
+    let answers = points.evaluate(service, f, s.step, ranks, &mut s.ranks)?;
+    s.phases.relaxation += start.elapsed().as_secs_f64();
+    let cores = rayon::current_num_threads() * ranks.size();
+    s.relaxation_times.add_times(&answers.times, cores);
+    s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
+    s.force_evals += answers.force_evals;
+    s.costs.merge(&answers.costs);
+    Ok(answers)
 }
 
 /// Every rank's `result`, agreed on: Ok on every rank when all succeeded, else an error on
@@ -186,8 +212,11 @@ struct Runner<'a> {
     scene_path: PathBuf,
     model: Model,
     grips: Grips,
-    drive: Drive,
-    explicit: Explicit,
+    /// The explicit time step (s; the clock of the loading program's holds) and the stable
+    /// one, and the grips' full speed (m/s).
+    dt: f64,
+    dt_stable: f64,
+    speed: f64,
     /// This rank's quadrature points, and what it knows of the others'.
     points: Points,
     ranks: &'a dyn Ranks,
@@ -202,7 +231,6 @@ struct Runner<'a> {
     /// The `[diagnostics]` recorder and the exact service that re-relaxes cached states.
     diagnostics: Option<(Recorder, ExactService)>,
     rate: f64,
-    dt_stable: f64,
     stress_pa: f64,
     cells_used: usize,
     library: Fingerprints,
@@ -213,9 +241,6 @@ struct Runner<'a> {
     session_start: Instant,
     /// The warnings about checkpoints said once.
     warned: Warned,
-    /// The quasi-static solver (none: explicit dynamics), and the rigid motions it holds.
-    quasi: Option<QuasiStatic>,
-    pinned: usize,
 }
 
 impl<'a> Runner<'a> {
@@ -270,12 +295,6 @@ impl<'a> Runner<'a> {
             (program.strain_path_length() / rate + program.hold_time() + ramps) / dt
         };
         let estimate = estimate.ceil().min(scene.time.max_steps as f64) as u64;
-        let mut pinned = Vec::new();
-        let quasi = scene.solver.is_quasi_static().then(|| {
-            let mut dofs = grips.dofs.clone();
-            pinned = hold_rigid_motions(&model.mesh, &mut dofs, &grips.minus);
-            QuasiStatic::new(&dofs, scene.solver.newton())
-        });
         if ranks.size() > 1 && scene.diagnostics.is_some() {
             return Err(SetupError::NotOnRanks {
                 what: "[diagnostics] (the cluster report)",
@@ -291,14 +310,9 @@ impl<'a> Runner<'a> {
             s: LoopState::at_rest(model.nodes(), model.elements()),
             model,
             grips,
-            drive: Drive {
-                speed,
-                ramp: scene.loading.ramp_seconds,
-            },
-            explicit: Explicit {
-                dt,
-                damping: scene.time.damping,
-            },
+            dt,
+            dt_stable,
+            speed,
             points: Points::new(local, partition, cells, ranks),
             ranks,
             files,
@@ -311,7 +325,6 @@ impl<'a> Runner<'a> {
             program: Some(program),
             diagnostics,
             rate,
-            dt_stable,
             stress_pa: scene.units.stress_pa(),
             cells_used,
             library: library.fingerprints(),
@@ -321,20 +334,7 @@ impl<'a> Runner<'a> {
             resumed_from: None,
             session_start: Instant::now(),
             warned: Warned::default(),
-            quasi,
-            pinned: pinned.len(),
         };
-        if !pinned.is_empty() {
-            let held: Vec<String> = pinned
-                .iter()
-                .map(|(n, c)| format!("node {n} {}", ["x", "y", "z"][*c]))
-                .collect();
-            runner.progress.say(format!(
-                "quasi-static: the grips leave {} rigid motion(s) free; held: {}",
-                pinned.len(),
-                held.join(", ")
-            ));
-        }
         if let Some(ck) = resume {
             runner.restore(ck)?;
         }
@@ -349,12 +349,16 @@ impl<'a> Runner<'a> {
                 && self.last_checkpoint.elapsed().as_secs_f64() >= 60.0 * c.every_minutes)
     }
 
-    fn run(&mut self, service: &dyn RunService) -> Result<(), RunError> {
+    /// The loop: `solver` takes the steps of the loading program; each step's state goes to
+    /// the outputs, then to the checkpoints, the stop signal and the progress bar.
+    fn run(
+        &mut self,
+        solver: &mut dyn MacroSolver,
+        service: &dyn RunService,
+    ) -> Result<(), RunError> {
         let mut program = self.program.take().expect("the program is built in new()");
         if self.resumed_from.is_none() {
-            if self.quasi.is_some() {
-                self.quasi_start(service)?;
-            }
+            solver.start(self, service)?;
             let first = self.write_row();
             agreed(self.ranks, first)?;
         }
@@ -371,36 +375,11 @@ impl<'a> Runner<'a> {
             if program.finished() {
                 break;
             }
-            if self.quasi.is_some() {
-                let previous = self.s.strain;
-                if let Some(Leg::Hold { hold_seconds }) = program.current() {
-                    // (a quasi-static state has no time to spend: the hold ends at once)
-                    program.advance(self.s.strain, self.s.stress_mpa, hold_seconds);
-                    continue;
-                }
-                self.load_step(service, &program, direction)?;
-                let outputs = self.after_step(&mut program, previous);
-                agreed(self.ranks, outputs)?;
-                self.between_steps(&program, service)?;
+            let previous = self.s.strain;
+            if solver.step(self, service, &mut program, direction)? == Stepped::LegEnded {
                 continue;
             }
-            // The grips slow onto a strain target only where another leg follows; the last
-            // leg ends at full speed, as a constant-speed pull does (slowing onto it would
-            // change the loading of the last ramp's worth of strain, and make a shorter
-            // program a different experiment from a longer one up to half its target).
-            let to_target = match program.current().filter(|_| !program.on_last_leg()) {
-                Some(Leg::Strain { strain }) => Some(strain - self.s.strain),
-                _ => None,
-            };
-            self.grips.drive(
-                &self.drive,
-                &mut self.s.v_drive,
-                direction,
-                to_target,
-                self.explicit.dt,
-            );
-            let previous = self.s.strain;
-            self.step(service)?;
+            self.after_equilibrium(service);
             let outputs = self.after_step(&mut program, previous);
             agreed(self.ranks, outputs)?;
             self.between_steps(&program, service)?;
@@ -435,74 +414,6 @@ impl<'a> Runner<'a> {
         Ok(())
     }
 
-    /// One explicit step: advance, evaluate every point, correct, measure.
-    fn step(&mut self, service: &dyn RunService) -> Result<(), RunError> {
-        let s = &mut self.s;
-        s.step += 1;
-        let fe_start = Instant::now();
-        let v_drive = s.v_drive;
-        s.f = self
-            .explicit
-            .advance(&self.model, &mut s.kin, &self.grips.dofs, v_drive);
-        s.time += self.explicit.dt;
-        if let Some(Inverted { element, det }) = Explicit::first_inverted(&s.f) {
-            return Err(RunError::Inverted {
-                step: s.step,
-                element,
-                det,
-            });
-        }
-        s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
-
-        let pool = service.exact().map(ExactService::pool);
-        if let Some(pool) = pool {
-            pool.before_batch(&self.points.local);
-        }
-        let relax_start = Instant::now();
-        let answers = self
-            .points
-            .evaluate(service, &s.f, s.step, self.ranks, &mut s.ranks)?;
-        s.phases.relaxation += relax_start.elapsed().as_secs_f64();
-        let cores = rayon::current_num_threads() * self.ranks.size();
-        s.relaxation_times.add_times(&answers.times, cores);
-
-        let fe_start = Instant::now();
-        if let Some(pool) = pool {
-            let relaxed = self.points.local_flags(&answers.relaxed);
-            pool.after_batch(&mut self.points.local, &relaxed, s.step);
-        }
-        s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
-        s.force_evals += answers.force_evals;
-        s.costs.merge(&answers.costs);
-        let p: Vec<_> = answers.p.iter().map(|p| p * self.stress_pa).collect();
-        for (sigma, a) in s.sigma.iter_mut().zip(&answers.sigma) {
-            *sigma = a * self.stress_pa;
-        }
-        let damped = self.scene.time.damping != 0.0
-            && self.scene.time.damping_reference != DampingReference::Rest;
-        let v_ref = damped.then(|| {
-            self.grips
-                .reference_velocities(&self.model.mesh.nodes, v_drive)
-        });
-        self.explicit.correct(
-            &self.model,
-            &mut s.kin,
-            &p,
-            &mut s.f_int,
-            &self.grips.dofs,
-            v_ref.as_deref(),
-        );
-        let reaction = self.grips.plus_reaction(&s.f_int);
-        s.strain = self.grips.nominal_strain(&s.kin.u);
-        s.stress_mpa = reaction / self.grips.area / 1e6;
-        s.peak = s.peak.max(s.stress_mpa);
-        s.trough = s.trough.min(s.stress_mpa);
-        s.curve.push((s.strain, s.stress_mpa));
-        s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
-        self.after_equilibrium(service);
-        Ok(())
-    }
-
     /// After a step's stresses are in: the exact service's factor budget, and the balance of
     /// the ranks when due.
     fn after_equilibrium(&mut self, service: &dyn RunService) {
@@ -526,7 +437,7 @@ impl<'a> Runner<'a> {
     /// After a step: the loading program, the outputs due, the diagnostics' records.
     fn after_step(&mut self, program: &mut Program, previous: f64) -> Result<(), RunError> {
         let out_start = Instant::now();
-        if program.advance(self.s.strain, self.s.stress_mpa, self.explicit.dt) {
+        if program.advance(self.s.strain, self.s.stress_mpa, self.dt) {
             self.s.leg = program.position();
             if let Some(next) = program.current() {
                 self.progress.say(format!(

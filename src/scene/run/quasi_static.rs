@@ -18,7 +18,11 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use super::Runner;
-use crate::fe::implicit::{Equilibrium, Material, Response, StepFailure, StepReport, Tangent};
+use super::solver::{MacroSolver, Stepped};
+use crate::fe::implicit::{
+    Equilibrium, Material, QuasiStatic, Response, StepFailure, StepReport, Tangent,
+};
+use crate::fe::supports::hold_rigid_motions;
 use crate::parallel::Ranks;
 use crate::scene::Scene;
 use crate::scene::error::RunError;
@@ -160,21 +164,9 @@ impl Material for Cells<'_> {
         self.points
             .plastic_events
             .clone_from(&self.committed_events);
-        if let Some(exact) = self.service.exact() {
-            exact.pool().before_batch(&self.points.local);
-        }
         let s = &mut *self.s;
-        let start = Instant::now();
-        let answers = self
-            .points
-            .evaluate(self.service, f, self.step, self.ranks, &mut s.ranks)
+        let answers = super::evaluate_points(self.points, s, self.service, self.ranks, f)
             .inspect_err(|e| self.abandoned = matches!(e, RunError::Abandoned { .. }))?;
-        s.phases.relaxation += start.elapsed().as_secs_f64();
-        let cores = rayon::current_num_threads() * self.ranks.size();
-        s.relaxation_times.add_times(&answers.times, cores);
-        s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
-        s.force_evals += answers.force_evals;
-        s.costs.merge(&answers.costs);
         if let Some(q) = &mut s.quasi {
             q.point_evaluations += f.len() as u64;
         }
@@ -267,6 +259,63 @@ impl<'r> Cells<'r> {
     }
 }
 
+/// Quasi-static Newton as a run's macro solver: each step a load step to the next strain of
+/// the leg, at equilibrium (fe/implicit.rs), with the cells as the material.
+pub(super) struct QuasiStaticSolver {
+    quasi: QuasiStatic,
+    /// The rigid motions the grips leave free, held at nodes of the fixed grip.
+    pinned: usize,
+}
+
+impl QuasiStaticSolver {
+    /// The solver of `run`'s mesh and grips, holding the rigid motions they leave free (said
+    /// on the progress bar).
+    pub(super) fn new(run: &Runner) -> Self {
+        let mut dofs = run.grips.dofs.clone();
+        let pinned = hold_rigid_motions(&run.model.mesh, &mut dofs, &run.grips.minus);
+        if !pinned.is_empty() {
+            let held: Vec<String> = pinned
+                .iter()
+                .map(|(n, c)| format!("node {n} {}", ["x", "y", "z"][*c]))
+                .collect();
+            run.progress.say(format!(
+                "quasi-static: the grips leave {} rigid motion(s) free; held: {}",
+                pinned.len(),
+                held.join(", ")
+            ));
+        }
+        Self {
+            quasi: QuasiStatic::new(&dofs, run.scene.solver.newton()),
+            pinned: pinned.len(),
+        }
+    }
+}
+
+impl MacroSolver for QuasiStaticSolver {
+    fn start(&mut self, run: &mut Runner, service: &dyn RunService) -> Result<(), RunError> {
+        run.quasi_start(&self.quasi, service)?;
+        let record = run.s.quasi.as_mut().expect("the start makes the record");
+        record.rigid_motions_held = self.pinned;
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        run: &mut Runner,
+        service: &dyn RunService,
+        program: &mut Program,
+        direction: f64,
+    ) -> Result<Stepped, RunError> {
+        if let Some(Leg::Hold { hold_seconds }) = program.current() {
+            // (a quasi-static state has no time to spend: the hold ends at once)
+            program.advance(run.s.strain, run.s.stress_mpa, hold_seconds);
+            return Ok(Stepped::LegEnded);
+        }
+        run.load_step(&self.quasi, service, program, direction)?;
+        Ok(Stepped::Advanced)
+    }
+}
+
 impl Runner<'_> {
     /// The grips' displacement (m) at nominal strain `strain`.
     fn grip_load(&self, strain: f64) -> f64 {
@@ -276,11 +325,11 @@ impl Runner<'_> {
 
     /// Step 0 of a quasi-static run: every point relaxed at F = I for its stress and tangent,
     /// and the mesh brought to equilibrium under the cells' residual stresses at zero load.
-    pub(super) fn quasi_start(&mut self, service: &dyn RunService) -> Result<(), RunError> {
-        let solver = self
-            .quasi
-            .as_ref()
-            .expect("a quasi-static run has its solver");
+    fn quasi_start(
+        &mut self,
+        solver: &QuasiStatic,
+        service: &dyn RunService,
+    ) -> Result<(), RunError> {
         let model = &self.model;
         let n = model.elements();
         let identity = vec![Matrix3::identity(); n];
@@ -362,8 +411,9 @@ impl Runner<'_> {
     }
 
     /// One load step to the next strain of the program's current leg.
-    pub(super) fn load_step(
+    fn load_step(
         &mut self,
+        solver: &QuasiStatic,
         service: &dyn RunService,
         program: &Program,
         direction: f64,
@@ -386,10 +436,6 @@ impl Runner<'_> {
         let tangent_at = std::mem::take(&mut record.tangent_at);
         let mut reference = record.reference_force;
         self.s.quasi = Some(record);
-        let solver = self
-            .quasi
-            .as_ref()
-            .expect("a quasi-static run has its solver");
         let mut cells = Cells::new(
             &mut self.points,
             &mut self.s,
@@ -469,7 +515,6 @@ impl Runner<'_> {
         record.equilibrium = Some(eq);
         self.s.quasi = Some(record);
         self.say_step(&report);
-        self.after_equilibrium(service);
         Ok(())
     }
 
