@@ -178,7 +178,10 @@ fn every_corpus_file_is_refused_with_a_message_naming_it() {
 #[test]
 #[ignore]
 fn regenerate_binary_corpus() {
-    let dir = common::scratch("corpus-regenerate");
+    // (outside the repository: a checkpoint records its scene file's absolute path)
+    let dir = std::env::temp_dir().join("mstz-corpus");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
     let lib = common::reference_library();
     let lib_path = common::save_library(&lib, &dir);
     let library = std::fs::read(&lib_path).unwrap();

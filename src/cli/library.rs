@@ -237,34 +237,7 @@ pub fn run(cmd: LibraryCommand) -> Result<()> {
 
 pub fn build_and_save(spec: &LibrarySpec, out: &Path, threads: Option<usize>) -> Result<Library> {
     let pool = super::thread_pool(threads)?;
-    eprintln!(
-        "building {} glasses ({} {}, quench rate {:.3e}/tau, {} MD steps each) on {} threads",
-        spec.cells,
-        spec.mixture.name,
-        spec.cutoff.name(),
-        spec.protocol.quench_rate,
-        spec.protocol.md_steps(),
-        pool.current_num_threads()
-    );
-    let lib = pool.install(|| Library::build(spec, true))?;
-    lib.save(out)?;
-    let unconverged = lib
-        .cells
-        .iter()
-        .filter(|c| !c.zero_stress.converged)
-        .count();
-    eprintln!(
-        "wrote {} ({} cells in {:.1} s){}",
-        out.display(),
-        lib.cells.len(),
-        lib.build_seconds,
-        if unconverged > 0 {
-            format!("; warning: {unconverged} cells missed the zero-stress tolerance")
-        } else {
-            String::new()
-        }
-    );
-    Ok(lib)
+    Ok(pool.install(|| Library::build_and_save(spec, out))?)
 }
 
 fn print_listing(lib: &Library, path: &Path, json: bool) -> Result<()> {

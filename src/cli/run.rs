@@ -3,15 +3,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use mstz::stress::{RunService, Service};
-
 use mstz::output::summary::Summary;
-use mstz::rs_cell::{Library, LibrarySpec, default_library_path};
+use mstz::rs_cell::Library;
 use mstz::scene::Scene;
 use mstz::scene::checkpoint::Checkpoint;
 use mstz::scene::error::NoRecord;
-use mstz::scene::run::{RunError, RunOptions, run_scene};
-use mstz::stress::cache::CacheFileError;
+pub use mstz::scene::launch::Start;
+use mstz::scene::launch::{Launch, launch};
+use mstz::scene::run::RunError;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
@@ -59,7 +58,6 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
         let scene = ck.scene.clone();
         let scene_path = ck.scene_path.clone();
-        check_inputs_in_place(dir, &scene, &scene_path)?;
         return finish(run_loaded(
             &scene,
             &scene_path,
@@ -96,56 +94,10 @@ pub fn run(args: RunArgs) -> Result<()> {
     ))
 }
 
-/// Before a resume: the scene's mesh file and library file are where the checkpoint says,
-/// or the error names the missing one (and, for a path relative to the working directory
-/// the run started in, says to resume from there).
-fn check_inputs_in_place(dir: &Path, scene: &Scene, scene_path: &Path) -> Result<()> {
-    let mesh = scene.mesh_file(scene_path).map(|p| ("mesh", p));
-    let library = (scene.library != "default").then(|| ("library", PathBuf::from(&scene.library)));
-    match [mesh, library]
-        .into_iter()
-        .flatten()
-        .find(|(_, path)| !path.is_file())
-    {
-        None => Ok(()),
-        Some((what, path)) => anyhow::bail!(
-            "cannot resume {}: the scene's {what} {} is not there{}",
-            dir.display(),
-            path.display(),
-            if path.is_relative() {
-                " (the path is relative to the working directory the run was started in: resume from there)"
-            } else {
-                ""
-            }
-        ),
-    }
-}
-
 /// The result of a run, as the command's (an interrupted run's error makes `main` exit with
 /// 130, as after SIGINT, once its checkpoint is written).
 fn finish(result: Result<Summary>) -> Result<()> {
     result.map(|_| ())
-}
-
-/// Saves the cache file a scene names (`cache.save`), unless the run did not start: then the
-/// file is left to whoever holds the run folder.
-fn save_cache(service: &Service, scene: &Scene, result: &Result<Summary, RunError>) {
-    // (a run that did not start leaves the cache file to whoever holds the folder)
-    let started = !matches!(
-        result.as_ref().err().and_then(RunError::missing_record),
-        Some(NoRecord::FolderNotTaken | NoRecord::EarlierKept)
-    );
-    if let (Some(c), Some(file), true, true) = (
-        service.cache(),
-        &scene.cache.file,
-        scene.cache.save,
-        started,
-    ) {
-        match c.save(Path::new(file)) {
-            Ok(()) => eprintln!("saved the cache to {file}"),
-            Err(e) => eprintln!("warning: cannot save the cache: {e}"),
-        }
-    }
 }
 
 /// A failed run's error, saying whether and where it is written down.
@@ -202,65 +154,12 @@ fn install_interrupt_handler() {
     });
 }
 
-/// Loads the scene's library (building the default one when it is missing). Under several
-/// ranks rank 0 loads or builds it first and the others load it after.
+/// The scene's library, as a run loads it (the default one built where it is missing).
 pub fn scene_library(scene: &Scene) -> Result<Library> {
-    let ranks = mstz::parallel::world();
-    if ranks.size() == 1 {
-        return load_or_build(scene, true);
-    }
-    let first = ranks.is_root().then(|| load_or_build(scene, true));
-    let failure = match &first {
-        Some(Err(e)) => Some(format!("{e:#}")),
-        _ => None,
-    };
-    if let Some((rank, message)) = ranks.agree(failure) {
-        return match first {
-            Some(Err(e)) => Err(e),
-            _ => Err(anyhow::anyhow!("rank {rank}: {message}")),
-        };
-    }
-    match first {
-        Some(library) => library,
-        None => load_or_build(scene, false),
-    }
-}
-
-fn load_or_build(scene: &Scene, say: bool) -> Result<Library> {
-    if scene.library == "default" {
-        let path = default_library_path();
-        match Library::load(&path) {
-            Ok(lib) => {
-                if say {
-                    eprintln!("using the library at {}", path.display());
-                }
-                Ok(lib)
-            }
-            Err(e) => {
-                if path.exists() {
-                    eprintln!("warning: {e}; rebuilding");
-                }
-                super::library::build_and_save(&LibrarySpec::default(), &path, None)
-            }
-        }
-    } else {
-        let path = PathBuf::from(&scene.library);
-        Library::load(&path).with_context(|| {
-            format!(
-                "cannot load the scene's library '{}' (build it with `mstz library build --out {}`)",
-                path.display(),
-                path.display()
-            )
-        })
-    }
-}
-
-/// How a run starts in its folder.
-pub enum Start {
-    /// Afresh; `overwrite` deletes an earlier run's outputs there instead of refusing them.
-    New { overwrite: bool },
-    /// From the folder's checkpoint.
-    Resume(Box<Checkpoint>),
+    Ok(mstz::scene::launch::scene_library(
+        scene,
+        mstz::parallel::world(),
+    )?)
 }
 
 /// Runs a parsed scene into `out` on `threads` threads and prints where the outputs are.
@@ -273,35 +172,10 @@ pub fn run_loaded(
     start: Start,
     allow_memory: bool,
 ) -> Result<Summary> {
-    let (resume, overwrite) = match start {
-        Start::New { overwrite } => (None, overwrite),
-        Start::Resume(ck) => (Some(*ck), false),
-    };
     let ranks = mstz::parallel::world();
     let root = ranks.is_root();
     let pool = super::thread_pool(threads)?;
-    let library = scene_library(scene)?;
-    let service = mstz::scene::build::service(scene, &library)?;
-    // (each rank keeps the branches of its own cells: one file would need them merged)
-    let saves_cache = scene.cache.enabled && scene.cache.file.is_some() && scene.cache.save;
-    anyhow::ensure!(
-        ranks.size() == 1 || !saves_cache,
-        "cache.save is not available on more than one rank yet: set cache.save = false (cache.load works), or run on one rank"
-    );
-    load_cache_file(scene, &service, root)?;
-    if let Some(ck) = &resume {
-        service
-            .restore(&ck.service)
-            .context("cannot restore the stress service from the checkpoint")?;
-    }
     install_interrupt_handler();
-    let options = RunOptions {
-        out_dir: out.to_path_buf(),
-        progress,
-        resume: resume.map(std::sync::Arc::new),
-        overwrite,
-        allow_memory,
-    };
     if root {
         let on_ranks = match ranks.size() {
             1 => String::new(),
@@ -318,8 +192,16 @@ pub fn run_loaded(
             out.display()
         );
     }
-    let result = pool.install(|| run_scene(scene, scene_path, &library, &service, &options));
-    save_cache(&service, scene, &result);
+    let result = pool.install(|| {
+        launch(Launch {
+            scene,
+            scene_path,
+            out,
+            start,
+            progress,
+            allow_memory,
+        })
+    });
     if let Err(e) = result {
         if e.is_interruption() {
             return Err(anyhow::Error::new(e));
@@ -376,30 +258,6 @@ pub fn run_loaded(
         println!("  {o}");
     }
     Ok(summary)
-}
-
-/// Loads the scene's cache file into the service's cache, when the scene asks for it.
-fn load_cache_file(scene: &Scene, service: &Service, root: bool) -> Result<()> {
-    if let (Some(c), Some(file), true) = (service.cache(), &scene.cache.file, scene.cache.load) {
-        let path = Path::new(file);
-        if path.exists() {
-            match c.load(path) {
-                Ok(n) if root => eprintln!("loaded {n} cache entries from {}", path.display()),
-                Ok(_) => {}
-                Err(e @ CacheFileError::Stale { .. }) => {
-                    if root {
-                        eprintln!("warning: {e}; starting with an empty cache")
-                    }
-                }
-                Err(e) => {
-                    return Err(anyhow::Error::new(e).context(
-                        "refusing a bad cache file (delete it, or set cache.load = false)",
-                    ));
-                }
-            }
-        }
-    }
-    Ok(())
 }
 
 /// The scene the default job runs, embedded so a fresh clone needs no files.

@@ -234,6 +234,39 @@ impl Library {
         })
     }
 
+    /// Builds the library of `spec` (on the current thread pool, with a progress bar) and
+    /// saves it at `out`, saying what it builds and what it wrote on stderr.
+    pub fn build_and_save(spec: &LibrarySpec, out: &Path) -> Result<Self, LibraryError> {
+        eprintln!(
+            "building {} glasses ({} {}, quench rate {:.3e}/tau, {} MD steps each) on {} threads",
+            spec.cells,
+            spec.mixture.name,
+            spec.cutoff.name(),
+            spec.protocol.quench_rate,
+            spec.protocol.md_steps(),
+            rayon::current_num_threads()
+        );
+        let lib = Self::build(spec, true)?;
+        lib.save(out)?;
+        let unconverged = lib
+            .cells
+            .iter()
+            .filter(|c| !c.zero_stress.converged)
+            .count();
+        eprintln!(
+            "wrote {} ({} cells in {:.1} s){}",
+            out.display(),
+            lib.cells.len(),
+            lib.build_seconds,
+            if unconverged > 0 {
+                format!("; warning: {unconverged} cells missed the zero-stress tolerance")
+            } else {
+                String::new()
+            }
+        );
+        Ok(lib)
+    }
+
     /// Quench `spec.cells` glasses in parallel, with a progress bar when `show_progress`.
     pub fn build(spec: &LibrarySpec, show_progress: bool) -> Result<Self, LibraryError> {
         spec.validate().map_err(|e| e.within("library"))?;

@@ -4,7 +4,7 @@
 use thiserror::Error;
 
 use crate::diagnostics::DiagnosticsError;
-use crate::error::base::ConfigError;
+use crate::error::base::{ConfigError, LibraryError};
 use crate::fe::MeshError;
 use crate::fe::grips::GripError;
 use crate::io::framed::FileError;
@@ -12,6 +12,7 @@ use crate::io::gmsh::GmshError;
 use crate::output::run_files::OutputError;
 use crate::output::summary::SummaryError;
 use crate::stress::StressError;
+use crate::stress::cache::{CacheFileError, RestoreError};
 
 /// Why a run could not start.
 #[derive(Debug, Error)]
@@ -63,6 +64,32 @@ pub enum SetupError {
         "the checkpoint was written by {written} ranks and this run has {ranks}: resume it with `mpirun -np {written}` (a checkpoint's points and cache branches are split between its ranks' files)"
     )]
     RankCount { written: usize, ranks: usize },
+    #[error(
+        "cannot load the scene's library '{path}' (build it with `mstz library build --out {path}`): {source}"
+    )]
+    Library {
+        path: String,
+        #[source]
+        source: LibraryError,
+    },
+    #[error("cannot build the default library: {0}")]
+    DefaultLibrary(#[source] LibraryError),
+    #[error("rank {rank}: {message}")]
+    LibraryOnRank { rank: usize, message: String },
+    #[error("refusing a bad cache file (delete it, or set cache.load = false): {0}")]
+    CacheFile(#[source] CacheFileError),
+    #[error("cannot restore the stress service from the checkpoint: {0}")]
+    Restore(#[source] RestoreError),
+    #[error(
+        "cannot resume {dir}: the scene's {what} {path} is not there{}",
+        if *relative { " (the path is relative to the working directory the run was started in: resume from there)" } else { "" }
+    )]
+    InputMoved {
+        dir: String,
+        what: &'static str,
+        path: String,
+        relative: bool,
+    },
 }
 
 /// Why a run stopped early.

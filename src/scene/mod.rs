@@ -17,6 +17,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod error;
 pub mod exchange;
+pub mod launch;
 pub mod loading;
 pub mod points;
 pub mod run;
