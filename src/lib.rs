@@ -1,17 +1,31 @@
 //! # mstz — FE² multiscale simulation of plastic flow in glasses
 //!
 //! mstz implements the coarse-grained Parrinello–Rahman (CG-PR) multiscale method of
-//! Urata & Li (2018). Data flows one way: a [`scene`] (TOML) is built into a mesh
-//! ([`fe`]), one quadrature-point state per element sampling a glass of the [`rs_cell`]
-//! library, and a stress service ([`stress`]: exact relaxation, with the history-aware
-//! cache in front); each explicit FE step ([`fe::explicit`]) hands every element's F to the
-//! service, which maps the point's cell by F, relaxes it with the [`atomistic`] core and
-//! returns P; the internal forces move the nodes, and the run's [`output`] (CSV, VTU/PVD,
-//! maps, summary) and [`diagnostics`] (STZ clusters) are written as the run goes. [`io`]
-//! reads and writes the file formats (LAMMPS data and dumps, Gmsh, VTU, framed binary
-//! files); [`reproduce`] runs a manifest's matrix of scenes and writes the page that reports
-//! them; [`error`] gathers every module's error. docs/architecture.md maps the modules
-//! and says where to add a minimiser, a predictor, a serve policy or a service. All
+//! Urata & Li (2018). Data flows one way:
+//!
+//! 1. a [`scene`] (TOML) is launched (scene/launch.rs): its library of glass cells
+//!    ([`rs_cell`]) is loaded or built, its stress service ([`stress`]: exact relaxation,
+//!    with the history-aware cache in front) built with its cache file and any checkpoint
+//!    put back, and its mesh ([`fe`]) built with one quadrature-point state per element;
+//! 2. the run loop (scene/run/mod.rs) has a macro solver take the steps of the loading
+//!    program — explicit dynamics (each step: F per element, P from the service, the nodes
+//!    moved by the internal forces) or quasi-static Newton (each load step: trials of F until
+//!    the nodal forces balance, the cells as its material) — and hands each step to the
+//!    outputs ([`output`]: CSV, VTU/PVD, maps, summary), the checkpoints and the progress bar;
+//! 3. the service maps each point's cell by its F, relaxes it with the [`atomistic`] core
+//!    (or serves a cached answer) and returns P;
+//! 4. under MPI ([`parallel`]) each rank relaxes its own points and the ranks exchange every
+//!    point's answer (scene/exchange.rs), so every rank steps the whole mesh identically and a
+//!    run is bitwise the same on any number of ranks;
+//! 5. what was written is read back by [`analysis`] (curves, legs, bands, comparisons,
+//!    ablations) for `mstz analyse`, `mstz ablate`, [`reproduce`] and the Python module;
+//!    [`diagnostics`] label STZ clusters; [`stability`] stress-tests the numerics.
+//!
+//! The modules stand in layers (tests/shape.rs keeps them): the base ([`files`], [`stop`],
+//! [`parallel`], [`error`], [`units`]), the physics ([`atomistic`], [`fe`], [`io`],
+//! [`rs_cell`], [`stress`]), then [`output`], [`diagnostics`], [`scene`], [`analysis`] and
+//! [`stability`], [`reproduce`]; each imports only from below. docs/architecture.md maps the
+//! modules and says where to add a minimiser, a predictor, a serve policy or a service. All
 //! atomistic quantities are in reduced LJ units (sigma_AA, eps_AA, unit mass); the finite
 //! elements work in SI.
 

@@ -8,15 +8,13 @@ use serde::{Deserialize, Serialize};
 
 use super::loading::{Leg, Program};
 pub use super::solver_spec::{SolverKind, SolverSpec, Stabilization};
-use crate::atomistic::minimise::{MAX_ITERATIONS, MinimiseSettings, MinimiserKind, StaleNewton};
+use crate::atomistic::minimise::{MAX_ITERATIONS, MinimiseSettings, MinimiserKind};
 use crate::diagnostics::DiagnosticsSpec;
 use crate::error::base::ConfigError;
 pub(super) use crate::error::base::value_error;
 use crate::fe::NotchedBar;
 use crate::io::vtu::VtuEncoding;
-use crate::stress::exact::{
-    DEFAULT_FACTOR_MEMORY_MB, DEFAULT_PLASTIC_DISSIPATION, DEFAULT_PLASTIC_STRESS_DROP,
-};
+use crate::stress::exact::{DEFAULT_PLASTIC_DISSIPATION, DEFAULT_PLASTIC_STRESS_DROP};
 use crate::stress::{CacheSettings, Guess, NonConvergencePolicy, ServiceSettings};
 use crate::units::Units;
 
@@ -233,20 +231,28 @@ pub struct RelaxationSpec {
     pub factor_memory_mb: f64,
 }
 
+/// A scene's force tolerance and iteration budget, looser than one cell's (the minimiser's
+/// own defaults): an FE step changes F by ~1e-4, and its stress needs no tighter forces.
+pub const SCENE_FTOL: f64 = 1e-8;
+pub const SCENE_MAX_ITERATIONS: usize = 5000;
+
 impl Default for RelaxationSpec {
+    /// The exact service's defaults ([`ServiceSettings::default`]), at the scene's force
+    /// tolerance and iteration budget.
     fn default() -> Self {
+        let s = ServiceSettings::default();
         Self {
-            minimiser: MinimiserKind::Lbfgs,
-            ftol: 1e-8,
-            max_iterations: 5000,
-            on_nonconvergence: NonConvergencePolicy::default(),
-            plastic_displacement: 0.1,
-            plastic_dissipation: DEFAULT_PLASTIC_DISSIPATION,
-            plastic_stress_drop: DEFAULT_PLASTIC_STRESS_DROP,
-            guess: Guess::CauchyBorn,
-            max_increment: 0.02,
-            refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
-            factor_memory_mb: DEFAULT_FACTOR_MEMORY_MB,
+            minimiser: s.minimiser,
+            ftol: SCENE_FTOL,
+            max_iterations: SCENE_MAX_ITERATIONS,
+            on_nonconvergence: s.on_nonconvergence,
+            plastic_displacement: s.plastic_displacement,
+            plastic_dissipation: s.plastic_dissipation,
+            plastic_stress_drop: s.plastic_stress_drop,
+            guess: s.guess,
+            max_increment: s.max_increment,
+            refactor_contraction: s.refactor_contraction,
+            factor_memory_mb: s.factor_memory_mb,
         }
     }
 }
@@ -553,5 +559,25 @@ pub(super) fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
             field,
             &format!("must be finite and > 0, found {v}"),
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scene_relaxes_with_the_services_defaults_but_for_its_tolerance() {
+        let scene = RelaxationSpec::default().service_settings().unwrap();
+        let service = ServiceSettings::default();
+        assert_eq!(scene.minimise.ftol, SCENE_FTOL);
+        assert_eq!(scene.minimise.max_iterations, SCENE_MAX_ITERATIONS);
+        assert_eq!(
+            ServiceSettings {
+                minimise: service.minimise,
+                ..scene
+            },
+            service
+        );
     }
 }

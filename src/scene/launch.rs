@@ -41,7 +41,7 @@ pub struct Launch<'a> {
 }
 
 /// Runs `launch.scene` into `launch.out`. A failure before the run took its folder is
-/// returned as not recorded ([`RunError::unrecorded`]): the folder is as it was.
+/// returned as [`RunError::NotRecorded`]: the folder is as it was.
 pub fn launch(launch: Launch<'_>) -> Result<Summary, RunError> {
     let ranks = crate::parallel::world();
     let Launch { scene, start, .. } = launch;

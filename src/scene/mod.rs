@@ -2,8 +2,12 @@
 //!
 //! - [`config`]: the tables as serde structs, with their defaults;
 //! - [`validate`]: the checks of a parsed scene;
+//! - [`launch`]: a scene's run from start to end, everything before its first step made in
+//!   one place;
 //! - [`build`]: the scene made into a mesh, point states, grips and a stress service;
-//! - [`run`]: the explicit loop, and [`state`] the loop's state a [`checkpoint`] saves;
+//! - [`run`]: the loop, its two macro solvers, and [`state`] the loop's state a
+//!   [`checkpoint`] saves;
+//! - [`points`]: a rank's points, and [`exchange`] the record the ranks exchange of each;
 //! - [`loading`]: the loading program.
 //!
 //! What is read back from a finished run (curves, bands, comparisons, ablations) is the
