@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::Runner;
+use super::{Observers, Runner};
 use crate::diagnostics::report::write_report;
 use crate::output::run_files::{OutputError, SOLVER_LOG};
 use crate::output::summary::{
@@ -15,19 +15,42 @@ use crate::stress::cache::{CacheReport, CacheSamples, CacheStats};
 use crate::stress::{ExactCosts, PointState, RunService};
 
 impl Runner<'_> {
+    /// Evaluations of every point over the run: one per step in an explicit run, one per
+    /// trial in a quasi-static one.
+    fn point_evaluations(&self) -> u64 {
+        match &self.s.quasi {
+            Some(q) => q.point_evaluations,
+            None => (self.s.step * self.model.elements()) as u64,
+        }
+    }
+}
+
+/// Every rank's cost table merged (on rank 0; the others get an empty one).
+fn gathered_costs(mine: &ExactCosts, ranks: &dyn Ranks) -> ExactCosts {
+    let bytes = rmp_serde::to_vec(mine).expect("cost table serialises");
+    let mut all = ExactCosts::default();
+    for part in ranks.gather_bytes(&bytes).unwrap_or_default() {
+        if let Ok(t) = rmp_serde::from_slice::<ExactCosts>(&part) {
+            all.merge(&t);
+        }
+    }
+    all
+}
+
+impl Observers {
     /// Chooses the followed cells, saves their snapshots and writes the cluster report.
-    fn write_diagnostics(&mut self) -> Result<(), RunError> {
+    pub(super) fn write_diagnostics(&mut self, run: &mut Runner<'_>) -> Result<(), RunError> {
         // (diagnostics run on one rank only, which holds every point and the files)
         let (Some((recorder, exact)), Some(files)) = (self.diagnostics.take(), &mut self.files)
         else {
             return Ok(());
         };
         let start = Instant::now();
-        let scene = self.scene;
-        let step = self.s.step;
+        let scene = run.scene;
+        let step = run.s.step;
         let snapshots = recorder
             .finish(
-                &self.points.local,
+                &run.points.local,
                 &exact,
                 &scene.title,
                 scene.units.sigma_angstrom,
@@ -41,7 +64,7 @@ impl Runner<'_> {
             source: e.into(),
         })?;
         files.listed("clusters/snapshots.mstzsnap".into());
-        self.progress.say(format!(
+        run.progress.say(format!(
             "diagnostics: analysing {} cells, {} recorded states",
             snapshots.cells.len(),
             snapshots
@@ -58,27 +81,27 @@ impl Runner<'_> {
             "clusters/img/ and clusters/dumps/ ({} files)",
             report.files.len().saturating_sub(2)
         ));
-        self.s.phases.diagnostics += start.elapsed().as_secs_f64();
+        run.s.phases.diagnostics += start.elapsed().as_secs_f64();
         Ok(())
     }
 
     /// The final outputs of a run that ended (not one interrupted: the session that resumes
     /// it writes them): the last fields, the final stresses, the diagnostics. Returns the
     /// first error, having tried them all.
-    pub(super) fn write_final_outputs(&mut self) -> Option<RunError> {
+    pub(super) fn write_final_outputs(&mut self, run: &mut Runner<'_>) -> Option<RunError> {
         let mut first_error = None;
-        if self.scene.output.final_fields
-            && self.s.step > 0
-            && let Err(e) = self.write_fields()
+        if run.scene.output.final_fields
+            && run.s.step > 0
+            && let Err(e) = self.write_fields(run)
         {
             first_error.get_or_insert(e);
         }
         if let Some(files) = &mut self.files
-            && let Err(e) = files.write_final_stress(&self.s.sigma)
+            && let Err(e) = files.write_final_stress(&run.s.sigma)
         {
             first_error.get_or_insert(e.into());
         }
-        if let Err(e) = self.write_diagnostics() {
+        if let Err(e) = self.write_diagnostics(run) {
             first_error.get_or_insert(e);
         }
         first_error
@@ -86,29 +109,30 @@ impl Runner<'_> {
 
     pub(super) fn finish(
         &mut self,
+        run: &mut Runner<'_>,
         status: Status,
         message: Option<String>,
         wall: Duration,
         service: &dyn RunService,
     ) -> Result<Summary, RunError> {
         let out_start = Instant::now();
-        self.progress.finish();
+        run.progress.finish();
         let mut first_error = None;
         if status != Status::Interrupted {
-            first_error = self.write_final_outputs();
+            first_error = self.write_final_outputs(run);
         }
-        let scene = self.scene;
+        let scene = run.scene;
         let shear = scene.loading.axis != scene.loading.component;
         if let Some(files) = &mut self.files
-            && let Err(e) = files.write_plot(&scene.title, shear, &self.s.curve)
+            && let Err(e) = files.write_plot(&scene.title, shear, &run.s.curve)
         {
             first_error.get_or_insert(e.into());
         }
-        if let Err(e) = self.write_solver_log() {
+        if let Err(e) = self.write_solver_log(run) {
             first_error.get_or_insert(e);
         }
-        self.s.phases.output += out_start.elapsed().as_secs_f64();
-        let summary = self.summary(status, message, wall + out_start.elapsed(), service);
+        run.s.phases.output += out_start.elapsed().as_secs_f64();
+        let summary = self.summary(run, status, message, wall + out_start.elapsed(), service);
         if let Some(files) = &self.files {
             summary.write(files.dir())?;
         }
@@ -120,16 +144,17 @@ impl Runner<'_> {
 
     /// The run's summary, its counts summed over the ranks (every rank takes part; rank 0
     /// writes it).
-    fn summary(
+    pub(super) fn summary(
         &self,
+        run: &Runner<'_>,
         status: Status,
         message: Option<String>,
         wall: Duration,
         service: &dyn RunService,
     ) -> Summary {
-        let s = &self.s;
-        let ranks = self.ranks;
-        let local = &self.points.local;
+        let s = &run.s;
+        let ranks = run.ranks;
+        let local = &run.points.local;
         let count = |f: fn(&PointState) -> u64| local.iter().map(f).sum::<u64>();
         let report = service.report();
         let totals = ranks.sum(&[
@@ -167,22 +192,22 @@ impl Runner<'_> {
         outputs.push("summary.json".into());
         let record = &s.ranks;
         Summary {
-            title: self.scene.title.clone(),
+            title: run.scene.title.clone(),
             status,
             message,
             stage: None,
-            elements: self.model.elements(),
-            nodes: self.model.nodes(),
-            quadrature_points: self.points.cells.len(),
+            elements: run.model.elements(),
+            nodes: run.model.nodes(),
+            quadrature_points: run.points.cells.len(),
             atoms_total: totals[4] as usize,
             steps: s.step,
-            dt_seconds: self.dt,
-            dt_stable_seconds: self.dt_stable,
+            dt_seconds: run.dt,
+            dt_stable_seconds: run.dt_stable,
             simulated_seconds: s.time,
             wall_seconds: s.wall_seconds + wall.as_secs_f64(),
             exact_relaxations: s.exact,
             substeps: totals[0],
-            cached_answers: self.point_evaluations() - s.exact,
+            cached_answers: run.point_evaluations() - s.exact,
             force_evaluations: s.force_evals,
             factorisations: totals[1],
             failed_factorisations: totals[2],
@@ -195,19 +220,19 @@ impl Runner<'_> {
             final_nominal_strain: s.strain,
             peak_nominal_stress_mpa: s.peak,
             min_nominal_stress_mpa: s.trough,
-            nominal_strain_rate_per_second: self.rate,
-            grip_speed_m_per_s: self.speed,
-            gauge_length_m: self.grips.gauge,
-            loaded_area_m2: self.grips.area,
-            library_cells_used: self.cells_used,
+            nominal_strain_rate_per_second: run.rate,
+            grip_speed_m_per_s: run.speed,
+            gauge_length_m: run.grips.gauge,
+            loaded_area_m2: run.grips.area,
+            library_cells_used: run.cells_used,
             threads: rayon::current_num_threads(),
             phases_seconds: s.phases,
             relaxation_times: s.relaxation_times,
             outputs,
             cache,
             exact_costs,
-            resumed_from_step: self.resumed_from,
-            last_checkpoint_step: self.last_checkpoint_step,
+            resumed_from_step: self.checkpoints.resumed_from,
+            last_checkpoint_step: self.checkpoints.last_step,
             peak_rss_mb: rss.iter().copied().fold(0.0, f64::max),
             factors: FactorCounts {
                 kept: totals[5],
@@ -217,7 +242,7 @@ impl Runner<'_> {
             },
             ranks: RanksSummary {
                 ranks: ranks.size(),
-                points_owned: self.points.partition.owned.iter().map(Vec::len).collect(),
+                points_owned: run.points.partition.owned.iter().map(Vec::len).collect(),
                 busy_seconds: record.busy_seconds.clone(),
                 peak_rss_mb: rss,
                 migrations: record.migrations,
@@ -241,18 +266,9 @@ impl Runner<'_> {
         }
     }
 
-    /// Evaluations of every point over the run: one per step in an explicit run, one per
-    /// trial in a quasi-static one.
-    fn point_evaluations(&self) -> u64 {
-        match &self.s.quasi {
-            Some(q) => q.point_evaluations,
-            None => (self.s.step * self.model.elements()) as u64,
-        }
-    }
-
     /// `solver.csv`: the quasi-static solver's record, one line per load step.
-    pub(super) fn write_solver_log(&mut self) -> Result<(), RunError> {
-        let (Some(q), Some(files)) = (&self.s.quasi, &mut self.files) else {
+    pub(super) fn write_solver_log(&mut self, run: &Runner<'_>) -> Result<(), RunError> {
+        let (Some(q), Some(files)) = (&run.s.quasi, &mut self.files) else {
             return Ok(());
         };
         let mut text = String::from(LoadStepLog::HEADER);
@@ -271,16 +287,4 @@ impl Runner<'_> {
         }
         Ok(())
     }
-}
-
-/// Every rank's cost table merged (on rank 0; the others get an empty one).
-fn gathered_costs(mine: &ExactCosts, ranks: &dyn Ranks) -> ExactCosts {
-    let bytes = rmp_serde::to_vec(mine).expect("cost table serialises");
-    let mut all = ExactCosts::default();
-    for part in ranks.gather_bytes(&bytes).unwrap_or_default() {
-        if let Ok(t) = rmp_serde::from_slice::<ExactCosts>(&part) {
-            all.merge(&t);
-        }
-    }
-    all
 }

@@ -11,10 +11,12 @@
 
 mod explicit;
 mod finish;
+mod outputs;
 mod quasi_static;
 mod resume;
 mod solver;
 
+use resume::Checkpoints;
 use solver::{MacroSolver, Stepped};
 
 use std::path::{Path, PathBuf};
@@ -35,7 +37,7 @@ use crate::fe::dynamics::Model;
 use crate::fe::grips::Grips;
 use crate::output::progress::Progress;
 use crate::output::run_files::{
-    FolderLock, OutputError, Row, RunFiles, RunIdentity, Snapshot, take_folder,
+    FolderLock, OutputError, RunFiles, RunIdentity, Snapshot, take_folder,
 };
 use crate::output::summary::{Status, Summary};
 use crate::parallel::{Partition, Ranks};
@@ -43,15 +45,6 @@ use crate::rs_cell::{Fingerprints, Library};
 use crate::stress::{ExactService, PointState, RunService};
 
 pub use crate::stop::{request_stop, stop_requested};
-
-/// The warnings about a run's checkpoints, said once each.
-#[derive(Debug, Default)]
-struct Warned {
-    /// The `newton` factors are left out of checkpoints (`checkpoint.max_factor_mb`).
-    factors: bool,
-    /// Checkpoints are replaced in place (no room on the disk for two).
-    in_place: bool,
-}
 
 /// Options that are not part of the scene.
 #[derive(Debug, Clone)]
@@ -95,7 +88,7 @@ pub fn run_scene(
             .and_then(|()| Runner::new(scene, scene_path, library, service, options, lock, ranks)),
         Err(e) => Err(e.into()),
     };
-    let mut runner = match agreed(ranks, runner) {
+    let (mut runner, mut observers) = match agreed(ranks, runner) {
         Ok(r) => r,
         Err(e) => {
             // A new run that could not start says so in its folder; a resume that could not
@@ -117,10 +110,10 @@ pub fn run_scene(
     runner.points.gather_plastic_events(ranks);
     runner.s.phases.setup = wall.elapsed().as_secs_f64();
     let mut solver = solver::solver_for(&runner);
-    let result = runner.run(&mut *solver, service).map_err(|e| match e {
+    let result = (runner.run(&mut *solver, &mut observers, service)).map_err(|e| match e {
         RunError::Abandoned { step, .. } => RunError::Abandoned {
             step,
-            checkpoint: runner.last_checkpoint_step,
+            checkpoint: observers.checkpoints.last_step,
             dir: out.display().to_string(),
         },
         e => e,
@@ -138,11 +131,11 @@ pub fn run_scene(
         Err(e) => (Status::Failed, Some(e.to_string())),
     };
     // An interrupted run leaves the final outputs to the session that resumes it.
-    let summary = runner.finish(status, message, wall.elapsed(), service);
+    let summary = observers.finish(&mut runner, status, message, wall.elapsed(), service);
     match (result, summary) {
         (Ok(()), Ok(s)) => {
             // A finished run needs no checkpoint; failed and interrupted runs keep theirs.
-            runner.remove_checkpoint();
+            observers.remove_checkpoint(&runner);
             Ok(s)
         }
         (Err(e), Err(RunError::Summary(w))) => Err(e.recorded_by(Err(w))),
@@ -207,6 +200,18 @@ fn snapshot<'b>(
     }
 }
 
+/// What each step is handed to: the run folder's files and the diagnostics' records
+/// (scene/run/outputs.rs), the checkpoints (scene/run/resume.rs), the summary at the end
+/// (scene/run/finish.rs).
+struct Observers {
+    /// The run's files (rank 0 only).
+    files: Option<RunFiles>,
+    /// The `[diagnostics]` recorder and the exact service that re-relaxes cached states.
+    diagnostics: Option<(Recorder, ExactService)>,
+    checkpoints: Checkpoints,
+}
+
+/// The run's state, as the macro solver steps it.
 struct Runner<'a> {
     scene: &'a Scene,
     scene_path: PathBuf,
@@ -222,25 +227,15 @@ struct Runner<'a> {
     ranks: &'a dyn Ranks,
     /// What changes from step to step.
     s: LoopState,
-    /// The run's files (rank 0 only).
-    files: Option<RunFiles>,
     out: PathBuf,
     progress: Progress,
     /// The loading program, taken by `run`.
     program: Option<Program>,
-    /// The `[diagnostics]` recorder and the exact service that re-relaxes cached states.
-    diagnostics: Option<(Recorder, ExactService)>,
     rate: f64,
     stress_pa: f64,
     cells_used: usize,
     library: Fingerprints,
     stopped_early: bool,
-    last_checkpoint: Instant,
-    last_checkpoint_step: Option<usize>,
-    resumed_from: Option<usize>,
-    session_start: Instant,
-    /// The warnings about checkpoints said once.
-    warned: Warned,
 }
 
 impl<'a> Runner<'a> {
@@ -252,7 +247,7 @@ impl<'a> Runner<'a> {
         options: &RunOptions,
         lock: Option<FolderLock>,
         ranks: &'a dyn Ranks,
-    ) -> Result<Self, RunError> {
+    ) -> Result<(Self, Observers), RunError> {
         let mesh = build_mesh(scene, scene_path)?;
         let choices = cell_choices(scene, library, mesh.element_count())?;
         let cells: Vec<usize> = choices.iter().map(|c| c.0).collect();
@@ -315,7 +310,6 @@ impl<'a> Runner<'a> {
             speed,
             points: Points::new(local, partition, cells, ranks),
             ranks,
-            files,
             out: out.clone(),
             progress: Progress::new(
                 options.progress && scene.output.progress && ranks.is_root(),
@@ -323,43 +317,36 @@ impl<'a> Runner<'a> {
                 estimate,
             ),
             program: Some(program),
-            diagnostics,
             rate,
             stress_pa: scene.units.stress_pa(),
             cells_used,
             library: library.fingerprints(),
             stopped_early: false,
-            last_checkpoint: Instant::now(),
-            last_checkpoint_step: None,
-            resumed_from: None,
-            session_start: Instant::now(),
-            warned: Warned::default(),
+        };
+        let mut observers = Observers {
+            files,
+            diagnostics,
+            checkpoints: Checkpoints::new(),
         };
         if let Some(ck) = resume {
-            runner.restore(ck)?;
+            runner.restore(ck, &mut observers.checkpoints)?;
         }
-        Ok(runner)
-    }
-
-    /// Whether a checkpoint is due after this step.
-    fn checkpoint_due(&self) -> bool {
-        let c = &self.scene.checkpoint;
-        (c.every_steps > 0 && self.s.step.is_multiple_of(c.every_steps))
-            || (c.every_minutes > 0.0
-                && self.last_checkpoint.elapsed().as_secs_f64() >= 60.0 * c.every_minutes)
+        Ok((runner, observers))
     }
 
     /// The loop: `solver` takes the steps of the loading program; each step's state goes to
-    /// the outputs, then to the checkpoints, the stop signal and the progress bar.
+    /// the `observers`: the outputs, then the checkpoints, the stop signal and the progress
+    /// bar.
     fn run(
         &mut self,
         solver: &mut dyn MacroSolver,
+        observers: &mut Observers,
         service: &dyn RunService,
     ) -> Result<(), RunError> {
         let mut program = self.program.take().expect("the program is built in new()");
-        if self.resumed_from.is_none() {
+        if observers.checkpoints.resumed_from.is_none() {
             solver.start(self, service)?;
-            let first = self.write_row();
+            let first = observers.write_row(self);
             agreed(self.ranks, first)?;
         }
         while !program.finished() {
@@ -380,37 +367,10 @@ impl<'a> Runner<'a> {
                 continue;
             }
             self.after_equilibrium(service);
-            let outputs = self.after_step(&mut program, previous);
+            let outputs = observers.after_step(self, &mut program, previous);
             agreed(self.ranks, outputs)?;
-            self.between_steps(&program, service)?;
+            observers.between_steps(self, &program, service)?;
         }
-        Ok(())
-    }
-
-    /// After a step's outputs: a checkpoint when one is due or a stop was asked for (then
-    /// the interruption), and the progress bar.
-    fn between_steps(
-        &mut self,
-        program: &Program,
-        service: &dyn RunService,
-    ) -> Result<(), RunError> {
-        // rank 0's clock decides when a checkpoint is due; a signal to any rank stops all
-        let due = !program.finished() && self.ranks.is_root() && self.checkpoint_due();
-        let stop = stop_requested();
-        let decided = self.ranks.sum(&[u64::from(due), u64::from(stop)]);
-        if decided[0] > 0 || decided[1] > 0 {
-            self.write_checkpoint(program, service)?;
-            self.write_solver_log()?;
-        }
-        if decided[1] > 0 {
-            return Err(RunError::Interrupted {
-                step: self.s.step,
-                dir: self.out.display().to_string(),
-            });
-        }
-        let s = &self.s;
-        self.progress
-            .tick(s.step, &s.phases, s.strain, s.stress_mpa);
         Ok(())
     }
 
@@ -434,81 +394,6 @@ impl<'a> Runner<'a> {
         }
     }
 
-    /// After a step: the loading program, the outputs due, the diagnostics' records.
-    fn after_step(&mut self, program: &mut Program, previous: f64) -> Result<(), RunError> {
-        let out_start = Instant::now();
-        if program.advance(self.s.strain, self.s.stress_mpa, self.dt) {
-            self.s.leg = program.position();
-            if let Some(next) = program.current() {
-                self.progress.say(format!(
-                    "step {}: strain {:.5}, stress {:.1} MPa; next leg: {}",
-                    self.s.step,
-                    self.s.strain,
-                    self.s.stress_mpa,
-                    next.describe()
-                ));
-            }
-        }
-        let output = &self.scene.output;
-        if self.s.step.is_multiple_of(output.every) || program.finished() {
-            self.write_row()?;
-        }
-        let now = self.s.strain;
-        let crossed = |v: &f64| (previous - v) * (now - v) <= 0.0 && previous != *v;
-        let regular = output.fields_every > 0 && self.s.step.is_multiple_of(output.fields_every);
-        if regular || output.fields_at.iter().any(crossed) {
-            self.write_fields()?;
-        }
-        let maps: Vec<f64> = output
-            .maps_at
-            .iter()
-            .copied()
-            .filter(|v| crossed(v))
-            .collect();
-        if !maps.is_empty() {
-            let (plastic, cells) = self.point_fields();
-            let snapshot = snapshot(&self.s, &self.model, &plastic, &cells);
-            if let Some(files) = &mut self.files {
-                for at in maps {
-                    files.write_map(&self.scene.title, at, self.s.strain, &snapshot)?;
-                }
-            }
-        }
-        self.s.phases.output += out_start.elapsed().as_secs_f64();
-        if let Some((recorder, _)) = &mut self.diagnostics
-            && recorder.crosses(previous, now)
-        {
-            let start = Instant::now();
-            recorder.record(
-                self.s.step,
-                self.s.strain,
-                &self.points.local,
-                Some(&self.s.f),
-            );
-            self.s.phases.diagnostics += start.elapsed().as_secs_f64();
-        }
-        Ok(())
-    }
-
-    fn write_row(&mut self) -> Result<(), RunError> {
-        let Some(files) = &mut self.files else {
-            return Ok(());
-        };
-        let s = &self.s;
-        let row = Row {
-            step: s.step,
-            time: s.time,
-            strain: s.strain,
-            stress_mpa: s.stress_mpa,
-            minus_stress_mpa: self.grips.minus_reaction(&s.f_int) / self.grips.area / 1e6,
-            kinetic_energy: self.model.kinetic_energy(&s.kin.v),
-            plastic_events: self.points.plastic_events.iter().sum(),
-            force_evaluations: s.force_evals,
-            leg: s.leg,
-        };
-        Ok(files.write_row(&row)?)
-    }
-
     /// The points' plastic events and library cells, as the field files hold them.
     fn point_fields(&self) -> (Vec<i32>, Vec<i32>) {
         let int = |v: u64| i32::try_from(v).unwrap_or(i32::MAX);
@@ -518,16 +403,6 @@ impl<'a> Runner<'a> {
             .zip(&p.cells)
             .map(|(&e, &c)| (int(e), int(c as u64)))
             .unzip()
-    }
-
-    fn write_fields(&mut self) -> Result<(), RunError> {
-        if self.files.is_none() {
-            return Ok(());
-        }
-        let (plastic, cells) = self.point_fields();
-        let snapshot = snapshot(&self.s, &self.model, &plastic, &cells);
-        let files = self.files.as_mut().expect("rank 0 holds the files");
-        Ok(files.write_fields(&snapshot, self.scene.output.vtu_encoding)?)
     }
 }
 

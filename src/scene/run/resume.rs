@@ -3,15 +3,21 @@
 
 use std::time::Instant;
 
-use super::{Runner, agreed};
+use super::{Observers, Runner, agreed};
 use crate::scene::checkpoint::{Checkpoint, CheckpointRanks, Saved};
 use crate::scene::error::{RunError, SetupError};
 use crate::scene::loading::Program;
+use crate::stop::stop_requested;
 use crate::stress::{PointState, RunService};
 
 impl Runner<'_> {
-    /// Puts a checkpoint's state in place (after `new` built the mesh and model).
-    pub(super) fn restore(&mut self, ck: &Checkpoint) -> Result<(), SetupError> {
+    /// Puts a checkpoint's state in place (after `new` built the mesh and model), and says
+    /// to `checkpoints` where the run resumed.
+    pub(super) fn restore(
+        &mut self,
+        ck: &Checkpoint,
+        checkpoints: &mut Checkpoints,
+    ) -> Result<(), SetupError> {
         if !self.library.names(ck.library_crc) {
             return Err(SetupError::ForeignLibrary);
         }
@@ -35,8 +41,8 @@ impl Runner<'_> {
         }
         self.points.local = ck.points.clone();
         self.s = ck.state.clone();
-        self.resumed_from = Some(self.s.step);
-        self.last_checkpoint_step = Some(self.s.step);
+        checkpoints.resumed_from = Some(self.s.step);
+        checkpoints.last_step = Some(self.s.step);
         self.progress.set_position(self.s.step);
         if ck.factors_dropped {
             self.progress.warn(
@@ -45,25 +51,69 @@ impl Runner<'_> {
         }
         Ok(())
     }
+}
 
+/// The warnings about a run's checkpoints, said once each.
+#[derive(Debug, Default)]
+pub(super) struct Warned {
+    /// The `newton` factors are left out of checkpoints (`checkpoint.max_factor_mb`).
+    factors: bool,
+    /// Checkpoints are replaced in place (no room on the disk for two).
+    in_place: bool,
+}
+
+/// When the run's checkpoints were written, and where it resumed.
+pub(super) struct Checkpoints {
+    /// When the last one was written (or the session started).
+    pub last: Instant,
+    /// The step of the last one written (or resumed from).
+    pub last_step: Option<usize>,
+    /// The step this session resumed from.
+    pub resumed_from: Option<usize>,
+    pub session_start: Instant,
+    warned: Warned,
+}
+
+impl Checkpoints {
+    /// A session's, before its first checkpoint.
+    pub fn new() -> Self {
+        Self {
+            last: Instant::now(),
+            last_step: None,
+            resumed_from: None,
+            session_start: Instant::now(),
+            warned: Warned::default(),
+        }
+    }
+
+    /// Whether a checkpoint of `run` is due after its step.
+    pub(super) fn due(&self, run: &Runner<'_>) -> bool {
+        let c = &run.scene.checkpoint;
+        (c.every_steps > 0 && run.s.step.is_multiple_of(c.every_steps))
+            || (c.every_minutes > 0.0
+                && self.last.elapsed().as_secs_f64() >= 60.0 * c.every_minutes)
+    }
+}
+
+impl Observers {
     /// The points as a checkpoint keeps them: without their `newton` factors when these
     /// exceed `checkpoint.max_factor_mb` (warned once). Also says whether they were dropped.
-    fn checkpoint_points(&mut self) -> (Vec<PointState>, bool) {
-        let factor_bytes: usize = self
+    pub(super) fn checkpoint_points(&mut self, run: &mut Runner<'_>) -> (Vec<PointState>, bool) {
+        let factor_bytes: usize = run
             .points
             .local
             .iter()
             .map(|s| s.slots.relax.factor_bytes())
             .sum();
-        let drop_factors = factor_bytes as f64 > self.scene.checkpoint.max_factor_mb * 1e6;
-        if drop_factors && !self.warned.factors {
-            self.warned.factors = true;
-            self.progress.warn(format!(
+        let drop_factors = factor_bytes as f64 > run.scene.checkpoint.max_factor_mb * 1e6;
+        if drop_factors && !self.checkpoints.warned.factors {
+            self.checkpoints.warned.factors = true;
+            run.progress.warn(format!(
                 "warning: the newton Hessian factors ({:.0} MB) exceed checkpoint.max_factor_mb and are left out of checkpoints: a resumed run would refactorise",
                 factor_bytes as f64 / 1e6
             ));
         }
-        let mut points = self.points.local.clone();
+        let mut points = run.points.local.clone();
         if drop_factors {
             points.iter_mut().for_each(|p| p.slots.relax.factor = None);
         }
@@ -74,19 +124,20 @@ impl Runner<'_> {
     /// and under several ranks each other rank's part first (scene/checkpoint.rs).
     pub(super) fn write_checkpoint(
         &mut self,
+        run: &mut Runner<'_>,
         program: &Program,
         service: &dyn RunService,
     ) -> Result<(), RunError> {
         let start = Instant::now();
-        let (points, factors_dropped) = self.checkpoint_points();
-        let mut state = self.s.clone();
-        state.wall_seconds += self.session_start.elapsed().as_secs_f64();
-        let ranks = self.ranks;
+        let (points, factors_dropped) = self.checkpoint_points(run);
+        let mut state = run.s.clone();
+        state.wall_seconds += self.checkpoints.session_start.elapsed().as_secs_f64();
+        let ranks = run.ranks;
         let ck = Checkpoint {
             written_by: env!("CARGO_PKG_VERSION").into(),
-            scene: self.scene.clone(),
-            scene_path: self.scene_path.clone(),
-            library_crc: self.library.current(),
+            scene: run.scene.clone(),
+            scene_path: run.scene_path.clone(),
+            library_crc: run.library.current(),
             state,
             files: self.files.as_ref().map(|f| f.state()).unwrap_or_default(),
             points,
@@ -95,43 +146,69 @@ impl Runner<'_> {
             recorder: self.diagnostics.as_ref().map(|(r, _)| r.clone()),
             factors_dropped,
             ranks: (ranks.size() > 1).then(|| CheckpointRanks {
-                partition: self.points.partition.clone(),
+                partition: run.points.partition.clone(),
             }),
         };
         let part = match ranks.is_root() {
             true => Ok(()),
-            false => ck.save_part(&self.out, ranks.rank()),
+            false => ck.save_part(&run.out, ranks.rank()),
         };
         agreed(ranks, part.map_err(RunError::Checkpoint))?;
         let first = match ranks.is_root() {
-            true => ck.save(&self.out),
+            true => ck.save(&run.out),
             false => Ok(Saved::Beside),
         };
         if agreed(ranks, first.map_err(RunError::Checkpoint))? == Saved::InPlace
-            && !self.warned.in_place
+            && !self.checkpoints.warned.in_place
         {
-            self.warned.in_place = true;
-            self.progress.warn(
+            self.checkpoints.warned.in_place = true;
+            run.progress.warn(
                 "warning: no room on the disk for a new checkpoint beside the last: checkpoints are now replaced in place (a kill while one is written would lose it)".into(),
             );
         }
         if !ranks.is_root()
-            && let Some(before) = self.last_checkpoint_step.filter(|&b| b != self.s.step)
+            && let Some(before) = self.checkpoints.last_step.filter(|&b| b != run.s.step)
         {
-            let _ = std::fs::remove_file(Checkpoint::part_path(&self.out, ranks.rank(), before));
+            let _ = std::fs::remove_file(Checkpoint::part_path(&run.out, ranks.rank(), before));
         }
-        self.last_checkpoint = Instant::now();
-        self.last_checkpoint_step = Some(self.s.step);
-        self.s.phases.output += start.elapsed().as_secs_f64();
+        self.checkpoints.last = Instant::now();
+        self.checkpoints.last_step = Some(run.s.step);
+        run.s.phases.output += start.elapsed().as_secs_f64();
         Ok(())
     }
 
     /// Deletes this rank's checkpoint file (a finished run needs none).
-    pub(super) fn remove_checkpoint(&self) {
-        if self.ranks.is_root() {
-            let _ = std::fs::remove_file(Checkpoint::path_in(&self.out));
-        } else if let Some(step) = self.last_checkpoint_step {
-            let _ = std::fs::remove_file(Checkpoint::part_path(&self.out, self.ranks.rank(), step));
+    pub(super) fn remove_checkpoint(&self, run: &Runner<'_>) {
+        if run.ranks.is_root() {
+            let _ = std::fs::remove_file(Checkpoint::path_in(&run.out));
+        } else if let Some(step) = self.checkpoints.last_step {
+            let _ = std::fs::remove_file(Checkpoint::part_path(&run.out, run.ranks.rank(), step));
         }
+    }
+    /// After a step's outputs: a checkpoint when one is due or a stop was asked for (then
+    /// the interruption), and the progress bar.
+    pub(super) fn between_steps(
+        &mut self,
+        run: &mut Runner<'_>,
+        program: &Program,
+        service: &dyn RunService,
+    ) -> Result<(), RunError> {
+        // rank 0's clock decides when a checkpoint is due; a signal to any rank stops all
+        let due = !program.finished() && run.ranks.is_root() && self.checkpoints.due(run);
+        let stop = stop_requested();
+        let decided = run.ranks.sum(&[u64::from(due), u64::from(stop)]);
+        if decided[0] > 0 || decided[1] > 0 {
+            self.write_checkpoint(run, program, service)?;
+            self.write_solver_log(run)?;
+        }
+        if decided[1] > 0 {
+            return Err(RunError::Interrupted {
+                step: run.s.step,
+                dir: run.out.display().to_string(),
+            });
+        }
+        let s = &run.s;
+        run.progress.tick(s.step, &s.phases, s.strain, s.stress_mpa);
+        Ok(())
     }
 }
