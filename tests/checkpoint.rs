@@ -11,17 +11,10 @@ use std::time::{Duration, Instant};
 
 use common::{mstz, save_library, scratch};
 
-const SCENE: &str = r#"
-title = "checkpoint test"
-library = "LIB"
-[mesh]
-kind = "box"
-size = [1e-7, 1e-7, 1e-7]
-divisions = [1, 1, 2]
-[cells]
-assignment = "single"
-orientation = "random"
-[relaxation]
+/// The test scene: the shared two-element box (tests/common/mod.rs) and this file's tables.
+fn scene_text() -> String {
+    common::two_element_box("checkpoint test", "")
+        + r#"[relaxation]
 minimiser = "MINIMISER"
 [loading]
 axis = "z"
@@ -42,7 +35,8 @@ at = [0.03]
 k = 3
 [cache]
 enabled = CACHE
-"#;
+"#
+}
 
 fn scene(dir: &Path, minimiser: &str, cache: bool) -> PathBuf {
     scene_with(dir, minimiser, cache, "")
@@ -51,7 +45,7 @@ fn scene(dir: &Path, minimiser: &str, cache: bool) -> PathBuf {
 /// The scene with `extra` TOML tables appended.
 fn scene_with(dir: &Path, minimiser: &str, cache: bool, extra: &str) -> PathBuf {
     let lib = save_library(&common::reference_library(), dir);
-    let text = SCENE
+    let text = scene_text()
         .replace("LIB", &lib.display().to_string())
         .replace("MINIMISER", minimiser)
         .replace("CACHE", if cache { "true" } else { "false" })
@@ -482,7 +476,7 @@ fn a_run_resumes_from_another_folder_and_with_its_library_rebuilt() {
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cube-grips.msh");
     std::fs::copy(data, dir.join("cube.msh")).unwrap();
     let box_mesh = "kind = \"box\"\nsize = [1e-7, 1e-7, 1e-7]\ndivisions = [1, 1, 2]";
-    assert!(SCENE.contains(box_mesh));
+    assert!(scene_text().contains(box_mesh));
     let text = std::fs::read_to_string(scene(&dir, "newton", true))
         .unwrap()
         .replace(

@@ -13,17 +13,10 @@ use std::time::{Duration, Instant};
 
 use common::{mstz, save_library, scratch};
 
-const SCENE: &str = r#"
-title = "disk test"
-library = "LIB"
-[mesh]
-kind = "box"
-size = [1e-7, 1e-7, 1e-7]
-divisions = [1, 1, 2]
-[cells]
-assignment = "single"
-orientation = "random"
-[loading]
+/// The test scene: the shared two-element box (tests/common/mod.rs) and this file's tables.
+fn scene_text() -> String {
+    common::two_element_box("disk test", "")
+        + r#"[loading]
 axis = "z"
 component = "x"
 ends = "one"
@@ -36,7 +29,8 @@ fields_at = [0.01, 0.02, 0.03]
 [checkpoint]
 every_steps = 2
 every_minutes = 0
-"#;
+"#
+}
 
 /// A tmpfs mounted for the test, unmounted when dropped.
 struct Mount(PathBuf);
@@ -76,7 +70,7 @@ fn write_scene(dir: &Path) -> PathBuf {
 fn write_scene_with(dir: &Path, extra: &str) -> PathBuf {
     let lib = save_library(&common::reference_library(), dir);
     let path = dir.join("scene.toml");
-    let text = SCENE.replace("LIB", &lib.display().to_string()) + extra;
+    let text = scene_text().replace("LIB", &lib.display().to_string()) + extra;
     std::fs::write(&path, text).unwrap();
     path
 }

@@ -12,18 +12,10 @@ use std::path::{Path, PathBuf};
 
 use common::{mstz, save_library, scratch};
 
-const SCENE: &str = r#"
-title = "quasi-static test"
-library = "LIB"
-[mesh]
-kind = "box"
-size = [1e-7, 1e-7, 1e-7]
-divisions = [1, 1, 2]
-[cells]
-assignment = "single"
-orientation = "random"
-seed = 5
-[relaxation]
+/// The test scene: the shared two-element box (tests/common/mod.rs) and this file's tables.
+fn scene_text() -> String {
+    common::two_element_box("quasi-static test", "seed = 5\n")
+        + r#"[relaxation]
 minimiser = "newton"
 [loading]
 axis = "z"
@@ -36,11 +28,12 @@ program = [{ strain = MAX }]
 progress = false
 [solver]
 kind = "quasi-static"
-"#;
+"#
+}
 
 fn scene(dir: &Path, name: &str, component: &str, grips: &str, max: f64) -> PathBuf {
     let lib = save_library(&common::reference_library(), dir);
-    let text = SCENE
+    let text = scene_text()
         .replace("LIB", &lib.display().to_string())
         .replace("COMPONENT", component)
         .replace("GRIPS", grips)

@@ -85,17 +85,10 @@ fn shipped_notched_bars_have_the_papers_sizes() {
     }
 }
 
-const BASE: &str = r#"
-title = "tiny"
-library = "LIB"
-[mesh]
-kind = "box"
-size = [1e-7, 1e-7, 1e-7]
-divisions = [1, 1, 2]
-[cells]
-assignment = "single"
-orientation = "random"
-[loading]
+/// The test scene: the shared two-element box (tests/common/mod.rs) and these tables.
+static BASE: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    common::two_element_box("tiny", "")
+        + r#"[loading]
 axis = "z"
 component = "z"
 rate = 2e8
@@ -103,7 +96,8 @@ program = [{ strain = 0.01 }, { stress_mpa = 0.0 }]
 [output]
 progress = false
 fields_at = [0.005]
-"#;
+"#
+});
 
 fn parse_err(text: &str, overrides: &[&str]) -> String {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
@@ -135,15 +129,15 @@ fn mistakes_are_named_with_their_line() {
     );
     assert!(e.contains("loading.program[0]"), "{e}");
     // A title is a line, not a book (it goes into every plot and summary).
-    let e = parse_err(BASE, &[&format!("title=\"{}\"", "x".repeat(5000))]);
+    let e = parse_err(&BASE, &[&format!("title=\"{}\"", "x".repeat(5000))]);
     assert!(e.contains("title") && e.contains("5000 characters"), "{e}");
     // Overrides are checked like the file.
-    let e = parse_err(BASE, &["loading.rat=1e8"]);
+    let e = parse_err(&BASE, &["loading.rat=1e8"]);
     assert!(e.contains("rat") && e.contains("--set"), "{e}");
-    let e = parse_err(BASE, &["time.safety=-1"]);
+    let e = parse_err(&BASE, &["time.safety=-1"]);
     assert!(e.contains("time.safety"), "{e}");
     // And a good override takes effect.
-    let s = Scene::parse(BASE, Path::new("scene.toml"), &["loading.rate=1e7".into()]).unwrap();
+    let s = Scene::parse(&BASE, Path::new("scene.toml"), &["loading.rate=1e7".into()]).unwrap();
     assert_eq!(s.loading.rate, Some(1e7));
 }
 
@@ -670,10 +664,10 @@ fn every_u64_is_a_seed_and_nothing_else_is() {
     let s = Scene::parse(&with_seed, Path::new("scene.toml"), &[]).unwrap();
     assert_eq!(s.cells.seed, u64::MAX);
     let set = ["cells.seed=18446744073709551615".to_string()];
-    let s = Scene::parse(BASE, Path::new("scene.toml"), &set).unwrap();
+    let s = Scene::parse(&BASE, Path::new("scene.toml"), &set).unwrap();
     assert_eq!(s.cells.seed, u64::MAX);
     for bad in ["-1", "1.5", "18446744073709551616", "abc"] {
-        let e = parse_err(BASE, &[&format!("cells.seed={bad}")]);
+        let e = parse_err(&BASE, &[&format!("cells.seed={bad}")]);
         assert!(e.contains("is not a seed") && e.contains(bad), "{bad}: {e}");
     }
 }

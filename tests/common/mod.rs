@@ -240,6 +240,17 @@ pub fn small_box_scene(dir: &Path, library: &Path, strain: f64, max_steps: usize
     path
 }
 
+/// The head every two-element test scene shares: `title`, the library `LIB` (replaced by the
+/// test), a cube of 100 nm in two tetrahedra, one library cell at random orientations (with
+/// `cells_extra`, more keys of `[cells]`). The test appends its own tables.
+pub fn two_element_box(title: &str, cells_extra: &str) -> String {
+    format!(
+        "\ntitle = \"{title}\"\nlibrary = \"LIB\"\n[mesh]\nkind = \"box\"\n\
+         size = [1e-7, 1e-7, 1e-7]\ndivisions = [1, 1, 2]\n[cells]\nassignment = \"single\"\n\
+         orientation = \"random\"\n{cells_extra}"
+    )
+}
+
 /// Runs the `mstz` binary in the repository root: (success, stdout, stderr).
 pub fn mstz(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_mstz"))
