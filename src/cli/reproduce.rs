@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
+use mstz::reproduce::manifest::RunSpec;
 use mstz::reproduce::{Manifest, Reproduction, read_if_there, write_page};
 use mstz::scene::Scene;
 use mstz::scene::checkpoint::{Checkpoint, FILE_NAME as CHECKPOINT_FILE};
@@ -47,22 +48,7 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
         args.page.clone(),
     )?;
     if let Some(x) = &args.only {
-        let known = manifest.runs.iter().map(|r| &r.example);
-        let mut examples: Vec<&String> = known
-            .chain(manifest.sections.iter().filter_map(|s| s.example.as_ref()))
-            .collect();
-        examples.sort();
-        examples.dedup();
-        anyhow::ensure!(
-            examples.contains(&x),
-            "--only {x}: {} has no example '{x}' (examples: {})",
-            args.manifest.display(),
-            examples
-                .iter()
-                .map(|e| e.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        check_example(&manifest, &args.manifest, x)?;
     }
     let runs: Vec<_> = r
         .runs()
@@ -83,56 +69,14 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
         scenes.push(scene);
     }
     if args.list {
-        println!("| run | example | scene | folder | state |\n|---|---|---|---|---|");
-        for run in &runs {
-            let dir = r.dir(&run.name);
-            println!(
-                "| {} | {} | {} | {} | {} |",
-                run.name,
-                run.example,
-                run.scene.display(),
-                dir.display(),
-                state(&dir)?
-            );
-        }
-        return Ok(());
+        return list(&r, &runs);
     }
     let mut failed = Vec::new();
     if !args.no_run {
         for (i, (run, scene)) in runs.iter().zip(&scenes).enumerate() {
-            let dir = r.dir(&run.name);
             let at = format!("[{}/{}] {}", i + 1, runs.len(), run.name);
-            let result = match read_if_there(&dir)? {
-                Some(s) if s.completed() => {
-                    say(&format!("{at}: completed earlier, kept"));
-                    continue;
-                }
-                _ if dir.join(CHECKPOINT_FILE).is_file() => {
-                    say(&format!("{at}: resuming from its checkpoint"));
-                    let ck = Checkpoint::load(&dir)
-                        .with_context(|| format!("run '{}': cannot resume", run.name))?;
-                    let (scene, path) = (ck.scene.clone(), ck.scene_path.clone());
-                    let start = super::run::Start::Resume(Box::new(ck));
-                    super::run::run_loaded(&scene, &path, &dir, args.threads, true, start, false)
-                }
-                _ => {
-                    say(&format!(
-                        "{at}: running {} {}",
-                        run.scene.display(),
-                        run.overrides(r.mode()).join(" ")
-                    ));
-                    // (what is there did not complete and left no checkpoint: it is replaced)
-                    let start = super::run::Start::New { overwrite: true };
-                    super::run::run_loaded(
-                        scene,
-                        &r.scene(run),
-                        &dir,
-                        args.threads,
-                        true,
-                        start,
-                        false,
-                    )
-                }
+            let Some(result) = run_one(&r, run, scene, &at, args.threads)? else {
+                continue;
             };
             if mstz::scene::run::stop_requested() {
                 eprintln!(
@@ -155,6 +99,80 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
         failed.is_empty(),
         "runs failed (the page leaves them out; see each folder's summary.json): {}",
         failed.join(", ")
+    );
+    Ok(())
+}
+
+/// Runs (or resumes) one run of the reproduction into its folder; none where it completed
+/// earlier and is kept.
+fn run_one(
+    r: &Reproduction,
+    run: &RunSpec,
+    scene: &Scene,
+    at: &str,
+    threads: Option<usize>,
+) -> Result<Option<Result<mstz::output::summary::Summary>>> {
+    let dir = r.dir(&run.name);
+    Ok(Some(match read_if_there(&dir)? {
+        Some(s) if s.completed() => {
+            say(&format!("{at}: completed earlier, kept"));
+            return Ok(None);
+        }
+        _ if dir.join(CHECKPOINT_FILE).is_file() => {
+            say(&format!("{at}: resuming from its checkpoint"));
+            let ck = Checkpoint::load(&dir)
+                .with_context(|| format!("run '{}': cannot resume", run.name))?;
+            let (scene, path) = (ck.scene.clone(), ck.scene_path.clone());
+            let start = super::run::Start::Resume(Box::new(ck));
+            super::run::run_loaded(&scene, &path, &dir, threads, true, start, false)
+        }
+        _ => {
+            say(&format!(
+                "{at}: running {} {}",
+                run.scene.display(),
+                run.overrides(r.mode()).join(" ")
+            ));
+            // (what is there did not complete and left no checkpoint: it is replaced)
+            let start = super::run::Start::New { overwrite: true };
+            super::run::run_loaded(scene, &r.scene(run), &dir, threads, true, start, false)
+        }
+    }))
+}
+
+/// `--list`: the runs, their folders and what each holds.
+fn list(r: &Reproduction, runs: &[&RunSpec]) -> Result<()> {
+    println!("| run | example | scene | folder | state |\n|---|---|---|---|---|");
+    for run in runs {
+        let dir = r.dir(&run.name);
+        println!(
+            "| {} | {} | {} | {} | {} |",
+            run.name,
+            run.example,
+            run.scene.display(),
+            dir.display(),
+            state(&dir)?
+        );
+    }
+    Ok(())
+}
+
+/// `--only x` names an example of the manifest (its runs' or its sections').
+fn check_example(manifest: &Manifest, path: &std::path::Path, x: &str) -> Result<()> {
+    let known = manifest.runs.iter().map(|r| &r.example);
+    let mut examples: Vec<&String> = known
+        .chain(manifest.sections.iter().filter_map(|s| s.example.as_ref()))
+        .collect();
+    examples.sort();
+    examples.dedup();
+    anyhow::ensure!(
+        examples.iter().any(|e| e.as_str() == x),
+        "--only {x}: {} has no example '{x}' (examples: {})",
+        path.display(),
+        examples
+            .iter()
+            .map(|e| e.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     Ok(())
 }

@@ -209,9 +209,15 @@ pub fn run_loaded(
         return Err(failed(e, out));
     }
     let summary = result.expect("errors returned above");
-    if !root {
-        return Ok(summary);
+    if root {
+        print_done(&summary, out);
     }
+    Ok(summary)
+}
+
+/// What a finished run says on stdout: its size, steps, answers, the curve's peak, the
+/// cache's counters and where its outputs are.
+fn print_done(summary: &Summary, out: &Path) {
     let steps = match &summary.solver {
         Some(q) => format!(
             "{} load steps ({} Newton iterations, {} cuts, {} increments continued in {} pseudo-time steps)",
@@ -257,7 +263,6 @@ pub fn run_loaded(
     for o in &summary.outputs {
         println!("  {o}");
     }
-    Ok(summary)
 }
 
 /// The scene the default job runs, embedded so a fresh clone needs no files.

@@ -10,9 +10,9 @@ use crate::output::summary::{
 };
 use crate::parallel::Ranks;
 use crate::scene::error::RunError;
-use crate::scene::state::LoadStepLog;
+use crate::scene::state::{LoadStepLog, QuasiRecord};
 use crate::stress::cache::{CacheReport, CacheSamples, CacheStats};
-use crate::stress::{ExactCosts, PointState, RunService};
+use crate::stress::{ExactCosts, PointState, RunService, ServiceReport};
 
 impl Runner<'_> {
     /// Evaluations of every point over the run: one per step in an explicit run, one per
@@ -23,6 +23,100 @@ impl Runner<'_> {
             None => (self.s.step * self.model.elements()) as u64,
         }
     }
+}
+
+/// The points' counters, summed over the ranks.
+struct PointTotals {
+    substeps: u64,
+    factorisations: u64,
+    failed_factorisations: u64,
+    plastic_events: u64,
+    events_by: EventCounts,
+    atoms: u64,
+    factors: FactorCounts,
+}
+
+impl PointTotals {
+    /// The totals of every rank's `local` points and factor pool (`report`).
+    fn summed(local: &[PointState], report: &ServiceReport, ranks: &dyn Ranks) -> Self {
+        let count = |f: fn(&PointState) -> u64| local.iter().map(f).sum::<u64>();
+        let t = ranks.sum(&[
+            count(|p| p.counters.substeps),
+            count(|p| p.counters.factorisations),
+            count(|p| p.counters.failed_factorisations),
+            count(|p| p.counters.plastic_events),
+            count(|p| p.types.len() as u64),
+            count(|p| u64::from(p.slots.relax.factor.is_some())),
+            report.factors.dropped,
+            report.factors.rebuilt,
+            report.factors.not_kept,
+            count(|p| p.counters.displacement_events),
+            count(|p| p.counters.dissipation_events),
+            count(|p| p.counters.stress_drop_events),
+        ]);
+        Self {
+            substeps: t[0],
+            factorisations: t[1],
+            failed_factorisations: t[2],
+            plastic_events: t[3],
+            atoms: t[4],
+            factors: FactorCounts {
+                kept: t[5],
+                dropped: t[6],
+                rebuilt: t[7],
+                not_kept: t[8],
+            },
+            events_by: EventCounts {
+                displacement: t[9],
+                dissipation: t[10],
+                stress_drop: t[11],
+            },
+        }
+    }
+}
+
+/// The ranks' part of the summary: points owned, busy times, memory (`rss`, MB, per
+/// rank), balance and exchange.
+fn ranks_summary(run: &Runner<'_>, rss: Vec<f64>) -> RanksSummary {
+    let record = &run.s.ranks;
+    RanksSummary {
+        ranks: run.ranks.size(),
+        points_owned: run.points.partition.owned.iter().map(Vec::len).collect(),
+        busy_seconds: record.busy_seconds.clone(),
+        peak_rss_mb: rss,
+        migrations: record.migrations,
+        imbalance_mean: record.mean_imbalance(),
+        imbalance_max: record.imbalance_max,
+        imbalance_weighted: record.weighted_imbalance(),
+        bytes_exchanged_per_step: record.bytes_exchanged as f64 / record.steps.max(1) as f64,
+    }
+}
+
+/// The quasi-static solver's part of the summary, from its load steps' record.
+fn solver_summary(q: &QuasiRecord) -> SolverSummary {
+    SolverSummary {
+        load_steps: q.log.len(),
+        increments: q.log.iter().map(|l| l.increments).sum(),
+        cuts: q.log.iter().map(|l| l.cuts).sum(),
+        newton_iterations: q.log.iter().map(|l| l.iterations).sum(),
+        stabilized_increments: q.log.iter().map(|l| l.stabilized).sum(),
+        pseudo_steps: q.log.iter().map(|l| l.pseudo_steps).sum(),
+        evaluations: q.log.iter().map(|l| l.evaluations).sum(),
+        max_residual: q.log.iter().map(|l| l.residual).fold(0.0, f64::max),
+        rigid_motions_held: q.rigid_motions_held,
+    }
+}
+
+/// Every rank's cache counters merged (on rank 0; the others get an empty report).
+fn gathered_cache(mine: &(CacheStats, CacheSamples), ranks: &dyn Ranks) -> CacheReport {
+    let bytes = rmp_serde::to_vec(mine).expect("cache counters serialise");
+    let parts: Vec<(CacheStats, CacheSamples)> = ranks
+        .gather_bytes(&bytes)
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|b| rmp_serde::from_slice(b).ok())
+        .collect();
+    CacheReport::merged(&parts)
 }
 
 /// Every rank's cost table merged (on rank 0; the others get an empty one).
@@ -154,33 +248,9 @@ impl Observers {
     ) -> Summary {
         let s = &run.s;
         let ranks = run.ranks;
-        let local = &run.points.local;
-        let count = |f: fn(&PointState) -> u64| local.iter().map(f).sum::<u64>();
         let report = service.report();
-        let totals = ranks.sum(&[
-            count(|p| p.counters.substeps),
-            count(|p| p.counters.factorisations),
-            count(|p| p.counters.failed_factorisations),
-            count(|p| p.counters.plastic_events),
-            count(|p| p.types.len() as u64),
-            count(|p| u64::from(p.slots.relax.factor.is_some())),
-            report.factors.dropped,
-            report.factors.rebuilt,
-            report.factors.not_kept,
-            count(|p| p.counters.displacement_events),
-            count(|p| p.counters.dissipation_events),
-            count(|p| p.counters.stress_drop_events),
-        ]);
-        let cache = report.cache.map(|mine| {
-            let bytes = rmp_serde::to_vec(&mine).expect("cache counters serialise");
-            let parts: Vec<(CacheStats, CacheSamples)> = ranks
-                .gather_bytes(&bytes)
-                .unwrap_or_default()
-                .iter()
-                .filter_map(|b| rmp_serde::from_slice(b).ok())
-                .collect();
-            CacheReport::merged(&parts)
-        });
+        let totals = PointTotals::summed(&run.points.local, &report, ranks);
+        let cache = report.cache.map(|mine| gathered_cache(&mine, ranks));
         let exact_costs = gathered_costs(&s.costs, ranks);
         let rss = ranks.all_gather(&[peak_rss_mb()]);
         let rss: Vec<f64> = rss.iter().map(|r| r[0]).collect();
@@ -190,7 +260,6 @@ impl Observers {
             .map(|f| f.outputs().to_vec())
             .unwrap_or_default();
         outputs.push("summary.json".into());
-        let record = &s.ranks;
         Summary {
             title: run.scene.title.clone(),
             status,
@@ -199,24 +268,20 @@ impl Observers {
             elements: run.model.elements(),
             nodes: run.model.nodes(),
             quadrature_points: run.points.cells.len(),
-            atoms_total: totals[4] as usize,
+            atoms_total: totals.atoms as usize,
             steps: s.step,
             dt_seconds: run.dt,
             dt_stable_seconds: run.dt_stable,
             simulated_seconds: s.time,
             wall_seconds: s.wall_seconds + wall.as_secs_f64(),
             exact_relaxations: s.exact,
-            substeps: totals[0],
+            substeps: totals.substeps,
             cached_answers: run.point_evaluations() - s.exact,
             force_evaluations: s.force_evals,
-            factorisations: totals[1],
-            failed_factorisations: totals[2],
-            plastic_events: totals[3],
-            plastic_events_by: EventCounts {
-                displacement: totals[9],
-                dissipation: totals[10],
-                stress_drop: totals[11],
-            },
+            factorisations: totals.factorisations,
+            failed_factorisations: totals.failed_factorisations,
+            plastic_events: totals.plastic_events,
+            plastic_events_by: totals.events_by,
             final_nominal_strain: s.strain,
             peak_nominal_stress_mpa: s.peak,
             min_nominal_stress_mpa: s.trough,
@@ -234,35 +299,9 @@ impl Observers {
             resumed_from_step: self.checkpoints.resumed_from,
             last_checkpoint_step: self.checkpoints.last_step,
             peak_rss_mb: rss.iter().copied().fold(0.0, f64::max),
-            factors: FactorCounts {
-                kept: totals[5],
-                dropped: totals[6],
-                rebuilt: totals[7],
-                not_kept: totals[8],
-            },
-            ranks: RanksSummary {
-                ranks: ranks.size(),
-                points_owned: run.points.partition.owned.iter().map(Vec::len).collect(),
-                busy_seconds: record.busy_seconds.clone(),
-                peak_rss_mb: rss,
-                migrations: record.migrations,
-                imbalance_mean: record.mean_imbalance(),
-                imbalance_max: record.imbalance_max,
-                imbalance_weighted: record.weighted_imbalance(),
-                bytes_exchanged_per_step: record.bytes_exchanged as f64
-                    / record.steps.max(1) as f64,
-            },
-            solver: s.quasi.as_ref().map(|q| SolverSummary {
-                load_steps: q.log.len(),
-                increments: q.log.iter().map(|l| l.increments).sum(),
-                cuts: q.log.iter().map(|l| l.cuts).sum(),
-                newton_iterations: q.log.iter().map(|l| l.iterations).sum(),
-                stabilized_increments: q.log.iter().map(|l| l.stabilized).sum(),
-                pseudo_steps: q.log.iter().map(|l| l.pseudo_steps).sum(),
-                evaluations: q.log.iter().map(|l| l.evaluations).sum(),
-                max_residual: q.log.iter().map(|l| l.residual).fold(0.0, f64::max),
-                rigid_motions_held: q.rigid_motions_held,
-            }),
+            factors: totals.factors,
+            ranks: ranks_summary(run, rss),
+            solver: s.quasi.as_ref().map(solver_summary),
         }
     }
 

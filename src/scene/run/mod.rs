@@ -251,12 +251,10 @@ impl<'a> Runner<'a> {
         let mesh = build_mesh(scene, scene_path)?;
         let choices = cell_choices(scene, library, mesh.element_count())?;
         let cells: Vec<usize> = choices.iter().map(|c| c.0).collect();
-        let cells_used = {
-            let mut ids = cells.clone();
-            ids.sort_unstable();
-            ids.dedup();
-            ids.len()
-        };
+        let cells_used = cells
+            .iter()
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
         let resume = options.resume.as_deref();
         let partition = partition(scene, &cells, ranks, resume)?;
         let local: Vec<PointState> = partition.owned[ranks.rank()]
@@ -268,28 +266,12 @@ impl<'a> Runner<'a> {
         let grips = grips(scene, &model.mesh)?;
         let (speed, rate) = scene.loading.speed_and_rate(grips.gauge)?;
         let out = &options.out_dir;
-        let files = match (resume, lock) {
-            (_, None) => None,
-            (None, Some(lock)) => {
-                let scene_json = serde_json::to_vec(scene).expect("a scene serialises");
-                let identity =
-                    RunIdentity::new(crc32fast::hash(&scene_json), library.fingerprint());
-                Some(RunFiles::create(out, lock, identity)?)
-            }
-            (Some(ck), Some(lock)) => Some(RunFiles::resume(out, lock, &ck.files)?),
-        };
+        let files = run_files(scene, library, out, lock, resume)?;
         let program = match resume {
             Some(ck) => ck.program.clone(),
             None => scene.loading.program()?,
         };
-        // each moving leg costs about one ramp time, the last one half (no slowing down)
-        let ramps = scene.loading.ramp_seconds * (program.moving_legs() as f64 - 0.5).max(0.0);
-        let estimate = if scene.solver.is_quasi_static() {
-            program.strain_path_length() / scene.solver.strain_step
-        } else {
-            (program.strain_path_length() / rate + program.hold_time() + ramps) / dt
-        };
-        let estimate = estimate.ceil().min(scene.time.max_steps as f64) as u64;
+        let estimate = step_estimate(scene, &program, rate, dt);
         if ranks.size() > 1 && scene.diagnostics.is_some() {
             return Err(SetupError::NotOnRanks {
                 what: "[diagnostics] (the cluster report)",
@@ -404,6 +386,38 @@ impl<'a> Runner<'a> {
             .map(|(&e, &c)| (int(e), int(c as u64)))
             .unzip()
     }
+}
+
+/// The run folder's files (rank 0, which holds the folder's `lock`): made afresh, or
+/// continued where the checkpoint left them.
+fn run_files(
+    scene: &Scene,
+    library: &Library,
+    out: &Path,
+    lock: Option<FolderLock>,
+    resume: Option<&Checkpoint>,
+) -> Result<Option<RunFiles>, OutputError> {
+    Ok(match (resume, lock) {
+        (_, None) => None,
+        (None, Some(lock)) => {
+            let scene_json = serde_json::to_vec(scene).expect("a scene serialises");
+            let identity = RunIdentity::new(crc32fast::hash(&scene_json), library.fingerprint());
+            Some(RunFiles::create(out, lock, identity)?)
+        }
+        (Some(ck), Some(lock)) => Some(RunFiles::resume(out, lock, &ck.files)?),
+    })
+}
+
+/// About how many steps `program` takes (for the progress bar), at most `time.max_steps`.
+fn step_estimate(scene: &Scene, program: &Program, rate: f64, dt: f64) -> u64 {
+    // each moving leg costs about one ramp time, the last one half (no slowing down)
+    let ramps = scene.loading.ramp_seconds * (program.moving_legs() as f64 - 0.5).max(0.0);
+    let estimate = if scene.solver.is_quasi_static() {
+        program.strain_path_length() / scene.solver.strain_step
+    } else {
+        (program.strain_path_length() / rate + program.hold_time() + ramps) / dt
+    };
+    estimate.ceil().min(scene.time.max_steps as f64) as u64
 }
 
 /// The partition of the points over the ranks: a resumed run's as its checkpoint keeps it;

@@ -464,37 +464,18 @@ impl Runner<'_> {
         record.tangent_at = tangent_at;
         let report = match outcome {
             Ok(report) => report,
-            Err(StepFailure {
-                reached,
-                smallest,
-                cuts,
-                last,
-            }) => {
-                let per_strain = self.grip_load(1.0);
+            Err(failure) => {
                 record.equilibrium = Some(eq);
                 self.s.quasi = Some(record);
-                if abandoned {
-                    return Err(RunError::Abandoned {
-                        step: self.s.step,
-                        checkpoint: None,
-                        dir: String::new(),
-                    });
-                }
-                return Err(RunError::NoEquilibrium {
-                    step: self.s.step,
-                    from,
-                    to: target,
-                    reached: reached / per_strain,
-                    smallest: smallest / per_strain,
-                    cuts,
-                    reason: last.to_string(),
-                });
+                return Err(self.step_failed(failure, abandoned, (from, target)));
             }
         };
         self.s.sigma = sigma;
         self.take_equilibrium(&eq, target);
         self.s.time += (target - from).abs() / self.rate;
         record.reference_force = reference;
+        // every evaluation of the mesh, those of the tries that failed included
+        let evaluations = (record.point_evaluations - evaluated) / self.model.elements() as u64;
         record.log.push(LoadStepLog {
             step: self.s.step,
             strain: self.s.strain,
@@ -503,9 +484,7 @@ impl Runner<'_> {
             increments: report.increments.len(),
             cuts: report.cuts,
             iterations: report.iterations(),
-            // every evaluation of the mesh, those of the tries that failed included
-            evaluations: ((record.point_evaluations - evaluated) / self.model.elements() as u64)
-                as usize,
+            evaluations: evaluations as usize,
             stabilized: report.stabilized(),
             pseudo_steps: report.pseudo_steps(),
             residual: report.residual(),
@@ -516,6 +495,28 @@ impl Runner<'_> {
         self.s.quasi = Some(record);
         self.say_step(&report);
         Ok(())
+    }
+
+    /// The error of a load step from strain `span.0` to `span.1` that found no equilibrium
+    /// (or was `abandoned` to a stop).
+    fn step_failed(&self, f: StepFailure<RunError>, abandoned: bool, span: (f64, f64)) -> RunError {
+        if abandoned {
+            return RunError::Abandoned {
+                step: self.s.step,
+                checkpoint: None,
+                dir: String::new(),
+            };
+        }
+        let per_strain = self.grip_load(1.0);
+        RunError::NoEquilibrium {
+            step: self.s.step,
+            from: span.0,
+            to: span.1,
+            reached: f.reached / per_strain,
+            smallest: f.smallest / per_strain,
+            cuts: f.cuts,
+            reason: f.last.to_string(),
+        }
     }
 
     /// A progress line for a load step that was cut or continued.
