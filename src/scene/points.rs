@@ -146,6 +146,30 @@ impl Points {
         }
         packed.extend([busy, rayon::current_num_threads() as f64]);
         let all = ranks.all_gather(&packed);
+        let (answers, failed, abandoned) = self.unpack(&all, costs, record);
+        if let Some(element) = failed {
+            // (a point that failed on its own is the step's outcome, abandoned or not)
+            return Err(self.step_failure(element, step, first_error, ranks));
+        }
+        if abandoned {
+            return Err(RunError::Abandoned {
+                step,
+                checkpoint: None,
+                dir: String::new(),
+            });
+        }
+        Ok(answers)
+    }
+
+    /// Every rank's packed records (`all`, in rank order) unpacked in mesh order; also the
+    /// lowest point that failed on its own, and whether any was abandoned. Counts the
+    /// exchange and the ranks' busy times in `record`.
+    fn unpack(
+        &mut self,
+        all: &[Vec<f64>],
+        costs: ExactCosts,
+        record: &mut RankRecord,
+    ) -> (StepAnswers, Option<usize>, bool) {
         let n = self.cells.len();
         let mut answers = StepAnswers {
             p: vec![Matrix3::zeros(); n],
@@ -187,18 +211,7 @@ impl Points {
             }
         }
         record.add_step(&busy_all);
-        if let Some(element) = failed {
-            // (a point that failed on its own is the step's outcome, abandoned or not)
-            return Err(self.step_failure(element, step, first_error, ranks));
-        }
-        if abandoned {
-            return Err(RunError::Abandoned {
-                step,
-                checkpoint: None,
-                dir: String::new(),
-            });
-        }
-        Ok(answers)
+        (answers, failed, abandoned)
     }
 
     /// The error every rank returns when `element` failed: its owner's own error there,

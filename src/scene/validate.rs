@@ -22,7 +22,84 @@ impl Scene {
                 ),
             ));
         }
-        match &self.mesh {
+        self.mesh.validate()?;
+        self.solver.validate()?;
+        self.validate_time()?;
+        if let Some(d) = &self.diagnostics {
+            d.validate(None)?;
+        }
+        self.validate_output()?;
+        if !(self.loading.ramp_seconds >= 0.0 && self.loading.ramp_seconds.is_finite()) {
+            return Err(value_error(
+                "loading.ramp_seconds",
+                &format!(
+                    "must be finite and >= 0, found {}",
+                    self.loading.ramp_seconds
+                ),
+            ));
+        }
+        self.relaxation.service_settings()?;
+        self.cache.validate()?;
+        self.loading.program()?;
+        // Checks that exactly one of rate and velocity is given, finite and positive.
+        self.loading.speed_and_rate(1.0)?;
+        Ok(())
+    }
+
+    /// `[time]`, `[checkpoint]` and `[balance]`: steps, damping, intervals, gains.
+    fn validate_time(&self) -> Result<(), ConfigError> {
+        if let Some(dt) = self.time.dt {
+            positive("time.dt", dt)?;
+        }
+        positive("time.safety", self.time.safety)?;
+        if !(self.time.damping >= 0.0 && self.time.damping.is_finite()) {
+            return Err(value_error(
+                "time.damping",
+                &format!("must be finite and >= 0, found {}", self.time.damping),
+            ));
+        }
+        for (field, v) in [
+            ("checkpoint.every_minutes", self.checkpoint.every_minutes),
+            ("checkpoint.max_factor_mb", self.checkpoint.max_factor_mb),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(value_error(
+                    field,
+                    &format!("must be finite and >= 0, found {v}"),
+                ));
+            }
+        }
+        let gain = self.balance.min_gain;
+        if !((0.0..1.0).contains(&gain)) {
+            return Err(value_error(
+                "balance.min_gain",
+                &format!("must be >= 0 and < 1, found {gain}"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// `[output]`: the row interval and the strains of fields and maps.
+    fn validate_output(&self) -> Result<(), ConfigError> {
+        if self.output.every == 0 {
+            return Err(value_error("output.every", "must be >= 1"));
+        }
+        for (field, list) in [
+            ("output.fields_at", &self.output.fields_at),
+            ("output.maps_at", &self.output.maps_at),
+        ] {
+            if let Some(v) = list.iter().find(|v| !v.is_finite()) {
+                return Err(value_error(field, &format!("must be finite, found {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl MeshSpec {
+    /// Sizes and counts positive, and at most [`MAX_ELEMENTS`] tetrahedra.
+    fn validate(&self) -> Result<(), ConfigError> {
+        match self {
             MeshSpec::Box { size, divisions } => {
                 for (i, s) in size.iter().enumerate() {
                     positive(&format!("mesh.size[{i}]"), *s)?;
@@ -55,63 +132,6 @@ impl Scene {
             }
             MeshSpec::Gmsh { scale, .. } => positive("mesh.scale", *scale)?,
         }
-        self.solver.validate()?;
-        if let Some(dt) = self.time.dt {
-            positive("time.dt", dt)?;
-        }
-        positive("time.safety", self.time.safety)?;
-        if !(self.time.damping >= 0.0 && self.time.damping.is_finite()) {
-            return Err(value_error(
-                "time.damping",
-                &format!("must be finite and >= 0, found {}", self.time.damping),
-            ));
-        }
-        for (field, v) in [
-            ("checkpoint.every_minutes", self.checkpoint.every_minutes),
-            ("checkpoint.max_factor_mb", self.checkpoint.max_factor_mb),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(value_error(
-                    field,
-                    &format!("must be finite and >= 0, found {v}"),
-                ));
-            }
-        }
-        let gain = self.balance.min_gain;
-        if !((0.0..1.0).contains(&gain)) {
-            return Err(value_error(
-                "balance.min_gain",
-                &format!("must be >= 0 and < 1, found {gain}"),
-            ));
-        }
-        if let Some(d) = &self.diagnostics {
-            d.validate(None)?;
-        }
-        if self.output.every == 0 {
-            return Err(value_error("output.every", "must be >= 1"));
-        }
-        for (field, list) in [
-            ("output.fields_at", &self.output.fields_at),
-            ("output.maps_at", &self.output.maps_at),
-        ] {
-            if let Some(v) = list.iter().find(|v| !v.is_finite()) {
-                return Err(value_error(field, &format!("must be finite, found {v}")));
-            }
-        }
-        if !(self.loading.ramp_seconds >= 0.0 && self.loading.ramp_seconds.is_finite()) {
-            return Err(value_error(
-                "loading.ramp_seconds",
-                &format!(
-                    "must be finite and >= 0, found {}",
-                    self.loading.ramp_seconds
-                ),
-            ));
-        }
-        self.relaxation.service_settings()?;
-        self.cache.validate()?;
-        self.loading.program()?;
-        // Checks that exactly one of rate and velocity is given, finite and positive.
-        self.loading.speed_and_rate(1.0)?;
         Ok(())
     }
 }
