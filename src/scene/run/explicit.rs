@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use super::Runner;
+use super::runner::Runner;
 use super::solver::{MacroSolver, Stepped};
 use crate::fe::explicit::{Explicit, Inverted};
 use crate::fe::grips::Drive;
@@ -65,7 +65,7 @@ impl ExplicitSolver {
         s.phases.finite_elements += fe_start.elapsed().as_secs_f64();
         // (F is lent out of the state for the evaluation, which adds to the state's counters)
         let f = std::mem::take(&mut s.f);
-        let answers = super::evaluate_points(&mut run.points, s, service, run.ranks, &f);
+        let answers = super::runner::evaluate_points(&mut run.points, s, service, run.ranks, &f);
         s.f = f;
         let answers = answers?;
         let fe_start = Instant::now();

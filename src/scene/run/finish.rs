@@ -2,7 +2,8 @@
 
 use std::time::{Duration, Instant};
 
-use super::{Observers, Runner};
+use super::observers::Observers;
+use super::runner::Runner;
 use crate::diagnostics::report::write_report;
 use crate::output::run_files::{OutputError, SOLVER_LOG};
 use crate::output::summary::{

@@ -11,12 +11,17 @@
 
 mod explicit;
 mod finish;
+mod observers;
 mod outputs;
 mod quasi_static;
 mod resume;
+mod runner;
 mod solver;
 
-use resume::Checkpoints;
+use explicit::ExplicitSolver;
+use observers::{Checkpoints, Observers};
+use quasi_static::QuasiStaticSolver;
+use runner::{Runner, agreed};
 use solver::{MacroSolver, Stepped};
 
 use std::path::{Path, PathBuf};
@@ -30,19 +35,16 @@ use super::build::{
 use super::checkpoint::Checkpoint;
 pub use super::error::{NoRecord, RunError, SetupError};
 use super::loading::Program;
-use super::points::{Points, StepAnswers};
+use super::points::Points;
 use super::state::LoopState;
-use crate::diagnostics::snapshots::Recorder;
-use crate::fe::dynamics::Model;
-use crate::fe::grips::Grips;
+use crate::fe::explicit::Explicit;
+use crate::fe::grips::Drive;
 use crate::output::progress::Progress;
-use crate::output::run_files::{
-    FolderLock, OutputError, RunFiles, RunIdentity, Snapshot, take_folder,
-};
+use crate::output::run_files::{FolderLock, OutputError, RunFiles, RunIdentity, take_folder};
 use crate::output::summary::{Status, Summary};
 use crate::parallel::{Partition, Ranks};
-use crate::rs_cell::{Fingerprints, Library};
-use crate::stress::{ExactService, PointState, RunService};
+use crate::rs_cell::Library;
+use crate::stress::{PointState, RunService};
 
 pub use crate::stop::{request_stop, stop_requested};
 
@@ -109,7 +111,7 @@ pub fn run_scene(
     };
     runner.points.gather_plastic_events(ranks);
     runner.s.phases.setup = wall.elapsed().as_secs_f64();
-    let mut solver = solver::solver_for(&runner);
+    let mut solver = solver_for(&runner);
     let result = (runner.run(&mut *solver, &mut observers, service)).map_err(|e| match e {
         RunError::Abandoned { step, .. } => RunError::Abandoned {
             step,
@@ -142,100 +144,6 @@ pub fn run_scene(
         (Err(e), _) => Err(e),
         (Ok(()), Err(e)) => Err(e),
     }
-}
-
-/// Evaluates this rank's `points` at `f` with `service` (the factor pool granting its room
-/// first) and gathers every point's answer; the state counts the relaxations, force
-/// evaluations, costs and relaxation time.
-fn evaluate_points(
-    points: &mut Points,
-    s: &mut LoopState,
-    service: &dyn RunService,
-    ranks: &dyn Ranks,
-    f: &[nalgebra::Matrix3<f64>],
-) -> Result<StepAnswers, RunError> {
-    if let Some(exact) = service.exact() {
-        exact.pool().before_batch(&points.local);
-    }
-    let start = Instant::now();
-    let answers = points.evaluate(service, f, s.step, ranks, &mut s.ranks)?;
-    s.phases.relaxation += start.elapsed().as_secs_f64();
-    let cores = rayon::current_num_threads() * ranks.size();
-    s.relaxation_times.add_times(&answers.times, cores);
-    s.exact += answers.relaxed.iter().filter(|&&r| r).count() as u64;
-    s.force_evals += answers.force_evals;
-    s.costs.merge(&answers.costs);
-    Ok(answers)
-}
-
-/// Every rank's `result`, agreed on: Ok on every rank when all succeeded, else an error on
-/// every rank (a rank's own, or the message of the lowest rank that failed).
-fn agreed<T>(ranks: &dyn Ranks, result: Result<T, RunError>) -> Result<T, RunError> {
-    let failure = result.as_ref().err().map(|e| format!("{}\n{e}", e.stage()));
-    match ranks.agree(failure) {
-        None => result,
-        Some((rank, said)) => Err(match result {
-            Err(e) => e,
-            Ok(_) => RunError::on_rank(rank, &said),
-        }),
-    }
-}
-
-/// The fields of the state at the end of a step, for a snapshot or a map.
-fn snapshot<'b>(
-    s: &'b LoopState,
-    model: &'b Model,
-    plastic: &'b [i32],
-    cells: &'b [i32],
-) -> Snapshot<'b> {
-    Snapshot {
-        step: s.step,
-        time: s.time,
-        model,
-        kin: &s.kin,
-        f: &s.f,
-        sigma: &s.sigma,
-        plastic_events: plastic,
-        rs_cell: cells,
-    }
-}
-
-/// What each step is handed to: the run folder's files and the diagnostics' records
-/// (scene/run/outputs.rs), the checkpoints (scene/run/resume.rs), the summary at the end
-/// (scene/run/finish.rs).
-struct Observers {
-    /// The run's files (rank 0 only).
-    files: Option<RunFiles>,
-    /// The `[diagnostics]` recorder and the exact service that re-relaxes cached states.
-    diagnostics: Option<(Recorder, ExactService)>,
-    checkpoints: Checkpoints,
-}
-
-/// The run's state, as the macro solver steps it.
-struct Runner<'a> {
-    scene: &'a Scene,
-    scene_path: PathBuf,
-    model: Model,
-    grips: Grips,
-    /// The explicit time step (s; the clock of the loading program's holds) and the stable
-    /// one, and the grips' full speed (m/s).
-    dt: f64,
-    dt_stable: f64,
-    speed: f64,
-    /// This rank's quadrature points, and what it knows of the others'.
-    points: Points,
-    ranks: &'a dyn Ranks,
-    /// What changes from step to step.
-    s: LoopState,
-    out: PathBuf,
-    progress: Progress,
-    /// The loading program, taken by `run`.
-    program: Option<Program>,
-    rate: f64,
-    stress_pa: f64,
-    cells_used: usize,
-    library: Fingerprints,
-    stopped_early: bool,
 }
 
 impl<'a> Runner<'a> {
@@ -386,6 +294,24 @@ impl<'a> Runner<'a> {
             .map(|(&e, &c)| (int(e), int(c as u64)))
             .unzip()
     }
+}
+
+/// The solver the scene asks for, for the run `run` was built into.
+fn solver_for(run: &Runner) -> Box<dyn MacroSolver> {
+    let scene = run.scene;
+    if scene.solver.is_quasi_static() {
+        return Box::new(QuasiStaticSolver::new(run));
+    }
+    Box::new(ExplicitSolver {
+        explicit: Explicit {
+            dt: run.dt,
+            damping: scene.time.damping,
+        },
+        drive: Drive {
+            speed: run.speed,
+            ramp: scene.loading.ramp_seconds,
+        },
+    })
 }
 
 /// The run folder's files (rank 0, which holds the folder's `lock`): made afresh, or

@@ -3,7 +3,8 @@
 
 use std::time::Instant;
 
-use super::{Observers, Runner, snapshot};
+use super::observers::Observers;
+use super::runner::{Runner, snapshot};
 use crate::output::run_files::Row;
 use crate::scene::error::RunError;
 use crate::scene::loading::Program;

@@ -17,7 +17,7 @@ use std::time::Instant;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
-use super::Runner;
+use super::runner::Runner;
 use super::solver::{MacroSolver, Stepped};
 use crate::fe::implicit::{
     Equilibrium, Material, QuasiStatic, Response, StepFailure, StepReport, Tangent,
@@ -165,7 +165,7 @@ impl Material for Cells<'_> {
             .plastic_events
             .clone_from(&self.committed_events);
         let s = &mut *self.s;
-        let answers = super::evaluate_points(self.points, s, self.service, self.ranks, f)
+        let answers = super::runner::evaluate_points(self.points, s, self.service, self.ranks, f)
             .inspect_err(|e| self.abandoned = matches!(e, RunError::Abandoned { .. }))?;
         if let Some(q) = &mut s.quasi {
             q.point_evaluations += f.len() as u64;

@@ -3,7 +3,8 @@
 
 use std::time::Instant;
 
-use super::{Observers, Runner, agreed};
+use super::observers::{Checkpoints, Observers};
+use super::runner::{Runner, agreed};
 use crate::scene::checkpoint::{Checkpoint, CheckpointRanks, Saved};
 use crate::scene::error::{RunError, SetupError};
 use crate::scene::loading::Program;
@@ -50,48 +51,6 @@ impl Runner<'_> {
             );
         }
         Ok(())
-    }
-}
-
-/// The warnings about a run's checkpoints, said once each.
-#[derive(Debug, Default)]
-pub(super) struct Warned {
-    /// The `newton` factors are left out of checkpoints (`checkpoint.max_factor_mb`).
-    factors: bool,
-    /// Checkpoints are replaced in place (no room on the disk for two).
-    in_place: bool,
-}
-
-/// When the run's checkpoints were written, and where it resumed.
-pub(super) struct Checkpoints {
-    /// When the last one was written (or the session started).
-    pub last: Instant,
-    /// The step of the last one written (or resumed from).
-    pub last_step: Option<usize>,
-    /// The step this session resumed from.
-    pub resumed_from: Option<usize>,
-    pub session_start: Instant,
-    warned: Warned,
-}
-
-impl Checkpoints {
-    /// A session's, before its first checkpoint.
-    pub fn new() -> Self {
-        Self {
-            last: Instant::now(),
-            last_step: None,
-            resumed_from: None,
-            session_start: Instant::now(),
-            warned: Warned::default(),
-        }
-    }
-
-    /// Whether a checkpoint of `run` is due after its step.
-    pub(super) fn due(&self, run: &Runner<'_>) -> bool {
-        let c = &run.scene.checkpoint;
-        (c.every_steps > 0 && run.s.step.is_multiple_of(c.every_steps))
-            || (c.every_minutes > 0.0
-                && self.last.elapsed().as_secs_f64() >= 60.0 * c.every_minutes)
     }
 }
 

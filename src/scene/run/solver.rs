@@ -8,11 +8,7 @@
 //! the finite elements — the points, the ranks and the stress service; fe/ holds each
 //! scheme's numerics and the [`crate::fe::implicit::Material`] contract they evaluate through.
 
-use super::Runner;
-use super::explicit::ExplicitSolver;
-use super::quasi_static::QuasiStaticSolver;
-use crate::fe::explicit::Explicit;
-use crate::fe::grips::Drive;
+use super::runner::Runner;
 use crate::scene::error::RunError;
 use crate::scene::loading::Program;
 use crate::stress::RunService;
@@ -40,22 +36,4 @@ pub(super) trait MacroSolver {
         program: &mut Program,
         direction: f64,
     ) -> Result<Stepped, RunError>;
-}
-
-/// The solver the scene asks for, for the run `run` was built into.
-pub(super) fn solver_for(run: &Runner) -> Box<dyn MacroSolver> {
-    let scene = run.scene;
-    if scene.solver.is_quasi_static() {
-        return Box::new(QuasiStaticSolver::new(run));
-    }
-    Box::new(ExplicitSolver {
-        explicit: Explicit {
-            dt: run.dt,
-            damping: scene.time.damping,
-        },
-        drive: Drive {
-            speed: run.speed,
-            ramp: scene.loading.ramp_seconds,
-        },
-    })
 }
