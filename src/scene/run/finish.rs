@@ -13,6 +13,7 @@ use crate::parallel::Ranks;
 use crate::scene::error::RunError;
 use crate::scene::state::{LoadStepLog, QuasiRecord};
 use crate::stress::cache::{CacheReport, CacheSamples, CacheStats};
+use crate::stress::exact::FactorPool;
 use crate::stress::{ExactCosts, PointState, RunService, ServiceReport};
 
 impl Runner<'_> {
@@ -47,7 +48,7 @@ impl PointTotals {
             count(|p| p.counters.failed_factorisations),
             count(|p| p.counters.plastic_events),
             count(|p| p.types.len() as u64),
-            count(|p| u64::from(p.slots.relax.factor.is_some())),
+            FactorPool::factors_kept(local),
             report.factors.dropped,
             report.factors.rebuilt,
             report.factors.not_kept,

@@ -9,6 +9,7 @@ use crate::scene::checkpoint::{Checkpoint, CheckpointRanks, Saved};
 use crate::scene::error::{RunError, SetupError};
 use crate::scene::loading::Program;
 use crate::stop::stop_requested;
+use crate::stress::exact::FactorPool;
 use crate::stress::{PointState, RunService};
 
 impl Runner<'_> {
@@ -58,12 +59,7 @@ impl Observers {
     /// The points as a checkpoint keeps them: without their `newton` factors when these
     /// exceed `checkpoint.max_factor_mb` (warned once). Also says whether they were dropped.
     pub(super) fn checkpoint_points(&mut self, run: &mut Runner<'_>) -> (Vec<PointState>, bool) {
-        let factor_bytes: usize = run
-            .points
-            .local
-            .iter()
-            .map(|s| s.slots.relax.factor_bytes())
-            .sum();
+        let factor_bytes = FactorPool::factor_bytes(&run.points.local);
         let drop_factors = factor_bytes as f64 > run.scene.checkpoint.max_factor_mb * 1e6;
         if drop_factors && !self.checkpoints.warned.factors {
             self.checkpoints.warned.factors = true;
@@ -74,7 +70,7 @@ impl Observers {
         }
         let mut points = run.points.local.clone();
         if drop_factors {
-            points.iter_mut().for_each(|p| p.slots.relax.factor = None);
+            FactorPool::without_factors(&mut points);
         }
         (points, drop_factors)
     }

@@ -207,6 +207,25 @@ impl FactorPool {
         self.restore(totals);
     }
 
+    /// How many of `states` hold a factor.
+    pub fn factors_kept(states: &[PointState]) -> u64 {
+        states
+            .iter()
+            .map(|p| u64::from(p.slots.relax.factor.is_some()))
+            .sum()
+    }
+
+    /// The bytes of the factors `states` hold.
+    pub fn factor_bytes(states: &[PointState]) -> usize {
+        states.iter().map(|p| p.slots.relax.factor_bytes()).sum()
+    }
+
+    /// Drops the factors of `states` (a checkpoint that leaves them out: the points
+    /// factorise afresh at their next relaxation).
+    pub fn without_factors(states: &mut [PointState]) {
+        states.iter_mut().for_each(|p| p.slots.relax.factor = None);
+    }
+
     /// The bytes `states` will keep between relaxations at most: with a budget the factors
     /// and lists within it, and one factor per thread being made; otherwise the neighbour
     /// list of every point.
