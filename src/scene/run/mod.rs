@@ -1,13 +1,17 @@
-//! The run loop: a scene's explicit FE² steps, from its first step (or a checkpoint) to the
-//! end of its loading program.
+//! The run loop: a scene's steps, from its first step (or a checkpoint) to the end of its
+//! loading program.
 //!
-//! Each step: prescribed velocities → displacement update → F per element (fe/explicit.rs)
-//! → the stress service relaxes every quadrature point (in parallel) → internal forces →
-//! velocity update → nominal strain and stress from the grips (fe/grips.rs) → the loading
-//! program decides the next drive. Outputs are written as the run goes (output/run_files.rs:
-//! the CSV is flushed every row), so a failed run leaves everything up to its last step, and
-//! `summary.json` (output/summary.rs) says how it ended. What changes from step to step is
-//! one [`LoopState`] (scene/state.rs), which a checkpoint saves whole.
+//! The loop owns the steps and never asks which solver takes them: a [`MacroSolver`]
+//! (scene/run/solver.rs) takes each one — explicit dynamics (scene/run/explicit.rs: drive
+//! the grips, F per element, the stress service's P, internal forces, velocities) or
+//! quasi-static Newton (scene/run/quasi_static.rs: trials of F until the nodal forces
+//! balance) — on the state it steps ([`Runner`], scene/run/runner.rs). After each step the
+//! exact service keeps its factor budget and the ranks rebalance when due; then the step is
+//! handed to the [`Observers`] (scene/run/observers.rs): the outputs (output/run_files.rs:
+//! the CSV is flushed every row, so a failed run leaves everything up to its last step), the
+//! checkpoints, the stop signal and the progress bar, and at the end `summary.json`
+//! (output/summary.rs), which says how the run ended. What changes from step to step is one
+//! [`LoopState`] (scene/state.rs), which a checkpoint saves whole.
 
 mod explicit;
 mod finish;
