@@ -45,19 +45,19 @@ pub struct Launch<'a> {
 pub fn launch(launch: Launch<'_>) -> Result<Summary, RunError> {
     let ranks = crate::parallel::world();
     let Launch { scene, start, .. } = launch;
-    let before_start = |e: SetupError| {
-        RunError::from(e).unrecorded(match start {
+    let before_start = |e: RunError| {
+        e.unrecorded(match start {
             Start::New { .. } => NoRecord::FolderNotTaken,
             Start::Resume(_) => NoRecord::EarlierKept,
         })
     };
     if let Start::Resume(ck) = &start {
-        inputs_in_place(launch.out, &ck.scene, &ck.scene_path).map_err(before_start)?;
+        inputs_in_place(launch.out, &ck.scene, &ck.scene_path)
+            .map_err(|e| before_start(e.into()))?;
     }
-    let library = scene_library(scene, ranks).map_err(before_start)?;
-    let service = super::build::service(scene, &library)
-        .map_err(|e| RunError::from(e).unrecorded(NoRecord::FolderNotTaken))?;
-    let service = prepared(scene, service, &start, ranks).map_err(before_start)?;
+    let library = scene_library(scene, ranks).map_err(|e| before_start(e.into()))?;
+    let service = super::build::service(scene, &library).map_err(|e| before_start(e.into()))?;
+    let service = prepared(scene, service, &start, ranks).map_err(|e| before_start(e.into()))?;
     let (resume, overwrite) = match start {
         Start::New { overwrite } => (None, overwrite),
         Start::Resume(ck) => (Some(Arc::new(*ck)), false),

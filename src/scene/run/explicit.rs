@@ -20,10 +20,6 @@ pub(super) struct ExplicitSolver {
 }
 
 impl MacroSolver for ExplicitSolver {
-    fn start(&mut self, _run: &mut Runner, _service: &dyn RunService) -> Result<(), RunError> {
-        Ok(())
-    }
-
     fn step(
         &mut self,
         run: &mut Runner,

@@ -31,24 +31,24 @@ pub(super) struct Warned {
 
 /// When the run's checkpoints were written, and where it resumed.
 pub(super) struct Checkpoints {
-    /// When the last one was written (or the session started).
+    /// When the last one was written (or this process started the run).
     pub last: Instant,
     /// The step of the last one written (or resumed from).
     pub last_step: Option<usize>,
-    /// The step this session resumed from.
+    /// The step this process resumed the run from.
     pub resumed_from: Option<usize>,
-    pub session_start: Instant,
+    pub process_start: Instant,
     pub(super) warned: Warned,
 }
 
 impl Checkpoints {
-    /// A session's, before its first checkpoint.
+    /// This process's, before its first checkpoint.
     pub fn new() -> Self {
         Self {
             last: Instant::now(),
             last_step: None,
             resumed_from: None,
-            session_start: Instant::now(),
+            process_start: Instant::now(),
             warned: Warned::default(),
         }
     }

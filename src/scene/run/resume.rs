@@ -86,7 +86,7 @@ impl Observers {
         let start = Instant::now();
         let (points, factors_dropped) = self.checkpoint_points(run);
         let mut state = run.s.clone();
-        state.wall_seconds += self.checkpoints.session_start.elapsed().as_secs_f64();
+        state.wall_seconds += self.checkpoints.process_start.elapsed().as_secs_f64();
         let ranks = run.ranks;
         let ck = Checkpoint {
             written_by: env!("CARGO_PKG_VERSION").into(),

@@ -25,8 +25,10 @@ pub(super) enum Stepped {
 /// A scheme that takes the mesh from one step of a loading program to the next.
 pub(super) trait MacroSolver {
     /// Before the first step of a new run (not of a resumed one): the state the steps start
-    /// from.
-    fn start(&mut self, run: &mut Runner, service: &dyn RunService) -> Result<(), RunError>;
+    /// from (by default the state at rest as built).
+    fn start(&mut self, _run: &mut Runner, _service: &dyn RunService) -> Result<(), RunError> {
+        Ok(())
+    }
 
     /// One step of `program`'s current leg, the grips moving in `direction` (±1).
     fn step(
