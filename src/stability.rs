@@ -11,6 +11,8 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 
 use crate::atomistic::{Cell, PairPotential, Request, System, Workspace};
+use crate::error::base::ConfigError;
+use crate::output::summary::Summary;
 use crate::rs_cell::Library;
 use crate::scene::Scene;
 use crate::scene::run::{RunError, RunOptions, run_scene};
@@ -322,39 +324,10 @@ every_minutes = 0
 
 fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
     let _ = std::fs::remove_dir_all(dir);
-    let overrides: Vec<String> = match case {
-        "unstable-time-step" => vec!["time.dt=1e-9".into(), "loading.rate=1e8".into()],
-        // ~0.05 shear per step: the service splits each into substeps.
-        "large-increment-run" => vec![
-            "loading.velocity=2e3".into(),
-            "loading.program=[{strain=0.3}]".into(),
-            "time.dt=2.5e-12".into(),
-        ],
-        // Compression by 0.45 per step: crushed below the smallest det F in step 2.
-        _ => vec![
-            "loading.component=\"z\"".into(),
-            "loading.velocity=9e3".into(),
-            "loading.program=[{strain=-0.95}]".into(),
-            "time.dt=5e-12".into(),
-        ],
-    };
-    let scene = match Scene::parse(RUN_SCENE, Path::new("stress-test"), &overrides) {
-        Ok(s) => s,
+    let r = match run_level_scene(case, library, dir) {
+        Ok(r) => r,
         Err(e) => return result(case, "", format!("scene: {e}"), None, false),
     };
-    let settings = match scene.relaxation.service_settings() {
-        Ok(s) => s,
-        Err(e) => return result(case, "", format!("scene: {e}"), None, false),
-    };
-    let exact = crate::stress::Service::Exact(service(library, settings));
-    let options = RunOptions {
-        out_dir: dir.to_path_buf(),
-        progress: false,
-        resume: None,
-        overwrite: true,
-        allow_memory: false,
-    };
-    let r = run_scene(&scene, Path::new("stress-test"), library, &exact, &options);
     let clean = outputs_are_finite(dir);
     match case {
         "unstable-time-step" => result(
@@ -387,29 +360,79 @@ fn run_level_case(case: &str, library: &Library, dir: &Path) -> CaseResult {
             ),
             Err(e) => result(case, "substepping", format!("error: {e}"), None, false),
         },
-        _ => {
-            let checkpoint = crate::scene::checkpoint::Checkpoint::load(dir);
-            result(
-                case,
-                "clear abort naming step and element; outputs finite; last checkpoint loads",
-                match &r {
-                    Err(e) => format!(
-                        "error: {e}; checkpoint: {}",
-                        match &checkpoint {
-                            Ok(c) => format!("step {}", c.state.step),
-                            Err(_) => "none (failed in step 1)".into(),
-                        }
-                    ),
-                    Ok(s) => format!("completed {} steps", s.steps),
-                },
-                None,
-                matches!(
-                    r.as_ref().map_err(RunError::cause),
-                    Err(RunError::Inverted { .. } | RunError::Stress { .. })
-                ) && clean,
-            )
-        }
+        _ => crushed(case, &r, clean, dir),
     }
+}
+
+/// The scene's overrides of a run-level case.
+fn case_overrides(case: &str) -> Vec<String> {
+    match case {
+        "unstable-time-step" => vec!["time.dt=1e-9".into(), "loading.rate=1e8".into()],
+        // ~0.05 shear per step: the service splits each into substeps.
+        "large-increment-run" => vec![
+            "loading.velocity=2e3".into(),
+            "loading.program=[{strain=0.3}]".into(),
+            "time.dt=2.5e-12".into(),
+        ],
+        // Compression by 0.45 per step: crushed below the smallest det F in step 2.
+        _ => vec![
+            "loading.component=\"z\"".into(),
+            "loading.velocity=9e3".into(),
+            "loading.program=[{strain=-0.95}]".into(),
+            "time.dt=5e-12".into(),
+        ],
+    }
+}
+
+/// The one-element scene of a run-level case, run exactly into `dir`; an error of the scene
+/// itself as its message.
+fn run_level_scene(
+    case: &str,
+    library: &Library,
+    dir: &Path,
+) -> Result<Result<Summary, RunError>, ConfigError> {
+    let scene = Scene::parse(RUN_SCENE, Path::new("stress-test"), &case_overrides(case))?;
+    let settings = scene.relaxation.service_settings()?;
+    let exact = crate::stress::Service::Exact(service(library, settings));
+    let options = RunOptions {
+        out_dir: dir.to_path_buf(),
+        progress: false,
+        resume: None,
+        overwrite: true,
+        allow_memory: false,
+    };
+    Ok(run_scene(
+        &scene,
+        Path::new("stress-test"),
+        library,
+        &exact,
+        &options,
+    ))
+}
+
+/// The crushed cell: a clear abort naming step and element, finite outputs and a last
+/// checkpoint that loads.
+fn crushed(case: &str, r: &Result<Summary, RunError>, clean: bool, dir: &Path) -> CaseResult {
+    let checkpoint = crate::scene::checkpoint::Checkpoint::load(dir);
+    result(
+        case,
+        "clear abort naming step and element; outputs finite; last checkpoint loads",
+        match r {
+            Err(e) => format!(
+                "error: {e}; checkpoint: {}",
+                match &checkpoint {
+                    Ok(c) => format!("step {}", c.state.step),
+                    Err(_) => "none (failed in step 1)".into(),
+                }
+            ),
+            Ok(s) => format!("completed {} steps", s.steps),
+        },
+        None,
+        matches!(
+            r.as_ref().map_err(RunError::cause),
+            Err(RunError::Inverted { .. } | RunError::Stress { .. })
+        ) && clean,
+    )
 }
 
 /// No NaN or infinity in the run's CSV outputs.

@@ -1,12 +1,12 @@
-//! The shape of the source: no file under src/ over 700 lines, no function over 120 lines,
+//! The shape of the source: no file under src/ over 600 lines, no function over 80 lines,
 //! no `Result<_, String>`, no import circle between files, and every file a comment names
 //! exists. A maintainer reads the house by its rooms; these keep the rooms small.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-const MAX_FILE_LINES: usize = 700;
-const MAX_FN_LINES: usize = 120;
+const MAX_FILE_LINES: usize = 600;
+const MAX_FN_LINES: usize = 80;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -127,7 +127,7 @@ fn rel(p: &Path) -> String {
 }
 
 #[test]
-fn no_source_file_is_over_700_lines() {
+fn no_source_file_is_over_600_lines() {
     let long: Vec<String> = sources()
         .iter()
         .filter_map(|p| {
@@ -188,7 +188,7 @@ fn functions(code: &str) -> Vec<(String, usize, usize)> {
 }
 
 #[test]
-fn no_function_is_over_120_lines() {
+fn no_function_is_over_80_lines() {
     let mut long = Vec::new();
     for p in sources() {
         let code = code_of(&std::fs::read_to_string(&p).unwrap());

@@ -7,10 +7,11 @@ use nalgebra::Matrix3;
 use serde_json::json;
 
 use super::{MinimiserArgs, PotentialArgs, library_path, load_cell};
+use mstz::atomistic::minimise::MinimiseReport;
 use mstz::atomistic::relax::relax_fixed_cell;
 use mstz::atomistic::system::{DEFAULT_SKIN, max_atom_force};
 use mstz::atomistic::voigt::voigt;
-use mstz::atomistic::{Request, Workspace};
+use mstz::atomistic::{LennardJones, Request, System, Workspace};
 use mstz::stress::{MAX_DET_F, MIN_DET_F};
 
 #[derive(Debug, clap::Args)]
@@ -58,96 +59,135 @@ pub fn parse_matrix(text: &str, what: &str) -> Result<Matrix3<f64>> {
     Ok(Matrix3::from_row_slice(&m))
 }
 
+/// `--deform`: F with a determinant `mstz run` would accept too.
+fn deformation(text: &str) -> Result<Matrix3<f64>> {
+    let f = parse_matrix(text, "--deform")?;
+    let det = f.determinant();
+    if !(det > 0.0) {
+        bail!("--deform: det F = {det:e} <= 0 (an inverted or singular deformation)");
+    }
+    if det < MIN_DET_F {
+        bail!(
+            "--deform: det F = {det:e} is below {MIN_DET_F} (the cell would be crushed; `mstz run` refuses it too)"
+        );
+    }
+    if det > MAX_DET_F {
+        bail!(
+            "--deform: det F = {det:e} is above {MAX_DET_F} (the cell would be torn apart; `mstz run` refuses it too)"
+        );
+    }
+    Ok(f)
+}
+
+/// The relaxation `--relax` asks for, with its wall time; a relaxation that broke down has
+/// no state to report.
+fn relax(
+    args: &MinimiserArgs,
+    potential: &LennardJones,
+    system: &mut System,
+    ws: &mut Workspace,
+) -> Result<(MinimiseReport, f64)> {
+    let mut m = args.kind()?.build();
+    let settings = args.settings()?;
+    let t0 = std::time::Instant::now();
+    let r = relax_fixed_cell(potential, system, ws, m.as_mut(), &settings);
+    let seconds = t0.elapsed().as_secs_f64();
+    if r.stop.is_broken() {
+        bail!(
+            "the relaxation broke down ({:?} after {} force evaluations): no state to report; try another --minimiser",
+            r.stop,
+            r.evaluations
+        );
+    }
+    if !r.stop.is_converged() {
+        eprintln!(
+            "warning: relaxation stopped without converging ({:?}, max force {:.3e} > ftol {:.1e})",
+            r.stop, r.max_force, settings.ftol
+        );
+    }
+    Ok((r, seconds))
+}
+
+/// What `point` reports of the cell's state.
+struct State {
+    atoms: usize,
+    energy: f64,
+    stress: [f64; 6],
+    max_force: f64,
+}
+
+fn print_json(state: &State, relaxed: Option<(MinimiseReport, f64)>) {
+    let mut obj = json!({
+        "natoms": state.atoms,
+        "energy_per_atom": state.energy / state.atoms as f64,
+        "stress": state.stress,
+        "max_force": state.max_force,
+    });
+    if let Some((r, seconds)) = relaxed {
+        obj["force_evals"] = json!(r.evaluations);
+        obj["converged"] = json!(r.stop.is_converged());
+        obj["stop"] = json!(r.stop);
+        obj["iterations"] = json!(r.iterations);
+        obj["relax_seconds"] = json!(seconds);
+    }
+    println!("{obj}");
+}
+
+fn print_table(state: &State, relaxed: Option<(MinimiseReport, f64)>) {
+    println!("atoms            {}", state.atoms);
+    println!("energy per atom  {:.12}", state.energy / state.atoms as f64);
+    println!(
+        "stress (xx yy zz yz xz xy, LJ units, tension +)\n                 {}",
+        state.stress.map(|s| format!("{s:.6e}")).join(" ")
+    );
+    println!("max atomic force {:.3e}", state.max_force);
+    if let Some((r, _)) = relaxed {
+        println!(
+            "relaxation       {:?} after {} iterations, {} force evaluations",
+            r.stop, r.iterations, r.evaluations
+        );
+    }
+}
+
 pub fn run(args: PointArgs) -> Result<()> {
     let (mut system, lib) = load_cell(&args.cell, &library_path(&args.library))?;
     let potential = args
         .potential
         .potential_for(&system, &args.cell, lib.as_ref())?;
     if let Some(text) = &args.deform {
-        let f = parse_matrix(text, "--deform")?;
-        let det = f.determinant();
-        if !(det > 0.0) {
-            bail!("--deform: det F = {det:e} <= 0 (an inverted or singular deformation)");
-        }
-        if det < MIN_DET_F {
-            bail!(
-                "--deform: det F = {det:e} is below {MIN_DET_F} (the cell would be crushed; `mstz run` refuses it too)"
-            );
-        }
-        if det > MAX_DET_F {
-            bail!(
-                "--deform: det F = {det:e} is above {MAX_DET_F} (the cell would be torn apart; `mstz run` refuses it too)"
-            );
-        }
-        system.deform(&f)?;
+        system.deform(&deformation(text)?)?;
     }
     let mut ws = Workspace::new(
         mstz::atomistic::PairPotential::cutoff(&potential),
         DEFAULT_SKIN,
     );
-    let mut report = None;
-    let mut relax_seconds = 0.0;
-    if args.relax {
-        let mut m = args.minimiser.kind()?.build();
-        let settings = args.minimiser.settings()?;
-        let t0 = std::time::Instant::now();
-        let r = relax_fixed_cell(&potential, &mut system, &mut ws, m.as_mut(), &settings);
-        relax_seconds = t0.elapsed().as_secs_f64();
-        if r.stop.is_broken() {
-            anyhow::bail!(
-                "the relaxation broke down ({:?} after {} force evaluations): no state to report; try another --minimiser",
-                r.stop,
-                r.evaluations
-            );
-        }
-        if !r.stop.is_converged() {
-            eprintln!(
-                "warning: relaxation stopped without converging ({:?}, max force {:.3e} > ftol {:.1e})",
-                r.stop, r.max_force, settings.ftol
-            );
-        }
-        report = Some(r);
-    }
+    let relaxed = if args.relax {
+        Some(relax(&args.minimiser, &potential, &mut system, &mut ws)?)
+    } else {
+        None
+    };
     let mut forces = vec![[0.0; 3]; system.len()];
     let ev = ws.evaluate_system(&potential, &system, &mut forces, Request::ALL);
-    let n = system.len();
-    let stress = voigt(&ev.cauchy_stress(&system.cell));
-    let max_force = max_atom_force(&forces);
-    if !(ev.energy.is_finite() && max_force.is_finite() && stress.iter().all(|v| v.is_finite())) {
-        anyhow::bail!(
-            "the cell's energy, stress or forces are not finite (energy {:e}, max force {max_force:e}): atoms overlap or the state is corrupt",
-            ev.energy
+    let state = State {
+        atoms: system.len(),
+        energy: ev.energy,
+        stress: voigt(&ev.cauchy_stress(&system.cell)),
+        max_force: max_atom_force(&forces),
+    };
+    if !(state.energy.is_finite()
+        && state.max_force.is_finite()
+        && state.stress.iter().all(|v| v.is_finite()))
+    {
+        bail!(
+            "the cell's energy, stress or forces are not finite (energy {:e}, max force {:e}): atoms overlap or the state is corrupt",
+            state.energy,
+            state.max_force
         );
     }
     if args.json {
-        let mut obj = json!({
-            "natoms": n,
-            "energy_per_atom": ev.energy / n as f64,
-            "stress": stress,
-            "max_force": max_force,
-        });
-        if let Some(r) = report {
-            obj["force_evals"] = json!(r.evaluations);
-            obj["converged"] = json!(r.stop.is_converged());
-            obj["stop"] = json!(r.stop);
-            obj["iterations"] = json!(r.iterations);
-            obj["relax_seconds"] = json!(relax_seconds);
-        }
-        println!("{obj}");
+        print_json(&state, relaxed);
     } else {
-        println!("atoms            {n}");
-        println!("energy per atom  {:.12}", ev.energy / n as f64);
-        println!(
-            "stress (xx yy zz yz xz xy, LJ units, tension +)\n                 {}",
-            stress.map(|s| format!("{s:.6e}")).join(" ")
-        );
-        println!("max atomic force {max_force:.3e}");
-        if let Some(r) = report {
-            println!(
-                "relaxation       {:?} after {} iterations, {} force evaluations",
-                r.stop, r.iterations, r.evaluations
-            );
-        }
+        print_table(&state, relaxed);
     }
     Ok(())
 }

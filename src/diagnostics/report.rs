@@ -123,6 +123,22 @@ fn cell_images(
 ) -> Result<Vec<PathBuf>, DiagnosticsError> {
     let img = dir.join("img");
     let e = cell.element;
+    let mut paths = frame_projections(cell, &img)?;
+    paths.extend(cluster_series(cell, snapshots, &img)?);
+    let path = img.join(format!("element_{e}_f13.png"));
+    f13_histogram(
+        &path,
+        &format!("element {e}: per-atom F13"),
+        &[cell],
+        snapshots.spec.histogram_bins,
+    )?;
+    paths.push(path);
+    Ok(paths)
+}
+
+/// Each frame's atoms, coloured by cluster, projected on x–z inside the cell's outline.
+fn frame_projections(cell: &CellResult, img: &Path) -> Result<Vec<PathBuf>, DiagnosticsError> {
+    let e = cell.element;
     let mut paths = Vec::new();
     for (i, frame) in cell.frames.iter().enumerate() {
         let path = img.join(format!("element_{e}_frame_{i:02}_xz.png"));
@@ -144,14 +160,23 @@ fn cell_images(
         )?;
         paths.push(path);
     }
+    Ok(paths)
+}
+
+/// Each cluster's measures against strain, one plot a measure.
+fn cluster_series(
+    cell: &CellResult,
+    snapshots: &Snapshots,
+    img: &Path,
+) -> Result<Vec<PathBuf>, DiagnosticsError> {
+    let e = cell.element;
     let strain_label = if snapshots.shear {
         "nominal shear strain"
     } else {
         "nominal strain"
     };
-    let k = snapshots.spec.k;
     let series = |f: &dyn Fn(&super::clusters::ClusterMeasures) -> f64| -> Vec<Series> {
-        (0..k)
+        (0..snapshots.spec.k)
             .map(|c| Series {
                 label: format!(
                     "cluster {} ({})",
@@ -184,6 +209,7 @@ fn cell_images(
             series(&|m| m.ellipsoid_volume),
         ),
     ];
+    let mut paths = Vec::new();
     for (name, label, s) in plots {
         let path = img.join(format!("element_{e}_{name}.png"));
         line_plot(
@@ -195,14 +221,6 @@ fn cell_images(
         )?;
         paths.push(path);
     }
-    let path = img.join(format!("element_{e}_f13.png"));
-    f13_histogram(
-        &path,
-        &format!("element {e}: per-atom F13"),
-        &[cell],
-        snapshots.spec.histogram_bins,
-    )?;
-    paths.push(path);
     Ok(paths)
 }
 

@@ -9,7 +9,7 @@ use crate::fe::MeshError;
 use crate::fe::grips::GripError;
 use crate::io::framed::FileError;
 use crate::io::gmsh::GmshError;
-use crate::output::run_files::OutputError;
+use crate::output::error::OutputError;
 use crate::output::summary::SummaryError;
 use crate::stress::StressError;
 use crate::stress::cache::{CacheFileError, RestoreError};

@@ -3,8 +3,8 @@
 
 use std::collections::VecDeque;
 
+use super::factor::LowerFactor;
 use super::line_search::{LineSearch, LineSearchFailure, alpha_limit};
-use super::newton::LowerFactor;
 use super::{MinState, MinimiseSettings, Minimiser, Objective, StopReason, dot};
 
 /// L-BFGS with `memory` correction pairs.

@@ -65,9 +65,9 @@ impl LineSearch {
             return Err(LineSearchFailure::NotDescent);
         }
         let slack = self.energy_roundoff * phi0.abs().max(1.0);
-        // (alpha, phi, dphi) at the low end (descending) and, once found, the high end.
-        let mut lo = (0.0, phi0, dphi0);
-        let mut hi: Option<(f64, f64, f64)> = None;
+        // The low end (descending) and, once found, the high end.
+        let mut lo: Trial = (0.0, phi0, dphi0);
+        let mut hi: Option<Trial> = None;
         let mut alpha = alpha0.min(alpha_max);
         for _ in 0..self.max_evaluations {
             for k in 0..n {
@@ -83,9 +83,7 @@ impl LineSearch {
             let armijo = phi <= phi0 + self.c1 * alpha * dphi0
                 || (phi <= phi0 + slack && dphi <= (2.0 * self.c1 - 1.0) * dphi0);
             if armijo && dphi.abs() <= self.c2 * dphi0.abs() {
-                std::mem::swap(&mut state.x, x_trial);
-                std::mem::swap(&mut state.grad, g_trial);
-                state.energy = phi;
+                accept(state, x_trial, g_trial, phi);
                 return Ok(alpha);
             }
             if !armijo || dphi >= 0.0 {
@@ -93,30 +91,14 @@ impl LineSearch {
             } else {
                 lo = (alpha, phi, dphi);
             }
-            alpha = match hi {
-                None => {
-                    if lo.0 >= alpha_max {
-                        // Still steeply descending at the largest allowed step: take it.
-                        std::mem::swap(&mut state.x, x_trial);
-                        std::mem::swap(&mut state.grad, g_trial);
-                        state.energy = phi;
-                        return Ok(lo.0);
-                    }
-                    (lo.0 * 3.0).min(alpha_max)
+            alpha = match next_step(lo, hi, alpha_max) {
+                Next::Try(alpha) => alpha,
+                Next::TakeLargest => {
+                    // Still steeply descending at the largest allowed step: take it.
+                    accept(state, x_trial, g_trial, phi);
+                    return Ok(lo.0);
                 }
-                Some((ah, _, dh)) => {
-                    let width = ah - lo.0;
-                    if width <= 1e-14 * ah.abs().max(1e-300) {
-                        return Err(LineSearchFailure::NoProgress);
-                    }
-                    let trial = if dh.is_finite() && dh > lo.2 {
-                        // secant on the derivative
-                        lo.0 - lo.2 * width / (dh - lo.2)
-                    } else {
-                        lo.0 + 0.5 * width
-                    };
-                    trial.clamp(lo.0 + 0.05 * width, ah - 0.05 * width)
-                }
+                Next::Collapsed => return Err(LineSearchFailure::NoProgress),
             };
         }
         if lo.0 > 0.0 {
@@ -125,13 +107,52 @@ impl LineSearch {
                 x_trial[k] = state.x[k] + lo.0 * dir[k];
             }
             let phi = state.eval(problem, x_trial, g_trial);
-            std::mem::swap(&mut state.x, x_trial);
-            std::mem::swap(&mut state.grad, g_trial);
-            state.energy = phi;
+            accept(state, x_trial, g_trial, phi);
             return Ok(lo.0);
         }
         Err(LineSearchFailure::NoProgress)
     }
+}
+
+/// A point on the line: (alpha, phi, dphi).
+type Trial = (f64, f64, f64);
+
+/// What the search does after a trial that was not accepted.
+enum Next {
+    /// Evaluate at this step.
+    Try(f64),
+    /// No high end yet and the low end is already the largest step allowed.
+    TakeLargest,
+    /// The bracket has shrunk to round-off.
+    Collapsed,
+}
+
+/// The next step: expand while no high end is known, else a secant step on the derivative
+/// inside the bracket, kept a twentieth of its width from either end.
+fn next_step(lo: Trial, hi: Option<Trial>, alpha_max: f64) -> Next {
+    let Some((ah, _, dh)) = hi else {
+        if lo.0 >= alpha_max {
+            return Next::TakeLargest;
+        }
+        return Next::Try((lo.0 * 3.0).min(alpha_max));
+    };
+    let width = ah - lo.0;
+    if width <= 1e-14 * ah.abs().max(1e-300) {
+        return Next::Collapsed;
+    }
+    let trial = if dh.is_finite() && dh > lo.2 {
+        lo.0 - lo.2 * width / (dh - lo.2)
+    } else {
+        lo.0 + 0.5 * width
+    };
+    Next::Try(trial.clamp(lo.0 + 0.05 * width, ah - 0.05 * width))
+}
+
+/// Make the trial point the state.
+fn accept(state: &mut MinState, x_trial: &mut Vec<f64>, g_trial: &mut Vec<f64>, phi: f64) {
+    std::mem::swap(&mut state.x, x_trial);
+    std::mem::swap(&mut state.grad, g_trial);
+    state.energy = phi;
 }
 
 /// Largest step along `dir` that moves no atom (3-block) farther than `max_step`.

@@ -11,16 +11,18 @@
 //! To add a minimiser, implement [`Minimiser`] and add a [`MinimiserKind`] variant.
 
 mod cg;
+mod factor;
 mod fire;
 mod lbfgs;
 mod line_search;
 mod newton;
 
 pub use cg::ConjugateGradient;
+pub use factor::{HessianFactor, LowerFactor};
 pub use fire::Fire;
 pub use lbfgs::Lbfgs;
 pub use line_search::{LineSearch, LineSearchFailure};
-pub use newton::{HessianFactor, LowerFactor, StaleNewton};
+pub use newton::StaleNewton;
 
 use serde::{Deserialize, Serialize};
 

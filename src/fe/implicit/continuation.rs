@@ -5,9 +5,9 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{Equilibrium, IncrementFailure, IncrementReport, Material, QuasiStatic};
+use super::assembly::System;
+use super::{Equilibrium, IncrementFailure, IncrementReport, Material, QuasiStatic, Residual};
 use crate::fe::dynamics::Model;
-use crate::fe::explicit::{Explicit, Inverted};
 
 /// The settings of pseudo-transient continuation ([`QuasiStatic::pseudo_transient`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -23,6 +23,12 @@ impl PseudoTransient {
     const SHIFT_FLOOR: f64 = 1e-6;
     /// Past this the flow has stalled.
     const SHIFT_CEILING: f64 = 1e8;
+
+    /// The shift after a step taken: halved, and dropped below the floor.
+    fn lowered(shift: f64) -> f64 {
+        let half = 0.5 * shift;
+        if half < Self::SHIFT_FLOOR { 0.0 } else { half }
+    }
 }
 
 impl QuasiStatic {
@@ -57,49 +63,29 @@ impl QuasiStatic {
         for step in 1..=pt.max_steps {
             let delta_p = self.prescribed_left(&u, load);
             let system = self.assemble(model, &tangent, &residual.free, &delta_p);
-            let direction = loop {
-                if let Some(x) = system.solve(shift, true) {
-                    break x;
-                }
-                shift = raise(shift);
-                if shift > PseudoTransient::SHIFT_CEILING {
-                    return Err(IncrementFailure::Singular);
-                }
+            let Some(direction) = shifted_solve(&system, &mut shift, raise) else {
+                return Err(IncrementFailure::Singular);
             };
             let moving_grips = delta_p.iter().any(|d| *d != 0.0);
             let trial = self.moved(&u, &direction, &delta_p, 1.0);
-            let f_trial = model.deformation_gradients(&trial);
-            report.evaluations += 1;
+            let (f_trial, outcome) = Self::answer(model, &trial, material, &mut report);
             report.pseudo_steps = step;
-            let outcome = match Explicit::first_inverted(&f_trial) {
-                Some(Inverted { element, det }) => Err(IncrementFailure::Inverted { element, det }),
-                None => material.trial(&f_trial).map_err(IncrementFailure::Material),
-            };
             let taken = outcome.and_then(|r| {
                 model.internal_forces(&r.p, &mut forces);
                 let next = self.residual(&forces);
-                let scale = reference.max(next.reaction_norm).max(f64::MIN_POSITIVE);
-                let work: f64 = (residual.free.iter().zip(&next.free))
-                    .zip(&direction)
-                    .map(|((a, b), d)| 0.5 * (a + b) * d)
-                    .sum();
-                let downhill = moving_grips || work <= 0.0 || next.free_norm < residual.free_norm;
-                if next.free_norm.is_finite() && next.free_norm <= scale && downhill {
-                    Ok((r, next))
-                } else {
-                    Err(IncrementFailure::NotConverged {
+                let downhill = moving_grips || downhill(&residual, &next, &direction);
+                match taken_residual(&next, *reference, downhill) {
+                    Ok(()) => Ok((r, next)),
+                    Err(residual) => Err(IncrementFailure::NotConverged {
                         iterations: step,
-                        residual: next.free_norm / scale,
+                        residual,
                         history: report.residuals.clone(),
-                    })
+                    }),
                 }
             });
             match taken {
                 Ok((r, next)) => {
-                    shift *= 0.5;
-                    if shift < PseudoTransient::SHIFT_FLOOR {
-                        shift = 0.0;
-                    }
+                    shift = PseudoTransient::lowered(shift);
                     (u, f, p, tangent, residual) = (trial, f_trial, r.p, r.tangent, next);
                     *reference = reference.max(residual.reaction_norm);
                     let relative = residual.free_norm / reference.max(f64::MIN_POSITIVE);
@@ -126,13 +112,60 @@ impl QuasiStatic {
                 }
             }
         }
-        match failure {
-            Some(e) if report.residuals.is_empty() => Err(e),
-            _ => Err(IncrementFailure::NotConverged {
-                iterations: pt.max_steps,
-                residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
-                history: report.residuals,
-            }),
+        Err(exhausted(failure, report, pt.max_steps))
+    }
+}
+
+/// The solution of the system shifted by `shift`, raised by `raise` until the shifted
+/// stiffness is positive definite; none past the ceiling.
+fn shifted_solve(system: &System, shift: &mut f64, raise: impl Fn(f64) -> f64) -> Option<Vec<f64>> {
+    loop {
+        if let Some(x) = system.solve(*shift, true) {
+            return Some(x);
+        }
+        *shift = raise(*shift);
+        if *shift > PseudoTransient::SHIFT_CEILING {
+            return None;
         }
     }
+}
+
+/// The failure of an increment whose `max_steps` pseudo-time steps found no equilibrium: the
+/// last step's own failure where none was taken, else the residual it got down to.
+fn exhausted<E>(
+    failure: Option<IncrementFailure<E>>,
+    report: IncrementReport,
+    max_steps: usize,
+) -> IncrementFailure<E> {
+    match failure {
+        Some(e) if report.residuals.is_empty() => e,
+        _ => IncrementFailure::NotConverged {
+            iterations: max_steps,
+            residual: report.residuals.last().copied().unwrap_or(f64::INFINITY),
+            history: report.residuals,
+        },
+    }
+}
+
+/// Whether a pseudo-time step that left the residual `next` is taken: finite, within the
+/// reactions' scale (`reference` or the step's own reactions) and `downhill`; if not, its
+/// residual on that scale.
+fn taken_residual(next: &Residual, reference: f64, downhill: bool) -> Result<(), f64> {
+    let scale = reference.max(next.reaction_norm).max(f64::MIN_POSITIVE);
+    if next.free_norm.is_finite() && next.free_norm <= scale && downhill {
+        Ok(())
+    } else {
+        Err(next.free_norm / scale)
+    }
+}
+
+/// Whether a step along `direction` from the residual `from` to `to` went downhill on the
+/// mesh's energy: the free forces' work along it (trapezoidal) is not positive, or the
+/// residual fell.
+fn downhill(from: &Residual, to: &Residual, direction: &[f64]) -> bool {
+    let work: f64 = (from.free.iter().zip(&to.free))
+        .zip(direction)
+        .map(|((a, b), d)| 0.5 * (a + b) * d)
+        .sum();
+    work <= 0.0 || to.free_norm < from.free_norm
 }

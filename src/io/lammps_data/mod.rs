@@ -9,18 +9,17 @@
 
 use std::path::Path;
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
 use crate::atomistic::{Cell, System};
 use crate::error::base::AtomisticError;
 
-fn err(path: &Path, line: usize, message: impl Into<String>) -> AtomisticError {
-    AtomisticError::DataFile {
-        path: path.display().to_string(),
-        line,
-        message: message.into(),
-    }
-}
+mod header;
+mod lines;
+
+pub use header::MAX_ATOMS;
+use header::{Header, parse_header};
+use lines::{err, parse_f64, parse_int, strip};
 
 /// Read a LAMMPS data file (atomic style) with at most `max_types` atom types.
 pub fn read_data_file(path: &Path, max_types: usize) -> Result<System, AtomisticError> {
@@ -40,44 +39,8 @@ pub fn read_data_file(path: &Path, max_types: usize) -> Result<System, Atomistic
     parse_data(&text, path, max_types)
 }
 
-fn parse_f64(s: Option<&str>, path: &Path, line: usize, what: &str) -> Result<f64, AtomisticError> {
-    let s = s.ok_or_else(|| err(path, line, format!("missing {what}")))?;
-    let v: f64 = s
-        .parse()
-        .map_err(|_| err(path, line, format!("{what}: '{s}' is not a number")))?;
-    if !v.is_finite() {
-        return Err(err(path, line, format!("{what} is not finite ({s})")));
-    }
-    Ok(v)
-}
-
-/// An integer, as wide as a file may write one (an atom count of 2⁶⁴ − 1 is a count too
-/// large, not a word that is no integer; callers check the range).
-fn parse_int(
-    s: Option<&str>,
-    path: &Path,
-    line: usize,
-    what: &str,
-) -> Result<i128, AtomisticError> {
-    let s = s.ok_or_else(|| err(path, line, format!("missing {what}")))?;
-    s.parse()
-        .map_err(|_| err(path, line, format!("{what}: '{s}' is not an integer")))
-}
-
-/// What a data file's header says.
-struct Header {
-    natoms: usize,
-    ntypes: usize,
-    /// The cell matrix (columns the box vectors) and the box's lower corner.
-    h: Matrix3<f64>,
-    cell: Cell,
-    origin: Vector3<f64>,
-}
-
-/// A data file's comment-free, trimmed line.
-fn strip(l: &str) -> String {
-    l.split('#').next().unwrap_or("").trim().to_string()
-}
+/// An atom as its line gives it: type, position and the line's number (atoms by id).
+type AtomLine = (u8, [f64; 3], usize);
 
 /// Parse data-file text; `path` is only used in messages.
 pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, AtomisticError> {
@@ -85,14 +48,28 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     if lines.is_empty() {
         return Err(err(path, 1, "empty file"));
     }
-    let (header, mut k) = parse_header(&lines, path, max_types)?;
+    let (header, k) = parse_header(&lines, path, max_types)?;
     let natoms = header.natoms;
     // Each atom takes a line of its own: slots beyond the lines left in the file are never
     // allocated (a corrupt header may claim 10^18 atoms); such a file fails below, with the
     // count of atoms it does have.
     let slots = natoms.min(lines.len() - k.min(lines.len()));
-    // (type, position, line) by id
-    let mut atoms: Vec<Option<(u8, [f64; 3], usize)>> = vec![None; slots];
+    let mut atoms: Vec<Option<AtomLine>> = vec![None; slots];
+    if !read_sections(&lines, k, path, &header, &mut atoms)? {
+        return Err(err(path, lines.len(), "no Atoms section"));
+    }
+    system_of(atoms, header.cell, path, lines.len())
+}
+
+/// The sections from line index `k` to the end, the Atoms section's atoms into `atoms`;
+/// whether there was an Atoms section.
+fn read_sections(
+    lines: &[&str],
+    mut k: usize,
+    path: &Path,
+    header: &Header,
+    atoms: &mut [Option<AtomLine>],
+) -> Result<bool, AtomisticError> {
     let mut seen_atoms = false;
     while k < lines.len() {
         let l = strip(lines[k]);
@@ -104,15 +81,15 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
         match l.split_whitespace().next().unwrap_or("") {
             "Atoms" => {
                 seen_atoms = true;
-                k = read_atoms(&lines, k, path, &header, &mut atoms)?;
+                k = read_atoms(lines, k, path, header, atoms)?;
             }
             "Masses" => {
-                let end = skip_section(&lines, k);
+                let end = skip_section(lines, k);
                 check_masses(&lines[..end], k, path)?;
                 k = end;
             }
             // (a relaxation has no velocities; the run's dynamics are the finite elements')
-            "Velocities" => k = skip_section(&lines, k),
+            "Velocities" => k = skip_section(lines, k),
             other if seen_atoms && other.parse::<i64>().is_ok() => {
                 return Err(err(
                     path,
@@ -134,21 +111,29 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
             }
         }
     }
-    if !seen_atoms {
-        return Err(err(path, lines.len(), "no Atoms section"));
-    }
+    Ok(seen_atoms)
+}
+
+/// The system of the atoms read, every id present and no two atoms overlapping; a missing
+/// id is reported at the file's last line (`nlines`).
+fn system_of(
+    atoms: Vec<Option<AtomLine>>,
+    cell: Cell,
+    path: &Path,
+    nlines: usize,
+) -> Result<System, AtomisticError> {
+    let natoms = atoms.len();
     let mut types = Vec::with_capacity(natoms);
     let mut positions = Vec::with_capacity(natoms);
     let mut atom_lines = Vec::with_capacity(natoms);
     for (i, a) in atoms.into_iter().enumerate() {
         let (t, r, line) =
-            a.ok_or_else(|| err(path, lines.len(), format!("atom id {} missing", i + 1)))?;
+            a.ok_or_else(|| err(path, nlines, format!("atom id {} missing", i + 1)))?;
         types.push(t);
         positions.push(r);
         atom_lines.push(line);
     }
-    let system =
-        System::new(header.cell, types, positions).map_err(|e| err(path, 0, e.to_string()))?;
+    let system = System::new(cell, types, positions).map_err(|e| err(path, 0, e.to_string()))?;
     if let Some((i, j, d)) = system.closest_pair(MIN_PAIR_DISTANCE) {
         return Err(err(
             path,
@@ -164,182 +149,11 @@ pub fn parse_data(text: &str, path: &Path, max_types: usize) -> Result<System, A
     Ok(system)
 }
 
-/// The largest atom count a data file may declare (RS-cells hold hundreds).
-pub const MAX_ATOMS: usize = 10_000_000;
-
 /// How far outside the cell (in cell lengths, image flags applied) an atom may lie.
 pub const MAX_CELL_LENGTHS: f64 = 100.0;
 
 /// Atoms closer than this (reduced length) overlap: their energy is beyond any glass's.
 pub const MIN_PAIR_DISTANCE: f64 = 0.2;
-
-/// The header, from line 2 to the first section keyword; also returns the index of the
-/// keyword's line.
-fn parse_header(
-    lines: &[&str],
-    path: &Path,
-    max_types: usize,
-) -> Result<(Header, usize), AtomisticError> {
-    let mut natoms: Option<usize> = None;
-    let mut ntypes: Option<usize> = None;
-    let mut bounds: [Option<(f64, f64)>; 3] = [None, None, None];
-    let mut tilt = (0.0, 0.0, 0.0);
-    let mut tilt_line = 0;
-    let mut k = 1;
-    while k < lines.len() {
-        let l = strip(lines[k]);
-        let lineno = k + 1;
-        if l.is_empty() {
-            k += 1;
-            continue;
-        }
-        let words: Vec<&str> = l.split_whitespace().collect();
-        if words.len() == 1 && words[0].chars().next().is_some_and(|c| c.is_alphabetic()) {
-            break; // a section keyword such as "Atoms" or "Masses"
-        }
-        match words.as_slice() {
-            [n, "atoms"] => {
-                let v = parse_int(Some(n), path, lineno, "atom count")?;
-                if v <= 0 || v > MAX_ATOMS as i128 {
-                    return Err(err(
-                        path,
-                        lineno,
-                        format!("atom count must lie in 1..={MAX_ATOMS}, found {v}"),
-                    ));
-                }
-                natoms = Some(v as usize);
-            }
-            [n, "atom", "types"] => {
-                let v = parse_int(Some(n), path, lineno, "atom type count")?;
-                if v <= 0 || v > max_types as i128 {
-                    return Err(err(
-                        path,
-                        lineno,
-                        format!("{v} atom types; the potential has 1..={max_types}"),
-                    ));
-                }
-                ntypes = Some(v as usize);
-            }
-            [lo, hi, dir_lo, dir_hi] if dir_lo.ends_with("lo") && dir_hi.ends_with("hi") => {
-                let (axis, bound) = parse_bounds(lo, hi, dir_lo, dir_hi, path, lineno)?;
-                bounds[axis] = Some(bound);
-            }
-            [xy, xz, yz, "xy", "xz", "yz"] => {
-                tilt_line = lineno;
-                tilt = (
-                    parse_f64(Some(xy), path, lineno, "xy")?,
-                    parse_f64(Some(xz), path, lineno, "xz")?,
-                    parse_f64(Some(yz), path, lineno, "yz")?,
-                );
-            }
-            [n, kind] | [n, _, kind]
-                if ["bonds", "angles", "dihedrals", "impropers", "types"].contains(kind) =>
-            {
-                if parse_int(Some(n), path, lineno, kind)? != 0 {
-                    return Err(err(
-                        path,
-                        lineno,
-                        format!("'{l}': only atom_style atomic is supported"),
-                    ));
-                }
-            }
-            _ => return Err(err(path, lineno, format!("unrecognised header line '{l}'"))),
-        }
-        k += 1;
-    }
-    let natoms = natoms.ok_or_else(|| err(path, k, "header has no 'N atoms' line"))?;
-    let ntypes = ntypes.ok_or_else(|| err(path, k, "header has no 'N atom types' line"))?;
-    let mut lohi = [(0.0, 0.0); 3];
-    for (axis, b) in bounds.iter().enumerate() {
-        lohi[axis] = b.ok_or_else(|| {
-            err(
-                path,
-                k,
-                format!("header has no {0}lo {0}hi line", ["x", "y", "z"][axis]),
-            )
-        })?;
-    }
-    let (lx, ly, lz) = (
-        lohi[0].1 - lohi[0].0,
-        lohi[1].1 - lohi[1].0,
-        lohi[2].1 - lohi[2].0,
-    );
-    let tilt = reduced_tilt(tilt, (lx, ly), path, tilt_line)?;
-    let h = Matrix3::new(lx, tilt.0, tilt.1, 0.0, ly, tilt.2, 0.0, 0.0, lz);
-    let cell = Cell::new(h).map_err(|e| err(path, tilt_line.max(1), e.to_string()))?;
-    let origin = Vector3::new(lohi[0].0, lohi[1].0, lohi[2].0);
-    let header = Header {
-        natoms,
-        ntypes,
-        h,
-        cell,
-        origin,
-    };
-    Ok((header, k))
-}
-
-/// The most box lengths a tilt may span: beyond it the reduction below loses digits.
-const MAX_TILT_LENGTHS: f64 = 1e3;
-
-/// The tilts `(xy, xz, yz)` brought within half a box length, as LAMMPS flips a triclinic box:
-/// the same lattice, so the same periodic glass (atoms keep their positions), with cell
-/// widths that do not vanish. A tilt of more than [`MAX_TILT_LENGTHS`] box lengths is refused
-/// at its line.
-fn reduced_tilt(
-    (mut xy, mut xz, mut yz): (f64, f64, f64),
-    (lx, ly): (f64, f64),
-    path: &Path,
-    line: usize,
-) -> Result<(f64, f64, f64), AtomisticError> {
-    for (name, t, l, ln) in [
-        ("xy", xy, lx, "lx"),
-        ("xz", xz, lx, "lx"),
-        ("yz", yz, ly, "ly"),
-    ] {
-        if t.abs() > MAX_TILT_LENGTHS * l {
-            return Err(err(
-                path,
-                line,
-                format!(
-                    "tilt {name} = {t:e} spans more than {MAX_TILT_LENGTHS} box lengths ({ln} = {l:e}): not a cell to reduce without losing precision"
-                ),
-            ));
-        }
-    }
-    let n = (yz / ly).round();
-    yz -= n * ly;
-    xz -= n * xy;
-    xz -= (xz / lx).round() * lx;
-    xy -= (xy / lx).round() * lx;
-    Ok((xy, xz, yz))
-}
-
-/// A `lo hi xlo xhi` line: the axis and its bounds.
-fn parse_bounds(
-    lo: &str,
-    hi: &str,
-    dir_lo: &str,
-    dir_hi: &str,
-    path: &Path,
-    lineno: usize,
-) -> Result<(usize, (f64, f64)), AtomisticError> {
-    let axis = match dir_lo {
-        "xlo" => 0,
-        "ylo" => 1,
-        "zlo" => 2,
-        other => return Err(err(path, lineno, format!("unknown bound '{other}'"))),
-    };
-    let lo = parse_f64(Some(lo), path, lineno, dir_lo)?;
-    let hi = parse_f64(Some(hi), path, lineno, dir_hi)?;
-    if hi <= lo {
-        return Err(err(
-            path,
-            lineno,
-            format!("{dir_hi} ({hi}) must exceed {dir_lo} ({lo}): zero or negative box length"),
-        ));
-    }
-    Ok((axis, (lo, hi)))
-}
 
 /// Reads the body of an `Atoms` section starting at line index `k` into `atoms` (by id);
 /// returns the index after it.
@@ -506,6 +320,7 @@ pub use write::{LammpsExport, format_data, reduce_tilts, restricted_triclinic, w
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix3;
 
     #[test]
     fn qr_reproduces_general_cell() {

@@ -5,7 +5,8 @@ use std::time::{Duration, Instant};
 use super::observers::Observers;
 use super::runner::Runner;
 use crate::diagnostics::report::write_report;
-use crate::output::run_files::{OutputError, SOLVER_LOG};
+use crate::output::error::OutputError;
+use crate::output::folder::SOLVER_LOG;
 use crate::output::summary::{
     EventCounts, FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
 };

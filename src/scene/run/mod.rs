@@ -43,8 +43,10 @@ use super::points::Points;
 use super::state::LoopState;
 use crate::fe::explicit::Explicit;
 use crate::fe::grips::Drive;
+use crate::output::error::OutputError;
+use crate::output::folder::{FolderLock, RunIdentity, take_folder};
 use crate::output::progress::Progress;
-use crate::output::run_files::{FolderLock, OutputError, RunFiles, RunIdentity, take_folder};
+use crate::output::run_files::RunFiles;
 use crate::output::summary::{Status, Summary};
 use crate::parallel::{Partition, Ranks};
 use crate::rs_cell::Library;
@@ -78,6 +80,47 @@ pub fn run_scene(
     let wall = Instant::now();
     let ranks = crate::parallel::world();
     let out = &options.out_dir;
+    let (mut runner, mut observers) =
+        start(scene, scene_path, library, service, options, ranks, wall)?;
+    runner.points.gather_plastic_events(ranks);
+    runner.s.phases.setup = wall.elapsed().as_secs_f64();
+    let mut solver = solver_for(&runner);
+    let result = (runner.run(&mut *solver, &mut observers, service)).map_err(|e| match e {
+        RunError::Abandoned { step, .. } => RunError::Abandoned {
+            step,
+            checkpoint: observers.checkpoints.last_step,
+            dir: out.display().to_string(),
+        },
+        e => e,
+    });
+    let (status, message) = end_status(&result, &runner, scene);
+    // An interrupted run leaves the final outputs to the run that resumes it.
+    let summary = observers.finish(&mut runner, status, message, wall.elapsed(), service);
+    match (result, summary) {
+        (Ok(()), Ok(s)) => {
+            // A finished run needs no checkpoint; failed and interrupted runs keep theirs.
+            observers.remove_checkpoint(&runner);
+            Ok(s)
+        }
+        (Err(e), Err(RunError::Summary(w))) => Err(e.recorded_by(Err(w))),
+        (Err(e), _) => Err(e),
+        (Ok(()), Err(e)) => Err(e),
+    }
+}
+
+/// The run made ready on every rank: rank 0 takes the folder, every rank builds its runner
+/// and the ranks agree. A new run that could not start says so in its folder; a resume
+/// that could not leaves the interrupted run's summary as it was.
+fn start<'a>(
+    scene: &'a Scene,
+    scene_path: &Path,
+    library: &Library,
+    service: &dyn RunService,
+    options: &RunOptions,
+    ranks: &'static dyn Ranks,
+    wall: Instant,
+) -> Result<(Runner<'a>, Observers), RunError> {
+    let out = &options.out_dir;
     // rank 0 alone takes the folder and writes in it
     let lock = ranks.is_root().then(|| {
         std::fs::create_dir_all(out).map_err(|source| OutputError::Io {
@@ -94,37 +137,28 @@ pub fn run_scene(
             .and_then(|()| Runner::new(scene, scene_path, library, service, options, lock, ranks)),
         Err(e) => Err(e.into()),
     };
-    let (mut runner, mut observers) = match agreed(ranks, runner) {
-        Ok(r) => r,
-        Err(e) => {
-            // A new run that could not start says so in its folder; a resume that could not
-            // leaves the interrupted run's summary as it was.
-            if !ranks.is_root() {
-                return Err(e);
-            }
-            if !took_folder {
-                return Err(e.unrecorded(NoRecord::FolderNotTaken));
-            }
-            if options.resume.is_some() {
-                return Err(e.unrecorded(NoRecord::EarlierKept));
-            }
+    agreed(ranks, runner).map_err(|e| {
+        if !ranks.is_root() {
+            e
+        } else if !took_folder {
+            e.unrecorded(NoRecord::FolderNotTaken)
+        } else if options.resume.is_some() {
+            e.unrecorded(NoRecord::EarlierKept)
+        } else {
             let summary =
                 Summary::setup_failed(&scene.title, e.stage(), e.to_string(), wall.elapsed());
-            return Err(e.recorded_by(summary.write(out)));
+            e.recorded_by(summary.write(out))
         }
-    };
-    runner.points.gather_plastic_events(ranks);
-    runner.s.phases.setup = wall.elapsed().as_secs_f64();
-    let mut solver = solver_for(&runner);
-    let result = (runner.run(&mut *solver, &mut observers, service)).map_err(|e| match e {
-        RunError::Abandoned { step, .. } => RunError::Abandoned {
-            step,
-            checkpoint: observers.checkpoints.last_step,
-            dir: out.display().to_string(),
-        },
-        e => e,
-    });
-    let (status, message) = match &result {
+    })
+}
+
+/// The status and message the summary gives a run that ended with `result`.
+fn end_status(
+    result: &Result<(), RunError>,
+    runner: &Runner,
+    scene: &Scene,
+) -> (Status, Option<String>) {
+    match result {
         Ok(()) if runner.stopped_early => (
             Status::StoppedAtMaxSteps,
             Some(format!(
@@ -135,18 +169,6 @@ pub fn run_scene(
         Ok(()) => (Status::Completed, None),
         Err(e) if e.is_interruption() => (Status::Interrupted, Some(e.to_string())),
         Err(e) => (Status::Failed, Some(e.to_string())),
-    };
-    // An interrupted run leaves the final outputs to the session that resumes it.
-    let summary = observers.finish(&mut runner, status, message, wall.elapsed(), service);
-    match (result, summary) {
-        (Ok(()), Ok(s)) => {
-            // A finished run needs no checkpoint; failed and interrupted runs keep theirs.
-            observers.remove_checkpoint(&runner);
-            Ok(s)
-        }
-        (Err(e), Err(RunError::Summary(w))) => Err(e.recorded_by(Err(w))),
-        (Err(e), _) => Err(e),
-        (Ok(()), Err(e)) => Err(e),
     }
 }
 

@@ -476,25 +476,39 @@ impl Runner<'_> {
         record.reference_force = reference;
         // every evaluation of the mesh, those of the tries that failed included
         let evaluations = (record.point_evaluations - evaluated) / self.model.elements() as u64;
-        record.log.push(LoadStepLog {
+        let line = self.log_line(&report, target - from, evaluations as usize, exact0, start);
+        record.log.push(line);
+        record.equilibrium = Some(eq);
+        self.s.quasi = Some(record);
+        self.say_step(&report);
+        Ok(())
+    }
+
+    /// The log's line for the load step just taken, of `strain_step`, that evaluated the mesh
+    /// `evaluations` times and began at `start` with `exact0` exact relaxations done.
+    fn log_line(
+        &self,
+        report: &StepReport,
+        strain_step: f64,
+        evaluations: usize,
+        exact0: u64,
+        start: Instant,
+    ) -> LoadStepLog {
+        LoadStepLog {
             step: self.s.step,
             strain: self.s.strain,
             stress_mpa: self.s.stress_mpa,
-            strain_step: target - from,
+            strain_step,
             increments: report.increments.len(),
             cuts: report.cuts,
             iterations: report.iterations(),
-            evaluations: evaluations as usize,
+            evaluations,
             stabilized: report.stabilized(),
             pseudo_steps: report.pseudo_steps(),
             residual: report.residual(),
             exact: self.s.exact - exact0,
             seconds: start.elapsed().as_secs_f64(),
-        });
-        record.equilibrium = Some(eq);
-        self.s.quasi = Some(record);
-        self.say_step(&report);
-        Ok(())
+        }
     }
 
     /// The error of a load step from strain `span.0` to `span.1` that found no equilibrium

@@ -12,10 +12,10 @@
 
 mod mode;
 pub mod pool;
+mod settings;
 pub mod slot;
 
 use nalgebra::{Matrix3, Vector3};
-use serde::{Deserialize, Serialize};
 
 use super::check::{MAX_DET_F, MAX_SUBSTEPS, MIN_DET_F, StressError, checked_determinant};
 use super::point::PointState;
@@ -32,94 +32,11 @@ use crate::atomistic::{LennardJones, PairPotential, Request, System, Workspace};
 pub use pool::{
     DEFAULT_FACTOR_MEMORY_MB, FACTOR_CHUNK, FactorPool, FactorTotals, kept_bytes_estimate,
 };
+pub use settings::{
+    DEFAULT_PLASTIC_DISSIPATION, DEFAULT_PLASTIC_STRESS_DROP, Guess, NonConvergencePolicy,
+    ServiceSettings,
+};
 pub use slot::{KeptList, RelaxSlot};
-
-/// What to do when a relaxation stops on its budget instead of the force tolerance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum NonConvergencePolicy {
-    /// Return an error naming the point.
-    Fail,
-    /// Continue from where it stopped with FIRE and four times the budget; fail if that also
-    /// misses the tolerance. (Default.)
-    #[default]
-    RetryThenFail,
-    /// Accept the unconverged state, counting it in the point's `unconverged` counter.
-    Accept,
-}
-
-/// How the relaxation's starting positions are guessed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Guess {
-    /// The last relaxed scaled positions mapped by the new cell (paper eq. 7). (Default.)
-    #[default]
-    CauchyBorn,
-    /// Also continue the last step's non-affine motion, scaled by how far F moved along the
-    /// last step's direction: `s = s_1 + α·(s_1 − s_0)`, `α = ΔF:ΔF_1 / |ΔF_1|²` clamped to
-    /// [0, 2]. Not after a plastic event. Same minima away from instabilities, from a start
-    /// much closer to them on smooth paths.
-    Extrapolate,
-}
-
-/// Settings of the exact service.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ServiceSettings {
-    pub minimiser: MinimiserKind,
-    pub minimise: MinimiseSettings,
-    pub on_nonconvergence: NonConvergencePolicy,
-    /// A relaxation that moves any atom farther than this (reduced length, about a tenth
-    /// of the nearest-neighbour distance) from its Cauchy–Born guess has left the elastic
-    /// basin: it is reported as a plastic event. Elastic steps of |ΔF| = 1e-3 move atoms by
-    /// ~1e-3–1e-2.
-    pub plastic_displacement: f64,
-    /// A relaxation whose step dissipated more than this energy per atom (reduced units) is
-    /// a plastic event, displacement or not: work along the step (trapezoidal in P) less the
-    /// energy gained. On elastic steps of |ΔF| = 1e-3 that is the rule's third-order error:
-    /// median 2e-8, but up to ±2e-5 next to an instability, where the stress curves
-    /// sharply; the smallest events of a 250-atom glass dissipate a few 1e-6
-    /// (docs/model.md).
-    pub plastic_dissipation: f64,
-    /// A relaxation after which the stress along the step's direction, `ΔP:ΔF/|ΔF|`, fell by
-    /// more than this (reduced stress) is a plastic event. Off (`inf`) by default: next to an
-    /// instability the relaxed modulus goes to −∞, and the stress falls on elastic steps.
-    pub plastic_stress_drop: f64,
-    pub guess: Guess,
-    /// Largest change of any component of F relaxed in one go; a larger request is relaxed
-    /// along the straight path from the last F in equal substeps no larger than this, as a
-    /// quasi-static path would be (0: never substep). FE steps change F by ~1e-4.
-    pub max_increment: f64,
-    /// `newton` only: refactorise the Hessian when a step contracts the gradient norm by
-    /// less than this factor (the kept factor has gone stale). Higher: fewer factorisations
-    /// (≈ 20 force evaluations' worth each), more steps on a stale factor.
-    pub refactor_contraction: f64,
-    /// `newton` only: the most memory (MB, per process) the points' kept Hessian factors and
-    /// neighbour lists may hold after a step of a run ([`FactorPool`]; `inf`: no limit).
-    pub factor_memory_mb: f64,
-}
-
-/// Default of [`ServiceSettings::plastic_dissipation`] (reduced energy per atom).
-pub const DEFAULT_PLASTIC_DISSIPATION: f64 = 1e-6;
-/// Default of [`ServiceSettings::plastic_stress_drop`]: off.
-pub const DEFAULT_PLASTIC_STRESS_DROP: f64 = f64::INFINITY;
-
-impl Default for ServiceSettings {
-    fn default() -> Self {
-        Self {
-            minimiser: MinimiserKind::Lbfgs,
-            minimise: MinimiseSettings::default(),
-            on_nonconvergence: NonConvergencePolicy::default(),
-            plastic_displacement: 0.1,
-            plastic_dissipation: DEFAULT_PLASTIC_DISSIPATION,
-            plastic_stress_drop: DEFAULT_PLASTIC_STRESS_DROP,
-            guess: Guess::CauchyBorn,
-            max_increment: 0.02,
-            refactor_contraction: StaleNewton::DEFAULT_CONTRACTION,
-            factor_memory_mb: DEFAULT_FACTOR_MEMORY_MB,
-        }
-    }
-}
 
 /// Whether a relaxation also estimates the relaxed cell's lowest vibrational eigenvalue
 /// (`newton` only: the estimate is preconditioned by the kept Hessian factor). A caller asks
@@ -291,21 +208,12 @@ impl ExactService {
             extrapolate(state, f, &mut system);
         }
         let guess = system.positions.clone();
-        let cutoff = self.potential.cutoff();
-        let mut ws = match state.slots.relax.list.0.take() {
-            Some(ws) if ws.list.cutoff() == cutoff => ws,
-            _ => Box::new(Workspace::new(cutoff, DEFAULT_SKIN)),
-        };
+        let mut ws = self.workspace(state);
         let builds = ws.list.builds();
         let before = state.counters;
         let (report, mut solves) = self.minimise(state, &mut system, &mut ws)?;
         let relaxed = self.stress_of(point, &system, &mut ws, f)?;
-        let max_disp = system
-            .positions
-            .iter()
-            .zip(&guess)
-            .map(|(a, b)| (Vector3::from(*a) - Vector3::from(*b)).norm())
-            .fold(0.0, f64::max);
+        let max_disp = largest_move(&system.positions, &guess);
         let (events, dissipation) = self.event_signals(state, f, &relaxed, max_disp);
         let plastic = events.any();
         state.counters.count_events(events);
@@ -326,14 +234,7 @@ impl ExactService {
             failed_factorisations: after.failed_factorisations - before.failed_factorisations,
             list_builds: ws.list.builds() - builds,
         };
-        // (kept for the point's next relaxation: a rebuilt one relaxes bitwise the same, and a
-        // list is about 107 kB for 250 atoms. With `newton` the run's factor budget holds it
-        // with the factor. Otherwise nothing bounds the lists, so none is kept after a point's
-        // first relaxation: on a large mesh every point relaxes at the first step and most are
-        // then served by the cache, and the run drops the lists of served points)
-        if self.settings.minimiser == MinimiserKind::Newton || state.counters.evaluations > 1 {
-            state.slots.relax.list.0 = Some(ws);
-        }
+        self.keep_workspace(state, ws);
         self.store_history(state, &system, f, &relaxed, plastic);
         let n = system.len() as f64;
         Ok(StressResult {
@@ -354,6 +255,26 @@ impl ExactService {
             seconds: started.elapsed().as_secs_f64(),
             work,
         })
+    }
+
+    /// The point's kept neighbour list, or a new one.
+    fn workspace(&self, state: &mut PointState) -> Box<Workspace> {
+        let cutoff = self.potential.cutoff();
+        match state.slots.relax.list.0.take() {
+            Some(ws) if ws.list.cutoff() == cutoff => ws,
+            _ => Box::new(Workspace::new(cutoff, DEFAULT_SKIN)),
+        }
+    }
+
+    /// Keeps the list for the point's next relaxation: a rebuilt one relaxes bitwise the
+    /// same, and a list is about 107 kB for 250 atoms. With `newton` the run's factor budget
+    /// holds it with the factor. Otherwise nothing bounds the lists, so none is kept after a
+    /// point's first relaxation: on a large mesh every point relaxes at the first step and
+    /// most are then served by the cache, and the run drops the lists of served points.
+    fn keep_workspace(&self, state: &mut PointState, ws: Box<Workspace>) {
+        if self.settings.minimiser == MinimiserKind::Newton || state.counters.evaluations > 1 {
+            state.slots.relax.list.0 = Some(ws);
+        }
     }
 
     /// Minimises at fixed cell with the configured minimiser, applies the non-convergence
@@ -574,4 +495,13 @@ fn extrapolate(state: &PointState, f: &Matrix3<f64>, system: &mut System) {
         r[1] += dr.y;
         r[2] += dr.z;
     }
+}
+
+/// The farthest an atom moved from `guess` to `positions`.
+fn largest_move(positions: &[[f64; 3]], guess: &[[f64; 3]]) -> f64 {
+    positions
+        .iter()
+        .zip(guess)
+        .map(|(a, b)| (Vector3::from(*a) - Vector3::from(*b)).norm())
+        .fold(0.0, f64::max)
 }

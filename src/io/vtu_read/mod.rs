@@ -6,11 +6,14 @@
 //! `Float64`, `Int64`, `Int32` or `UInt8`, little-endian, with UInt64 headers. Anything else is
 //! refused with the file and the array named.
 
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
-use base64::Engine as _;
 use thiserror::Error;
+
+mod decode;
+
+pub use decode::VtuValues;
+use decode::{DecodeError, decode_compressed, decode_raw, from_bytes, parse_ascii};
 
 /// Why a `.vtu` or `.pvd` file could not be read.
 #[derive(Debug, Error)]
@@ -25,40 +28,6 @@ pub enum VtuReadError {
     Xml { path: String, message: String },
     #[error("{path}: {message}")]
     Format { path: String, message: String },
-}
-
-/// The values of one array.
-#[derive(Debug, Clone, PartialEq)]
-pub enum VtuValues {
-    Float64(Vec<f64>),
-    Int64(Vec<i64>),
-    Int32(Vec<i32>),
-    UInt8(Vec<u8>),
-}
-
-impl VtuValues {
-    pub fn len(&self) -> usize {
-        match self {
-            Self::Float64(v) => v.len(),
-            Self::Int64(v) => v.len(),
-            Self::Int32(v) => v.len(),
-            Self::UInt8(v) => v.len(),
-        }
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Every value as `f64` (exact for the integer types mstz writes).
-    pub fn to_f64(&self) -> Vec<f64> {
-        match self {
-            Self::Float64(v) => v.clone(),
-            Self::Int64(v) => v.iter().map(|&x| x as f64).collect(),
-            Self::Int32(v) => v.iter().map(|&x| f64::from(x)).collect(),
-            Self::UInt8(v) => v.iter().map(|&x| f64::from(x)).collect(),
-        }
-    }
 }
 
 /// One named array of a grid: `values.len()` is the point or cell count × `components`.
@@ -154,29 +123,7 @@ pub fn read_pvd(path: &Path) -> Result<Vec<PvdEntry>, VtuReadError> {
 pub fn read_vtu(path: &Path) -> Result<VtuGrid, VtuReadError> {
     let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
     let doc = parse_xml(path, &text)?;
-    let root = doc.root_element();
-    if root.attribute("type") != Some("UnstructuredGrid") {
-        return Err(format_error(path, "not a VTK unstructured grid"));
-    }
-    if root
-        .attribute("byte_order")
-        .is_some_and(|b| b != "LittleEndian")
-    {
-        return Err(format_error(path, "only little-endian files are read"));
-    }
-    if root.attribute("header_type").is_some_and(|h| h != "UInt64") {
-        return Err(format_error(path, "only UInt64 headers are read"));
-    }
-    let zlib = match root.attribute("compressor") {
-        None => false,
-        Some("vtkZLibDataCompressor") => true,
-        Some(other) => {
-            return Err(format_error(
-                path,
-                format!("compressor {other} is not read"),
-            ));
-        }
-    };
+    let zlib = encoding(doc.root_element(), path)?;
     let appended = doc
         .descendants()
         .find(|n| n.has_tag_name("AppendedData"))
@@ -216,20 +163,75 @@ pub fn read_vtu(path: &Path) -> Result<VtuGrid, VtuReadError> {
         ("point", &point_data, n_points),
         ("cell", &cell_data, n_cells),
     ] {
-        for a in arrays {
-            if a.values.len() != n * a.components {
-                return Err(format_error(
-                    path,
-                    format!(
-                        "{what} array '{}' has {} values for {n} {what}s × {}",
-                        a.name,
-                        a.values.len(),
-                        a.components
-                    ),
-                ));
-            }
+        check_lengths(what, arrays, n, path)?;
+    }
+    let (points, tets) = geometry(&points, &cells, (n_points, n_cells), path)?;
+    Ok(VtuGrid {
+        points,
+        tets,
+        point_data,
+        cell_data,
+    })
+}
+
+/// Whether the grid's arrays are zlib-compressed; refuses what this reader does not read
+/// (another data set type, big-endian, 32-bit headers, another compressor).
+fn encoding(root: roxmltree::Node, path: &Path) -> Result<bool, VtuReadError> {
+    if root.attribute("type") != Some("UnstructuredGrid") {
+        return Err(format_error(path, "not a VTK unstructured grid"));
+    }
+    if root
+        .attribute("byte_order")
+        .is_some_and(|b| b != "LittleEndian")
+    {
+        return Err(format_error(path, "only little-endian files are read"));
+    }
+    if root.attribute("header_type").is_some_and(|h| h != "UInt64") {
+        return Err(format_error(path, "only UInt64 headers are read"));
+    }
+    match root.attribute("compressor") {
+        None => Ok(false),
+        Some("vtkZLibDataCompressor") => Ok(true),
+        Some(other) => Err(format_error(
+            path,
+            format!("compressor {other} is not read"),
+        )),
+    }
+}
+
+/// Every array of `arrays` holds `n` tuples of its components (`what`: point or cell).
+fn check_lengths(
+    what: &str,
+    arrays: &[VtuArray],
+    n: usize,
+    path: &Path,
+) -> Result<(), VtuReadError> {
+    for a in arrays {
+        if a.values.len() != n * a.components {
+            return Err(format_error(
+                path,
+                format!(
+                    "{what} array '{}' has {} values for {n} {what}s × {}",
+                    a.name,
+                    a.values.len(),
+                    a.components
+                ),
+            ));
         }
     }
+    Ok(())
+}
+
+/// The points and tetrahedra of the `Points` and `Cells` sections.
+type Geometry = (Vec<[f64; 3]>, Vec<[u32; 4]>);
+
+/// The points and tetrahedra, every corner one of the points.
+fn geometry(
+    points: &[VtuArray],
+    cells: &[VtuArray],
+    (n_points, n_cells): (usize, usize),
+    path: &Path,
+) -> Result<Geometry, VtuReadError> {
     let coords = points
         .first()
         .filter(|a| a.components == 3 && a.values.len() == 3 * n_points)
@@ -256,15 +258,13 @@ pub fn read_vtu(path: &Path) -> Result<VtuGrid, VtuReadError> {
             format!("Cells: point {bad} of {n_points} points"),
         ));
     }
-    Ok(VtuGrid {
-        points: coords.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
-        tets: connectivity
+    Ok((
+        coords.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
+        connectivity
             .chunks_exact(4)
             .map(|t| [t[0] as u32, t[1] as u32, t[2] as u32, t[3] as u32])
             .collect(),
-        point_data,
-        cell_data,
-    })
+    ))
 }
 
 /// Decodes `DataArray` elements of one file.
@@ -321,131 +321,6 @@ impl ArrayReader<'_> {
             values,
         })
     }
-}
-
-/// What is wrong with one array's data.
-#[derive(Debug, Error)]
-enum DecodeError {
-    #[error("'{0}' is not a number")]
-    NotANumber(String),
-    #[error("type '{0}' is not read")]
-    Type(String),
-    #[error("{bytes} bytes are not whole {size}-byte values")]
-    Ragged { bytes: usize, size: usize },
-    #[error("the appended data ends before {0} bytes from offset {1}")]
-    Truncated(usize, usize),
-    #[error("bad base64 at offset {at}: {message}")]
-    Base64 { at: usize, message: String },
-    #[error("a header gives {0} compressed blocks, more than the file holds")]
-    Blocks(u64),
-    #[error("compressed block {block}: {message}")]
-    Inflate { block: usize, message: String },
-}
-
-fn parse_ascii(kind: &str, text: &str) -> Result<VtuValues, DecodeError> {
-    fn all<T: std::str::FromStr>(text: &str) -> Result<Vec<T>, DecodeError> {
-        text.split_whitespace()
-            .map(|w| {
-                w.parse::<T>()
-                    .map_err(|_| DecodeError::NotANumber(w.into()))
-            })
-            .collect()
-    }
-    Ok(match kind {
-        "Float64" => VtuValues::Float64(all(text)?),
-        "Int64" => VtuValues::Int64(all(text)?),
-        "Int32" => VtuValues::Int32(all(text)?),
-        "UInt8" => VtuValues::UInt8(all(text)?),
-        other => return Err(DecodeError::Type(other.into())),
-    })
-}
-
-fn from_bytes(kind: &str, bytes: &[u8]) -> Result<VtuValues, DecodeError> {
-    fn words<const N: usize, T>(bytes: &[u8], f: fn([u8; N]) -> T) -> Result<Vec<T>, DecodeError> {
-        let (chunks, rest) = bytes.as_chunks::<N>();
-        if !rest.is_empty() {
-            return Err(DecodeError::Ragged {
-                bytes: bytes.len(),
-                size: N,
-            });
-        }
-        Ok(chunks.iter().map(|c| f(*c)).collect())
-    }
-    Ok(match kind {
-        "Float64" => VtuValues::Float64(words(bytes, f64::from_le_bytes)?),
-        "Int64" => VtuValues::Int64(words(bytes, i64::from_le_bytes)?),
-        "Int32" => VtuValues::Int32(words(bytes, i32::from_le_bytes)?),
-        "UInt8" => VtuValues::UInt8(bytes.to_vec()),
-        other => return Err(DecodeError::Type(other.into())),
-    })
-}
-
-/// The base64 text of `bytes` bytes (a count read from the file, so any size) starting at
-/// character `at` of `block`, decoded.
-fn decode_at(block: &str, at: usize, bytes: u64) -> Result<Vec<u8>, DecodeError> {
-    let truncated = || DecodeError::Truncated(bytes as usize, at);
-    let chars = bytes
-        .div_ceil(3)
-        .checked_mul(4)
-        .and_then(|c| usize::try_from(c).ok())
-        .ok_or_else(truncated)?;
-    let text = at
-        .checked_add(chars)
-        .and_then(|end| block.get(at..end))
-        .ok_or_else(truncated)?;
-    let mut out = base64::engine::general_purpose::STANDARD
-        .decode(text)
-        .map_err(|e| DecodeError::Base64 {
-            at,
-            message: e.to_string(),
-        })?;
-    let bytes = bytes as usize; // fits: `chars` did
-    if out.len() < bytes {
-        return Err(truncated());
-    }
-    out.truncate(bytes);
-    Ok(out)
-}
-
-fn u64_at(bytes: &[u8], k: usize) -> u64 {
-    u64::from_le_bytes(bytes[8 * k..8 * k + 8].try_into().expect("8 bytes"))
-}
-
-/// An uncompressed appended array: one UInt64 byte count and the data, encoded together.
-fn decode_raw(block: &str, offset: usize) -> Result<Vec<u8>, DecodeError> {
-    let head = decode_at(block, offset, 8)?;
-    let n = u64_at(&head, 0).saturating_add(8);
-    let mut all = decode_at(block, offset, n)?;
-    Ok(all.split_off(8))
-}
-
-/// VTK's compressed layout: a header [blocks, block size, last block's size, each block's
-/// compressed size] encoded on its own, then the compressed blocks encoded together.
-fn decode_compressed(block: &str, offset: usize) -> Result<Vec<u8>, DecodeError> {
-    let first = decode_at(block, offset, 24)?;
-    let blocks = u64_at(&first, 0);
-    if blocks > block.len() as u64 {
-        return Err(DecodeError::Blocks(blocks));
-    }
-    let blocks = blocks as usize;
-    let header_bytes = 8 * (3 + blocks);
-    let header = decode_at(block, offset, header_bytes as u64)?;
-    let sizes: Vec<u64> = (0..blocks).map(|k| u64_at(&header, 3 + k)).collect();
-    let total = sizes.iter().fold(0u64, |a, &s| a.saturating_add(s));
-    let data_at = offset + header_bytes.div_ceil(3) * 4;
-    let data = decode_at(block, data_at, total)?;
-    let mut out = Vec::new();
-    let mut start = 0;
-    for (k, &size) in sizes.iter().enumerate() {
-        let size = size as usize; // their sum fits: `data` holds them
-        let mut z = flate2::read::ZlibDecoder::new(&data[start..start + size]);
-        z.read_to_end(&mut out).map_err(|e| DecodeError::Inflate {
-            block: k,
-            message: e.to_string(),
-        })?;
-        start += size;
-    }
-    Ok(out)
 }
 
 #[cfg(test)]
