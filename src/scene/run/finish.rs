@@ -2,6 +2,9 @@
 
 use std::time::{Duration, Instant};
 
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
 use super::observers::Observers;
 use super::runner::Runner;
 use crate::diagnostics::report::write_report;
@@ -112,26 +115,27 @@ fn solver_summary(q: &QuasiRecord) -> SolverSummary {
 
 /// Every rank's cache counters merged (on rank 0; the others get an empty report).
 fn gathered_cache(mine: &(CacheStats, CacheSamples), ranks: &dyn Ranks) -> CacheReport {
-    let bytes = rmp_serde::to_vec(mine).expect("cache counters serialise");
-    let parts: Vec<(CacheStats, CacheSamples)> = ranks
-        .gather_bytes(&bytes)
-        .unwrap_or_default()
-        .iter()
-        .filter_map(|b| rmp_serde::from_slice(b).ok())
-        .collect();
-    CacheReport::merged(&parts)
+    CacheReport::merged(&gathered_parts(mine, ranks))
 }
 
 /// Every rank's cost table merged (on rank 0; the others get an empty one).
 fn gathered_costs(mine: &ExactCosts, ranks: &dyn Ranks) -> ExactCosts {
-    let bytes = rmp_serde::to_vec(mine).expect("cost table serialises");
     let mut all = ExactCosts::default();
-    for part in ranks.gather_bytes(&bytes).unwrap_or_default() {
-        if let Ok(t) = rmp_serde::from_slice::<ExactCosts>(&part) {
-            all.merge(&t);
-        }
+    for part in gathered_parts(mine, ranks) {
+        all.merge(&part);
     }
     all
+}
+
+/// Every rank's `mine`, in rank order, on rank 0 (the others get none).
+fn gathered_parts<T: Serialize + DeserializeOwned>(mine: &T, ranks: &dyn Ranks) -> Vec<T> {
+    let bytes = rmp_serde::to_vec(mine).expect("a rank's part serialises");
+    ranks
+        .gather_bytes(&bytes)
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|b| rmp_serde::from_slice(b).ok())
+        .collect()
 }
 
 impl Observers {
