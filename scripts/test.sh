@@ -3,7 +3,8 @@
 # Debian machine (LAMMPS for the parity tests, Chromium for the cluster report, meshio in a
 # Python virtual environment for the VTU reader test, maturin and pytest there for the Python
 # module, Open MPI for the MPI build), then runs every test in release mode, the Python
-# module's after the Rust ones, the MPI tests last.
+# module's after the Rust ones, the MPI tests last. Afterwards target/release/mstz is the
+# plain build, as `cargo build --release` makes it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -63,18 +64,24 @@ py_status=${PIPESTATUS[0]}
 set -e
 if [ "$status" -eq 0 ]; then status=$py_status; fi
 # The MPI build (`--features mpi`) and its tests: runs on two and three ranks, bitwise against
-# one. Open MPI and libclang (for the MPI bindings) from Debian when missing. It runs last: it
-# replaces target/release/mstz with the MPI build.
+# one. Open MPI, and libclang for the MPI bindings, from Debian when missing (`libclang-dev`
+# names the release's own LLVM). The MPI build shares the dependencies' artifacts in target/
+# but not the binary's name, so the plain `target/release/mstz` is put back afterwards (a
+# build that is already fresh: cargo only links it again).
 mpi_missing=()
-for pkg in openmpi-bin libopenmpi-dev libclang1-14 libclang-common-14-dev; do
+for pkg in openmpi-bin libopenmpi-dev; do
     dpkg -s "$pkg" >/dev/null 2>&1 || mpi_missing+=("$pkg")
 done
+if ! { ls /usr/lib/llvm-*/lib/libclang*.so* && ls -d /usr/lib/llvm-*/lib/clang/*/include; } >/dev/null 2>&1; then
+    mpi_missing+=(libclang-dev)
+fi
 install_debian "${mpi_missing[@]}"
 echo "[test.sh] $(mpirun --version | head -1)"
 set +e
 cargo test --release --features mpi --test mpi "$@" 2>&1 | tee -a "$log"
 mpi_status=${PIPESTATUS[0]}
 set -e
+cargo build --release --bin mstz
 if [ "$status" -eq 0 ]; then status=$mpi_status; fi
 # cargo's "test result: ok. P passed; F failed" lines, and pytest's "P passed, F failed in T s"
 awk '/^test result:/ {p += $4; f += $6}

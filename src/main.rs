@@ -13,11 +13,15 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    // (with the `mpi` feature a program started by mpirun or srun is one of its ranks; MPI is
-    // finalised when `universe` is dropped, before the process exits)
-    #[cfg(feature = "mpi")]
-    let universe = mstz::parallel::mpi::initialise();
     let args = cli::Cli::parse();
+    // (with the `mpi` feature a command that runs scenes, started by mpirun or srun, is one of
+    // its ranks; MPI is finalised when `universe` is dropped, before the process exits. The
+    // other commands do not pay MPI's start-up)
+    #[cfg(feature = "mpi")]
+    let universe = args
+        .uses_ranks()
+        .then(mstz::parallel::mpi::initialise)
+        .flatten();
     let code = match cli::run(args) {
         Ok(()) => 0,
         // an interrupted run wrote its checkpoint: 130, as after SIGINT

@@ -43,6 +43,12 @@ pub fn request_stop() {
     let _ = REQUESTED_AT.compare_exchange(0, at, Ordering::SeqCst, Ordering::SeqCst);
 }
 
+/// Forgets a stop asked for: a process that runs several scenes one after another (the
+/// Python module) clears it before each.
+pub fn clear_stop() {
+    REQUESTED_AT.store(0, Ordering::SeqCst);
+}
+
 /// Whether a stop was asked for.
 pub fn stop_requested() -> bool {
     REQUESTED_AT.load(Ordering::SeqCst) != 0

@@ -664,3 +664,85 @@ fn an_endless_input_is_refused_at_its_first_bytes() {
     }
     assert!(!out.exists(), "an output was written");
 }
+
+/// The long flags a `--help` text lists (its option lines), less `--help` and `--version`.
+fn flags_of(help: &str) -> Vec<String> {
+    help.lines()
+        .filter(|l| l.trim_start().starts_with('-'))
+        .flat_map(|l| l.split_whitespace().take(3))
+        .filter(|w| w.starts_with("--"))
+        .map(|w| w.trim_end_matches(',').to_string())
+        .filter(|w| w != "--help" && w != "--version")
+        .collect()
+}
+
+/// docs/cli.md describes every flag of every command, in that command's section (the shared
+/// potential and minimiser options in theirs): the page is checked against the binary's own
+/// help, so neither can drift from the other.
+#[test]
+fn docs_cli_describes_every_flag_of_every_command() {
+    let page = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/cli.md"))
+        .expect("docs/cli.md");
+    // the page's sections, each from its heading to the next
+    let mut sections: Vec<(String, String)> = Vec::new();
+    for line in page.lines() {
+        if line.starts_with('#') {
+            sections.push((line.to_string(), String::new()));
+        } else if let Some((_, body)) = sections.last_mut() {
+            body.push_str(line);
+            body.push('\n');
+        }
+    }
+    let section = |heading: &str| -> String {
+        sections
+            .iter()
+            .filter(|(h, _)| h.contains(heading))
+            .map(|(h, b)| format!("{h}\n{b}"))
+            .collect()
+    };
+    let shared = section("Potential options") + &section("Conventions");
+    let commands: &[(&[&str], &str)] = &[
+        (&["library", "build"], "`library build`"),
+        (&["library", "import"], "`library import`"),
+        (&["library", "list"], "`library list`"),
+        (&["library", "export"], "`library export`"),
+        (&["point"], "`mstz point`"),
+        (&["aqs"], "`mstz aqs`"),
+        (&["run"], "`mstz run`"),
+        (&["ablate"], "`mstz ablate`"),
+        (&["reproduce"], "`mstz reproduce`"),
+        (&["report", "clusters"], "`mstz report clusters`"),
+        (&["analyse", "curve"], "`mstz analyse`"),
+        (&["analyse", "bands"], "`mstz analyse`"),
+        (&["analyse", "compare"], "`mstz analyse`"),
+        (&["analyse", "summary"], "`mstz analyse`"),
+        (&["analyse", "curves"], "`mstz analyse`"),
+        (&["stress-test"], "`mstz stress-test`"),
+        (&["mesh", "info"], "`mstz mesh info`"),
+        (&["cache", "info"], "`mstz mesh info`"),
+    ];
+    let mut missing = Vec::new();
+    for (args, heading) in commands {
+        let text = section(heading);
+        assert!(!text.is_empty(), "docs/cli.md has no section {heading}");
+        let mut call = args.to_vec();
+        call.push("--help");
+        let (ok, help, err) = mstz(&call);
+        assert!(ok, "mstz {}: {err}", call.join(" "));
+        let flags = flags_of(&help);
+        assert!(
+            !flags.is_empty() || args[0] == "cache",
+            "no flags read from {help}"
+        );
+        for flag in flags {
+            if !text.contains(&flag) && !shared.contains(&flag) {
+                missing.push(format!("mstz {} {flag}", args.join(" ")));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "flags the binary has and docs/cli.md does not describe:\n{}",
+        missing.join("\n")
+    );
+}

@@ -4,6 +4,8 @@
 
 mod common;
 
+use std::path::Path;
+
 use common::{mat, reference_glass, rel_diff, run_lammps, scratch};
 use nalgebra::Matrix3;
 
@@ -183,5 +185,62 @@ fn lammps_reads_our_dumps_as_the_same_configuration() {
     assert!(
         (p_mstz - p_lmp).abs() < 1e-9 * s.abs().max(),
         "pressure {p_mstz} vs LAMMPS {p_lmp}"
+    );
+}
+
+/// scripts/quench-glass.lmp quenches a glass with mstz's potential (fast, for the test) and
+/// writes a data file `mstz library import` takes: the imported cell, relaxed by mstz at the
+/// file's cell, has LAMMPS's energy of its inherent structure.
+#[test]
+fn a_glass_quenched_by_the_shipped_lammps_input_imports_with_its_energy() {
+    let dir = scratch("quench-glass");
+    let data = dir.join("glass.data");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/quench-glass.lmp");
+    let out = std::process::Command::new(common::lammps_binary())
+        .args(["-in", script.to_str().unwrap(), "-log", "none", "-nocite"])
+        .args(["-var", "seed", "7", "-var", "rate", "0.1"])
+        .args(["-var", "out", data.to_str().unwrap()])
+        .current_dir(&dir)
+        .output()
+        .expect("LAMMPS runs");
+    let log = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "LAMMPS failed:\n{log}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lammps: f64 = log
+        .lines()
+        .find_map(|l| l.strip_prefix("QUENCHED "))
+        .unwrap_or_else(|| panic!("no QUENCHED line:\n{log}"))
+        .trim()
+        .parse()
+        .expect("an energy");
+    let lib = dir.join("glass.mstzlib");
+    let (ok, _, err) = common::mstz(&[
+        "library",
+        "import",
+        data.to_str().unwrap(),
+        "--out",
+        lib.to_str().unwrap(),
+    ]);
+    assert!(ok, "import failed: {err}");
+    let (ok, listing, err) = common::mstz(&[
+        "library",
+        "list",
+        "--library",
+        lib.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let listing: serde_json::Value = serde_json::from_str(&listing).expect("JSON");
+    let mstz = listing["cells"][0]["energy_per_atom"]
+        .as_f64()
+        .expect("an energy");
+    // a glass, not a gas or a crystal's energy
+    assert!(lammps < -6.0 && lammps > -7.5, "LAMMPS {lammps}");
+    assert!(
+        (mstz - lammps).abs() < 1e-8,
+        "mstz {mstz} against LAMMPS {lammps} per atom"
     );
 }

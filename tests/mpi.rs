@@ -407,3 +407,37 @@ fn a_rank_that_dies_ends_the_run_with_an_error_not_a_hang() {
     std::io::Read::read_to_string(child.stderr.as_mut().expect("stderr"), &mut err).ok();
     assert!(err.contains("signal 9") || err.contains("Killed"), "{err}");
 }
+
+/// scripts/slurm-run.sh outside Slurm: the run line a batch job gives `srun`, through
+/// `mpirun` on two ranks (no Slurm daemon runs here).
+#[test]
+fn the_batch_script_runs_a_scene_over_two_ranks() {
+    let out = scratch("mpi-batch").join("run");
+    let lib = format!("library=\"{}\"", library().display());
+    let mut sets = vec!["--set".to_string(), lib];
+    for s in [
+        "mesh.divisions=[2,2,2]",
+        "time.max_steps=20",
+        "output.fields_at=[]",
+    ] {
+        sets.extend(["--set".to_string(), s.to_string()]);
+    }
+    let status = Command::new("bash")
+        .arg("scripts/slurm-run.sh")
+        .arg(CUBE)
+        .arg(&out)
+        .args(&sets)
+        .arg("--quiet")
+        .env("MSTZ", env!("CARGO_BIN_EXE_mstz"))
+        .env("MSTZ_RANKS", "2")
+        .env("MSTZ_MPIRUN_OPTIONS", "--allow-run-as-root --oversubscribe")
+        .env("MSTZ_THREADS", "1")
+        .env_remove("SLURM_JOB_ID")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("bash runs the script");
+    assert!(status.success(), "{status}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "stopped-at-max-steps", "{s}");
+    assert_eq!(s["ranks"]["ranks"], 2, "{s}");
+}

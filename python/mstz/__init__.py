@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _mstz
 
-__all__ = ["Library", "Cell", "aqs", "read_run", "AQS_COLUMNS", "__version__"]
+__all__ = ["Library", "Cell", "aqs", "run", "read_run", "AQS_COLUMNS", "__version__"]
 
 __version__: str = _mstz.__version__
 AQS_COLUMNS: tuple = tuple(_mstz.AQS_COLUMNS)
@@ -237,6 +237,61 @@ def aqs(cell: Cell, path: str = "shear-xz", max: float = 0.25, step: float = 1e-
     """
     return _mstz.aqs(cell._inner, path, max, step, minimiser, ftol, max_iterations, progress)
 
+
+
+def _toml(value: Any) -> str:
+    """A Python value as the TOML text of a scene value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+    raise TypeError(f"{value!r}: not a scene value (bool, number, string, list or dict)")
+
+
+def run(
+    scene: Path,
+    set: Union[None, Dict[str, Any], "list[str]"] = None,
+    out: Optional[Path] = None,
+    threads: Optional[int] = None,
+    progress: bool = False,
+    overwrite: bool = False,
+    resume: bool = False,
+    fields: bool = True,
+) -> Dict[str, Any]:
+    """Run a scene file as ``mstz run`` does and return its folder's data (``read_run``).
+
+    ``set`` overrides scene values, as ``--set``: a dict (``{"mesh.divisions": [2, 2, 2]}``)
+    or ``KEY=VALUE`` strings. ``out`` is the run folder (default ``runs/<scene stem>``);
+    ``threads`` the worker threads (default all cores); ``progress`` draws the progress bar on
+    stderr; ``overwrite`` deletes an earlier run's outputs in ``out`` first; ``resume``
+    continues the run in ``out`` from its checkpoint (``scene`` and ``set`` are then the
+    checkpoint's). The GIL is released while the run goes on; Ctrl-C stops it at the end of its
+    step with a checkpoint (resume it with ``resume=True``) and raises KeyboardInterrupt.
+    A run that fails raises ValueError (or OSError for a file it cannot read or write) with
+    mstz's message; its summary.json says where it stopped.
+    """
+    if set is None:
+        sets = []
+    elif isinstance(set, dict):
+        sets = [f"{k}={_toml(v)}" for k, v in set.items()]
+    else:
+        sets = [str(s) for s in set]
+    dir = _mstz.run(
+        fspath(scene),
+        sets,
+        None if out is None else fspath(out),
+        threads,
+        progress,
+        overwrite,
+        resume,
+    )
+    return read_run(dir, fields=fields)
 
 def read_run(dir: Path, fields: bool = True) -> Dict[str, Any]:
     """A run folder's data.

@@ -4,6 +4,7 @@
 //! floats; arrays come back as numpy arrays.
 
 mod cell;
+mod launch;
 mod run;
 
 use numpy::{PyArray1, PyArrayMethods};
@@ -90,6 +91,7 @@ fn _mstz(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<cell::Library>()?;
     m.add_class::<cell::Cell>()?;
     m.add_function(wrap_pyfunction!(run::aqs, m)?)?;
+    m.add_function(wrap_pyfunction!(launch::run, m)?)?;
     m.add_function(wrap_pyfunction!(run::read_run, m)?)?;
     m.add_function(wrap_pyfunction!(run::read_fields, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

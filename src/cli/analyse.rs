@@ -16,7 +16,9 @@ pub enum AnalyseCommand {
     /// Per leg of the loading program: modulus, 0.2 %-offset yield and peak stress of load
     /// legs, residual strain of unload legs (from stress_strain.csv).
     Curve {
+        /// Run folder (holds stress_strain.csv and summary.json).
         run_dir: PathBuf,
+        /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -24,6 +26,7 @@ pub enum AnalyseCommand {
     /// (maps/*.csv): elements above a quantile of the equivalent shear strain, split at
     /// the notch, each fitted with a line.
     Bands {
+        /// Run folder (holds maps/*.csv).
         run_dir: PathBuf,
         /// Elements above this quantile of the field belong to the bands.
         #[arg(long, default_value_t = 0.9)]
@@ -31,6 +34,7 @@ pub enum AnalyseCommand {
         /// x (m) splitting left and right band (default: the middle of the map).
         #[arg(long)]
         split_x: Option<f64>,
+        /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -38,7 +42,9 @@ pub enum AnalyseCommand {
     /// of the nominal stress over the time both cover, the reference interpolated), the
     /// field error of the final element stresses, and wall time and exact relaxations.
     Compare {
+        /// The reference run folder.
         reference: PathBuf,
+        /// The run folder compared with it.
         run: PathBuf,
         /// Compare up to the time the reference first reaches this nominal strain.
         #[arg(long, conflicts_with = "until_peak")]
@@ -46,12 +52,14 @@ pub enum AnalyseCommand {
         /// Compare up to the time of the reference's peak stress.
         #[arg(long)]
         until_peak: bool,
+        /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
     /// A run's summary.json, read and checked: all of it (JSON), or one key (`--get status`,
     /// `--get cache.hit_rate`) printed bare, for scripts.
     Summary {
+        /// Run folder (holds summary.json).
         run_dir: PathBuf,
         /// A key, dotted for nested ones.
         #[arg(long)]
@@ -62,8 +70,10 @@ pub enum AnalyseCommand {
         /// Run folders.
         #[arg(required = true)]
         run_dirs: Vec<PathBuf>,
+        /// PNG file to write.
         #[arg(long)]
         out: PathBuf,
+        /// Title above the plot (default: none).
         #[arg(long, default_value = "")]
         title: String,
         /// Labels of the curves, in order (default: the folder names).

@@ -26,6 +26,7 @@ pub struct AqsArgs {
     /// A LAMMPS data file or library:K.
     #[arg(long)]
     pub cell: String,
+    /// Deformation path: the strain component and its program.
     #[arg(long, value_enum)]
     pub path: Path,
     /// Largest strain.
@@ -41,6 +42,7 @@ pub struct AqsArgs {
     /// Output CSV.
     #[arg(long)]
     pub out: PathBuf,
+    /// Library file for library:K (default: cache/library.mstzlib, built on first use).
     #[arg(long)]
     pub library: Option<PathBuf>,
 }

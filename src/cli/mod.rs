@@ -71,7 +71,8 @@ pub enum Command {
     },
     /// Numerical-stability stress tests: each case must end in a defined outcome.
     StressTest(stress_test::StressTestArgs),
-    /// Measure a run: yield stresses and residual strains per leg, shear-band geometry.
+    /// Measure runs: yield stresses and residual strains per leg (curve), shear bands (bands),
+    /// run against run (compare), summary.json's values (summary), curves in one plot (curves).
     Analyse {
         #[command(subcommand)]
         what: analyse::AnalyseCommand,
@@ -81,6 +82,18 @@ pub enum Command {
         #[command(subcommand)]
         what: report::ReportCommand,
     },
+}
+
+impl Cli {
+    /// Whether the command runs scenes, and so may be one of several MPI ranks: only these
+    /// start MPI in a build with the `mpi` feature, the others run as plain processes.
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    pub fn uses_ranks(&self) -> bool {
+        matches!(
+            self.command,
+            None | Some(Command::Run(_) | Command::Ablate(_) | Command::Reproduce(_))
+        )
+    }
 }
 
 pub fn run(cli: Cli) -> Result<()> {

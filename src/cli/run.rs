@@ -23,10 +23,11 @@ pub struct RunArgs {
     /// `checkpoint.max_factor_mb`).
     #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["scene", "out", "overrides"])]
     pub resume: Option<PathBuf>,
-    /// Run folder (default: runs/<scene name>).
+    /// Run folder (default: runs/<the scene file's name without .toml>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override a scene value, e.g. --set loading.rate=1e8 --set mesh.divisions=[2,2,2].
+    /// Override a scene value, e.g. --set loading.rate=1e8 --set 'mesh.divisions=[2,2,2]'
+    /// (quote values with brackets or spaces for the shell).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
     /// Worker threads for the quadrature points (default: all cores).
