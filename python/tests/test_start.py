@@ -53,11 +53,17 @@ def test_ctrl_c_stops_at_a_checkpoint_and_resume_finishes(library_path, tmp_path
             time.sleep(0.01)
         os.kill(os.getpid(), signal.SIGINT)
 
+    # (a shell that starts a job in the background ignores SIGINT for it, and Python keeps an
+    # ignored SIGINT ignored: Ctrl-C's own handler, for the test)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
     watcher = threading.Thread(target=ctrl_c_after_the_first_checkpoint, daemon=True)
     watcher.start()
-    with pytest.raises(KeyboardInterrupt):
-        mstz.run(SCENE, set=sets, out=out, threads=1)
-    watcher.join(timeout=5)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            mstz.run(SCENE, set=sets, out=out, threads=1)
+    finally:
+        watcher.join(timeout=5)
+        signal.signal(signal.SIGINT, before)
     summary = mstz.read_run(out, fields=False)["summary"]
     assert summary["status"] == "interrupted", summary
     done = mstz.run(SCENE, out=out, resume=True, threads=1, fields=False)
