@@ -65,9 +65,10 @@ set -e
 if [ "$status" -eq 0 ]; then status=$py_status; fi
 # The MPI build (`--features mpi`) and its tests: runs on two and three ranks, bitwise against
 # one. Open MPI, and libclang for the MPI bindings, from Debian when missing (`libclang-dev`
-# names the release's own LLVM). The MPI build shares the dependencies' artifacts in target/
-# but not the binary's name, so the plain `target/release/mstz` is put back afterwards (a
-# build that is already fresh: cargo only links it again).
+# names the release's own LLVM). The MPI build writes its binary over target/release/mstz, so
+# afterwards the plain binary is built again exactly as `cargo build --release` makes it
+# (about 2 minutes on 2 cores: without the dev-dependencies a few dependencies are built
+# with other features; a target directory of its own for MPI would rebuild them all).
 mpi_missing=()
 for pkg in openmpi-bin libopenmpi-dev; do
     dpkg -s "$pkg" >/dev/null 2>&1 || mpi_missing+=("$pkg")
