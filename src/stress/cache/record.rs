@@ -187,7 +187,7 @@ impl CachedService {
             } else if track.branch == 0
                 && let Some(k) = self.cell_curvature(state.cell_id)
             {
-                // Not yet measurable on the path: the cell's zero-strain curvature.
+                // The path has no curvature of its own here: the cell's zero-strain one.
                 curvature = k.quadratic(&direction);
                 change += curvature * n2;
             }
