@@ -1,14 +1,14 @@
 //! `run`: a scene run from Python into its folder, as `mstz run` runs it, with the GIL
 //! released while it runs and Ctrl-C asking it to checkpoint and stop.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
 use mstz::scene::Scene;
-use mstz::scene::launch::{Launch, Start, launch};
+use mstz::scene::launch::{Launch, Start, default_run_folder, launch};
 
 use crate::to_py;
 
@@ -30,10 +30,7 @@ pub fn run(
     overwrite: bool,
     resume: bool,
 ) -> PyResult<PathBuf> {
-    let out = out.unwrap_or_else(|| {
-        let stem = scene.file_stem().map(|s| s.to_string_lossy().into_owned());
-        Path::new("runs").join(stem.unwrap_or_else(|| "scene".into()))
-    });
+    let out = out.unwrap_or_else(|| default_run_folder(&scene));
     let (parsed, scene_path, start) = if resume {
         let ck = mstz::scene::checkpoint::Checkpoint::load(&out).map_err(to_py)?;
         (

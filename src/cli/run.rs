@@ -9,7 +9,7 @@ use mstz::scene::Scene;
 use mstz::scene::checkpoint::Checkpoint;
 use mstz::scene::error::NoRecord;
 pub use mstz::scene::launch::Start;
-use mstz::scene::launch::{Launch, launch};
+use mstz::scene::launch::{Launch, default_run_folder, launch};
 use mstz::scene::run::RunError;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -74,14 +74,10 @@ pub fn run(args: RunArgs) -> Result<()> {
         .clone()
         .expect("clap requires SCENE without --resume");
     let scene = Scene::load(&scene_file, &args.overrides)?;
-    let stem = scene_file
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "scene".into());
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| Path::new("runs").join(stem));
+        .unwrap_or_else(|| default_run_folder(&scene_file));
     finish(run_loaded(
         &scene,
         &scene_file,

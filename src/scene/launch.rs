@@ -27,6 +27,15 @@ pub enum Start {
     Resume(Box<Checkpoint>),
 }
 
+/// The run folder of a scene file when none is given: `runs/<the file's name without .toml>`.
+pub fn default_run_folder(scene_file: &Path) -> PathBuf {
+    let stem = scene_file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    Path::new("runs").join(stem)
+}
+
 /// What a run needs besides its scene.
 pub struct Launch<'a> {
     pub scene: &'a Scene,
