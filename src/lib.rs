@@ -21,7 +21,7 @@
 //!    ablations) for `mstz analyse`, `mstz ablate`, [`reproduce`] and the Python module;
 //!    [`diagnostics`] label STZ clusters; [`stability`] stress-tests the numerics.
 //!
-//! The modules stand in layers (tests/shape.rs keeps them): the base ([`files`], [`stop`],
+//! The modules stand in layers (tests/shape.rs keeps them): the base ([`files`], [`stop`], [`version`],
 //! [`parallel`], [`error`], [`units`]), the physics ([`atomistic`], [`fe`], [`io`],
 //! [`rs_cell`], [`stress`]), then [`output`], [`diagnostics`], [`scene`], [`analysis`] and
 //! [`stability`], [`reproduce`]; each imports only from below. docs/architecture.md maps the
@@ -48,3 +48,4 @@ pub mod stability;
 pub mod stop;
 pub mod stress;
 pub mod units;
+pub mod version;

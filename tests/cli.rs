@@ -746,3 +746,29 @@ fn docs_cli_describes_every_flag_of_every_command() {
         missing.join("\n")
     );
 }
+
+/// README stays a front page: at most 200 lines, with the two set-up commands, and the CI
+/// entry point runs the same test command it gives; `mstz --version` names the commit.
+#[test]
+fn readme_gives_the_two_commands_ci_runs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let lines = readme.lines().count();
+    assert!(lines <= 200, "README.md has {lines} lines");
+    for command in ["cargo run --release", "scripts/test.sh"] {
+        assert!(
+            readme.lines().any(|l| l.starts_with(command)),
+            "README.md gives no line starting with `{command}`"
+        );
+    }
+    let ci = std::fs::read_to_string(root.join(".ci/run")).unwrap();
+    assert!(ci.contains("scripts/test.sh"), "{ci}");
+    let (ok, out, err) = mstz(&["--version"]);
+    assert!(ok, "{err}");
+    assert_eq!(
+        out.trim(),
+        format!("mstz {}", mstz::version::VERSION),
+        "{out}"
+    );
+    assert!(!mstz::version::COMMIT.is_empty());
+}

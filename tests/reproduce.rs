@@ -174,6 +174,12 @@ fn a_tiny_reproduction_runs_and_writes_its_page() {
         assert!(text.contains(&want), "page lacks {want:?}:\n{text}");
     }
     assert!(dir.join("page/fig/exact.png").is_file());
+    // Each example's section says when and by which build it was made; the run times do not.
+    assert_eq!(text.matches("\n*Generated on 20").count(), 3, "{text}");
+    assert!(
+        text.contains(&format!("mstz {}", mstz::version::VERSION)),
+        "{text}"
+    );
 
     // Again: every run is kept, none remade, and the page is the same but for nothing.
     let (ok, _, err) = mstz(&["reproduce", m]);
@@ -188,7 +194,10 @@ fn a_tiny_reproduction_runs_and_writes_its_page() {
     assert!(ok, "{err}");
     let spliced = std::fs::read_to_string(&page).unwrap();
     assert!(spliced.contains("Two rates (edited by hand);"), "{spliced}");
-    assert!(spliced.contains("Only example B was rerun"), "{spliced}");
+    assert!(
+        spliced.contains("Example B was regenerated on"),
+        "{spliced}"
+    );
     assert!(spliced.contains("## Example B") && spliced.contains("## Run times"));
 
     // --list says what each folder holds.

@@ -216,6 +216,10 @@ fn results_do_not_depend_on_the_thread_count() {
         assert_eq!(summary["status"], "completed");
         assert_eq!(summary["threads"].to_string(), threads);
         assert!(summary["steps"].as_u64().unwrap() > 3);
+        // It says which build wrote it and when the run started (RFC 3339, UTC).
+        assert_eq!(summary["written_by"], mstz::version::VERSION);
+        let started = summary["started_utc"].as_str().unwrap();
+        assert!(started.len() >= 20 && started.ends_with('Z'), "{started}");
         relaxation_times_are_consistent(&summary);
         csvs.push(std::fs::read_to_string(out.join("stress_strain.csv")).unwrap());
     }
@@ -388,6 +392,12 @@ set = ["cache.enabled=true", "cache.recheck_fraction=0.0"]
     assert!(md.contains("### Where the relaxation time went"), "{md}");
     assert!(md.contains("### Plastic events and the cache"), "{md}");
     assert!(md.contains("sampled from 3 exact runs"), "{md}");
+    // It says how, when and by which build it was made; every variant ran in this one.
+    assert!(md.contains("Made with `mstz ablate "), "{md}");
+    assert!(
+        md.contains("Runs: every variant 20") && md.contains(mstz::version::VERSION),
+        "{md}"
+    );
     // A mistake in a variant's overrides is named before anything runs.
     std::fs::write(
         &file,

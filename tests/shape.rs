@@ -469,7 +469,7 @@ fn every_file_a_source_comment_names_exists() {
 /// alone; the scenes run it; analysis reads what the scenes wrote; the CLI (src/cli, the
 /// binary) is above everything.
 const LAYERS: &[&[&str]] = &[
-    &["files", "stop", "parallel"],
+    &["files", "stop", "parallel", "version"],
     &["error"],
     &["units"],
     &["atomistic", "fe"],

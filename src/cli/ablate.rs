@@ -63,6 +63,8 @@ struct Row {
     /// The largest curve difference from the exact runs (other than itself), over the run
     /// and up to the peak.
     vs_exact: (f64, f64),
+    /// When and by which build the run was made (its summary's start date and `written_by`).
+    made: String,
 }
 
 /// The four relaxation times as CSV fields, in the header's order.
@@ -113,7 +115,8 @@ pub fn run(args: AblateArgs) -> Result<()> {
     std::fs::create_dir_all(&out)?;
     mstz::io::write_atomically(&out.join("ablation.csv"), table.csv().as_bytes())?;
     write_plots(&spec, &out, &title, &table)?;
-    let md = table.markdown(&spec, &title, &reference.name)?;
+    let made = provenance(&args.file, &rows);
+    let md = table.markdown(&spec, &title, &made, &reference.name)?;
     mstz::io::write_atomically(&out.join("ablation.md"), md.as_bytes())?;
     println!("{md}");
     println!(
@@ -221,6 +224,7 @@ fn compare_variants(spec: &AblationSpec, out: &Path, reference: &Path) -> Result
             events: summary.plastic_events,
             events_by: summary.plastic_events_by,
             vs_exact: (f64::NAN, f64::NAN),
+            made: made(&summary),
         });
     }
     Ok(rows)
@@ -319,9 +323,15 @@ impl<'a> Table<'a> {
         csv
     }
 
-    fn markdown(&self, spec: &AblationSpec, title: &str, reference: &str) -> Result<String> {
+    fn markdown(
+        &self,
+        spec: &AblationSpec,
+        title: &str,
+        made: &str,
+        reference: &str,
+    ) -> Result<String> {
         let mut md = format!(
-            "# Ablation: {title}\n\nScene `{}`, common overrides `{}`. Reference: `{reference}`. Noise floor: {}.\n\n",
+            "# Ablation: {title}\n\n{made}\n\nScene `{}`, common overrides `{}`. Reference: `{reference}`. Noise floor: {}.\n\n",
             spec.scene.display(),
             spec.set.join(" "),
             noise_floor_text(self.floor)
@@ -492,6 +502,46 @@ fn write_plots(spec: &AblationSpec, out: &Path, title: &str, table: &Table) -> R
     Ok(())
 }
 
+/// "date, mstz version (commit …)" of a run, from its summary ("unknown" for what a
+/// summary of an older build lacks).
+fn made(s: &Summary) -> String {
+    let date = s.started_utc.get(..10).unwrap_or("started unknown");
+    let by = if s.written_by.is_empty() {
+        "unknown"
+    } else {
+        &s.written_by
+    };
+    format!("{date}, mstz {by}")
+}
+
+/// The page's first line: the command, when and on what it was made, and when and by which
+/// build each variant ran (variants read from earlier runs keep theirs).
+fn provenance(file: &Path, rows: &[Row]) -> String {
+    let mut groups: Vec<(&str, Vec<String>)> = Vec::new();
+    for r in rows {
+        let name = format!("`{}`", r.name);
+        match groups.iter_mut().find(|g| g.0 == r.made) {
+            Some(g) => g.1.push(name),
+            None => groups.push((&r.made, vec![name])),
+        }
+    }
+    let runs: Vec<String> = match groups.as_slice() {
+        [(made, _)] => vec![format!("every variant {made}")],
+        _ => groups
+            .iter()
+            .map(|(made, names)| format!("{} {made}", names.join(", ")))
+            .collect(),
+    };
+    format!(
+        "Made with `mstz ablate {}` on {} ({} cores), mstz {}. Runs: {}.",
+        file.display(),
+        mstz::reproduce::today_utc(),
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
+        mstz::version::VERSION,
+        runs.join("; ")
+    )
+}
+
 /// The header's account of the noise floor: the exact runs it was sampled from, and the
 /// spread of their pairwise differences.
 fn noise_floor_text(floor: &NoiseFloor) -> String {
@@ -508,13 +558,14 @@ fn noise_floor_text(floor: &NoiseFloor) -> String {
     }
     let pct = |x: f64| format!("{:.3} %", 100.0 * x);
     format!(
-        "sampled from {} exact runs ({}), {} pairs: over the run the largest pairwise \
+        "sampled from {} exact runs ({}), {} pair{}: over the run the largest pairwise \
          difference is {} (smallest {}, median {}), up to the peak {} (smallest {}, median \
          {}). A variant is within the floor when its difference from every exact run is no \
          larger than the largest among them",
         floor.runs.len(),
         names.join(", "),
         floor.pairs.len(),
+        if floor.pairs.len() == 1 { "" } else { "s" },
         pct(floor.over_run.max),
         pct(floor.over_run.min),
         pct(floor.over_run.median),

@@ -28,11 +28,11 @@ use mstz::rs_cell::{Library, default_library_path};
 #[derive(Debug, Parser)]
 #[command(
     name = "mstz",
-    version,
+    version = mstz::version::VERSION,
     about,
     long_about = None,
     after_help = "With no command, mstz runs the default job: it builds the default RS-cell \
-                  library under cache/ if it is missing (16 glasses, a few minutes), then runs \
+                  library under cache/ if it is missing (16 glasses, about a minute on 2 cores), then runs \
                   the embedded scene configs/default.toml (a 48-element cube loaded to 8 %, \
                   unloaded, compressed to -4 % and unloaded) into runs/default, and prints \
                   where its plot and ParaView series are."

@@ -201,6 +201,11 @@ impl RunFiles {
         }
     }
 
+    /// The run's identity: its id and when it started.
+    pub fn identity(&self) -> &RunIdentity {
+        &self.state.identity
+    }
+
     /// The outputs written so far.
     pub fn outputs(&self) -> &[String] {
         &self.state.outputs

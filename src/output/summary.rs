@@ -111,6 +111,13 @@ impl std::fmt::Display for Status {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub title: String,
+    /// The build that wrote it: version and git commit, as `mstz --version` prints them.
+    #[serde(default)]
+    pub written_by: String,
+    /// When the run started (UTC, RFC 3339; a resumed run keeps its first start; empty for
+    /// a run that failed before its folder was made).
+    #[serde(default)]
+    pub started_utc: String,
     pub status: Status,
     /// What stopped a run that did not complete (the error, the step limit, the
     /// interruption and how to resume).
@@ -314,6 +321,8 @@ impl Summary {
     ) -> Self {
         Self {
             title: title.to_string(),
+            written_by: crate::version::VERSION.into(),
+            started_utc: String::new(),
             status: Status::Failed,
             message: Some(message),
             stage: Some(stage.to_string()),

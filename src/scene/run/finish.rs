@@ -269,6 +269,12 @@ impl Observers {
         outputs.push("summary.json".into());
         Summary {
             title: run.scene.title.clone(),
+            written_by: crate::version::VERSION.into(),
+            started_utc: self
+                .files
+                .as_ref()
+                .map(|f| f.identity().started_utc.clone())
+                .unwrap_or_default(),
             status,
             message,
             stage: None,
