@@ -21,8 +21,8 @@
 //!    ablations) for `mstz analyse`, `mstz ablate`, [`reproduce`] and the Python module;
 //!    [`diagnostics`] label STZ clusters; [`stability`] stress-tests the numerics.
 //!
-//! The modules stand in layers (tests/shape.rs keeps them): the base ([`files`], [`stop`], [`version`],
-//! [`parallel`], [`error`], [`units`]), the physics ([`atomistic`], [`fe`], [`io`],
+//! The modules stand in layers (tests/shape.rs keeps them): the base ([`files`], [`stop`],
+//! [`version`], [`parallel`], [`error`], [`units`]), the physics ([`atomistic`], [`fe`], [`io`],
 //! [`rs_cell`], [`stress`]), then [`output`], [`diagnostics`], [`scene`], [`analysis`] and
 //! [`stability`], [`reproduce`]; each imports only from below. docs/architecture.md maps the
 //! modules and says where to add a minimiser, a predictor, a serve policy or a service. All

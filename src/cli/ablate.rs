@@ -526,6 +526,7 @@ fn provenance(file: &Path, rows: &[Row]) -> String {
         }
     }
     let runs: Vec<String> = match groups.as_slice() {
+        [] => vec!["none".into()],
         [(made, _)] => vec![format!("every variant {made}")],
         _ => groups
             .iter()
