@@ -628,6 +628,24 @@ fn exact_answers_are_accounted_by_reason_and_served_points_keep_their_lists() {
             "{name}"
         );
         assert_eq!(total(&s, "factorisations"), s["factorisations"], "{name}");
+        // memory by kind: one sample a step; newton keeps factors, L-BFGS none; the cache is
+        // counted where there is one; the kinds counted fit inside the resident memory
+        let m = &s["memory"];
+        let mib = |k: &str, f: &str| m[k][f].as_f64().unwrap();
+        assert_eq!(m["samples"], s["steps"], "{name}: {m}");
+        assert!(mib("largest", "resident_mib") > 1.0, "{name}: {m}");
+        assert_eq!(
+            mib("most", "factors_mib") > 0.0,
+            minimiser == "newton",
+            "{name}: {m}"
+        );
+        assert_eq!(mib("most", "cache_mib") > 0.0, cache, "{name}: {m}");
+        assert!(mib("largest", "points_mib") > 0.0, "{name}: {m}");
+        assert!(mib("largest", "rest_mib") > 0.0, "{name}: {m}");
+        assert!(
+            mib("largest", "resident_mib") <= s["peak_rss_mb"].as_f64().unwrap() + 1.0,
+            "{name}: a sample above the peak: {s}"
+        );
         let rows = s["exact_costs"].as_object().unwrap();
         match cache {
             false => assert!(rows.keys().all(|k| k.starts_with("exact/")), "{rows:?}"),

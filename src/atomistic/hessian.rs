@@ -49,6 +49,32 @@ pub fn lifted_hessian_with_list<P: PairPotential>(
     hess
 }
 
+thread_local! {
+    /// This thread's spent single-precision Hessian, for its next assembly: a relaxation
+    /// factorises many times, and a fresh 2.25 MB matrix each time (for 250 atoms) leaves the
+    /// allocator's heaps fragmented between the kept factors.
+    static SPARE_LOWER_F32: std::cell::RefCell<Option<faer::Mat<f32>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// A zero `dim`×`dim` matrix: this thread's spare one when it has that size, else a new one.
+fn zeroed_lower_f32(dim: usize) -> faer::Mat<f32> {
+    let spare = SPARE_LOWER_F32.with(|s| s.borrow_mut().take());
+    match spare {
+        Some(mut m) if m.nrows() == dim && m.ncols() == dim => {
+            m.as_mut().fill(0.0);
+            m
+        }
+        _ => faer::Mat::<f32>::zeros(dim, dim),
+    }
+}
+
+/// Hands a matrix of [`lifted_hessian_lower_f32`] back once it is spent (factorised), for
+/// this thread's next assembly.
+pub fn recycle_lower_f32(m: faer::Mat<f32>) {
+    SPARE_LOWER_F32.with(|s| *s.borrow_mut() = Some(m));
+}
+
 /// The lower triangle of [`lifted_hessian_with_list`] in single precision (column-major,
 /// the upper triangle left zero): what a single-precision Cholesky factor needs, assembled
 /// without the double-precision matrix, its copy and its full translation update.
@@ -61,7 +87,7 @@ pub fn lifted_hessian_lower_f32<P: PairPotential>(
 ) -> faer::Mat<f32> {
     let n = positions.len();
     let dim = 3 * n;
-    let mut hess = faer::Mat::<f32>::zeros(dim, dim);
+    let mut hess = zeroed_lower_f32(dim);
     // Diagonal blocks sum many pairs: accumulate them in double precision.
     let mut diag = vec![[[0.0f64; 3]; 3]; n];
     for_each_pair_block(potential, list, shifts, types, positions, |a, b, k| {

@@ -3,6 +3,7 @@
 
 pub mod error;
 pub mod folder;
+pub mod memory;
 pub mod plots;
 pub mod progress;
 pub mod run_files;

@@ -5,6 +5,8 @@
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+
+use super::memory::MemoryRecord;
 use thiserror::Error;
 
 use crate::stress::cache::CacheReport;
@@ -185,6 +187,10 @@ pub struct Summary {
     /// The `newton` factors kept at the end, and dropped and rebuilt by the budget.
     #[serde(default)]
     pub factors: FactorCounts,
+    /// Resident memory by kind, sampled after every step of this invocation (under MPI, the
+    /// rank whose largest sample was largest).
+    #[serde(default)]
+    pub memory: MemoryRecord,
     /// The ranks the points were spread over (one for a run of one process).
     #[serde(default)]
     pub ranks: RanksSummary,
@@ -361,6 +367,7 @@ impl Summary {
             last_checkpoint_step: None,
             peak_rss_mb: peak_rss_mb(),
             factors: FactorCounts::default(),
+            memory: MemoryRecord::default(),
             ranks: RanksSummary::default(),
             solver: None,
         }

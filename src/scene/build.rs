@@ -167,9 +167,11 @@ impl MemoryEstimate {
 /// The memory a run of `service` on `states` will hold: the points' own, and what each layer
 /// of the service says it keeps.
 pub fn memory_estimate(service: &dyn RunService, states: &[PointState]) -> MemoryEstimate {
+    // a point's record, positions now and one relaxation back, its lowest mode
+    // (`PointState::own_bytes`)
     let points = states
         .iter()
-        .map(|s| 2048.0 + 48.0 * s.types.len() as f64)
+        .map(|s| 2048.0 + 72.0 * s.types.len() as f64)
         .sum();
     let threads = rayon::current_num_threads();
     MemoryEstimate {

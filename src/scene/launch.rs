@@ -52,6 +52,7 @@ pub struct Launch<'a> {
 /// Runs `launch.scene` into `launch.out`. A failure before the run took its folder is
 /// returned as [`RunError::NotRecorded`]: the folder is as it was.
 pub fn launch(launch: Launch<'_>) -> Result<Summary, RunError> {
+    crate::output::memory::return_large_blocks();
     let ranks = crate::parallel::world();
     let Launch { scene, start, .. } = launch;
     let before_start = |e: RunError| {

@@ -102,6 +102,26 @@ impl PointCounters {
 }
 
 impl PointState {
+    /// The bytes the point holds itself, outside its kept factor and neighbour list: its
+    /// record, positions now and one relaxation back, lowest mode and last exact tangent (the
+    /// atom types are shared by the points of a cell and not counted).
+    pub fn own_bytes(&self) -> usize {
+        let previous = self.previous.as_ref().map_or(0, |(_, p)| 24 * p.capacity());
+        let mode = self
+            .slots
+            .relax
+            .mode
+            .as_ref()
+            .map_or(0, |m| 8 * m.capacity());
+        let tangent = self
+            .slots
+            .cache
+            .last
+            .as_ref()
+            .map_or(0, |l| 8 * l.c.capacity());
+        std::mem::size_of::<Self>() + 24 * self.scaled.capacity() + previous + mode + tangent
+    }
+
     /// A point sampling `cell` rotated by `orientation`, at F = I.
     pub fn new(point: usize, cell: &GlassCell, orientation: Matrix3<f64>) -> Self {
         let system = cell.system();

@@ -10,6 +10,7 @@ use super::runner::Runner;
 use crate::diagnostics::report::write_report;
 use crate::output::error::OutputError;
 use crate::output::folder::SOLVER_LOG;
+use crate::output::memory::MemoryRecord;
 use crate::output::summary::{
     EventCounts, FactorCounts, RanksSummary, SolverSummary, Status, Summary, peak_rss_mb,
 };
@@ -261,6 +262,11 @@ impl Observers {
         let exact_costs = gathered_costs(&s.costs, ranks);
         let rss = ranks.all_gather(&[peak_rss_mb()]);
         let rss: Vec<f64> = rss.iter().map(|r| r[0]).collect();
+        let memory: Vec<MemoryRecord> = ranks
+            .all_gather(&run.memory.to_numbers())
+            .iter()
+            .filter_map(|r| MemoryRecord::from_numbers(r))
+            .collect();
         let mut outputs = self
             .files
             .as_ref()
@@ -313,6 +319,7 @@ impl Observers {
             last_checkpoint_step: self.checkpoints.last_step,
             peak_rss_mb: rss.iter().copied().fold(0.0, f64::max),
             factors: totals.factors,
+            memory: MemoryRecord::largest_of(&memory),
             ranks: ranks_summary(run, rss),
             solver: s.quasi.as_ref().map(solver_summary),
         }

@@ -45,6 +45,7 @@ use crate::fe::explicit::Explicit;
 use crate::fe::grips::Drive;
 use crate::output::error::OutputError;
 use crate::output::folder::{FolderLock, RunIdentity, take_folder};
+use crate::output::memory::{MemoryKinds, MemoryRecord, resident_bytes};
 use crate::output::progress::Progress;
 use crate::output::run_files::RunFiles;
 use crate::output::summary::{Status, Summary};
@@ -238,6 +239,7 @@ impl<'a> Runner<'a> {
             cells_used,
             library: library.fingerprints(),
             stopped_early: false,
+            memory: MemoryRecord::default(),
         };
         let mut observers = Observers {
             files,
@@ -293,6 +295,8 @@ impl<'a> Runner<'a> {
     /// After a step's stresses are in: the exact service's factor budget, and the balance of
     /// the ranks when due.
     fn after_equilibrium(&mut self, service: &dyn RunService) {
+        // sampled before the budget drops the oldest factors: the step's high point
+        self.sample_memory(service);
         if let Some(exact) = service.exact() {
             exact.pool().keep_budget(&mut self.points.local);
         }
@@ -308,6 +312,20 @@ impl<'a> Runner<'a> {
                 ));
             }
         }
+    }
+
+    /// Samples this process's memory by kind after a step (summary.json's `memory`).
+    fn sample_memory(&mut self, service: &dyn RunService) {
+        let local = &self.points.local;
+        let sum = |f: fn(&PointState) -> usize| local.iter().map(f).sum::<usize>();
+        let kinds = MemoryKinds::from_bytes(
+            resident_bytes(),
+            sum(|p| p.slots.relax.factor_bytes()),
+            sum(|p| p.slots.relax.list_bytes()),
+            service.cache().map_or(0, |c| c.bytes()),
+            sum(PointState::own_bytes),
+        );
+        self.memory.add(self.s.step, kinds);
     }
 
     /// The points' plastic events and library cells, as the field files hold them.

@@ -9,6 +9,7 @@ use nalgebra::Matrix3;
 
 use crate::fe::dynamics::Model;
 use crate::fe::grips::Grips;
+use crate::output::memory::MemoryRecord;
 use crate::output::progress::Progress;
 use crate::output::run_files::Snapshot;
 use crate::parallel::Ranks;
@@ -45,6 +46,8 @@ pub(super) struct Runner<'a> {
     pub(super) cells_used: usize,
     pub(super) library: Fingerprints,
     pub(super) stopped_early: bool,
+    /// This process's memory by kind, sampled after each step.
+    pub(super) memory: MemoryRecord,
 }
 
 /// Evaluates this rank's `points` at `f` with `service` (the factor pool granting its room

@@ -139,6 +139,11 @@ impl CachedService {
         self.settings.capacity as f64 * ENTRY_BYTES
     }
 
+    /// The bytes the store holds now ([`Store::bytes`]).
+    pub fn bytes(&self) -> usize {
+        self.store.read().expect("cache lock").bytes()
+    }
+
     /// While `on`, every point is relaxed exactly ([`Fallback::Requested`]); the lookups are
     /// still made, so each relaxation is stored and checks the prediction it replaced.
     pub fn set_exact_only(&self, on: bool) {

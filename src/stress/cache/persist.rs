@@ -180,7 +180,10 @@ impl CachedService {
             if e.branch.0 >= self.library_cells.len() {
                 return Err(RestoreError::MissingCell { cell: e.branch.0 });
             }
-            trees.entry(e.branch).or_default().add(&e.e, slot as u64);
+            trees
+                .entry(e.branch)
+                .or_insert_with(super::store::new_tree)
+                .add(&e.e, slot as u64);
         }
         let mut store = self.store.write().expect("cache lock");
         *store = Store {

@@ -11,6 +11,15 @@ use super::stats::{CacheSamples, CacheStats};
 /// A branch: a library cell and a basin (0: the cell's virgin basin).
 pub(super) type BranchKey = (usize, u64);
 
+/// Items of one kd-tree leaf (kiddo's default bucket).
+const BUCKET: usize = 32;
+
+/// A branch's empty kd-tree, with room for one leaf. kiddo's `KdTree::new` reserves ten
+/// (18 kB for six dimensions), and most branches after a plastic event hold a few entries.
+pub(super) fn new_tree() -> KdTree<f64, 6> {
+    KdTree::with_capacity(BUCKET)
+}
+
 /// One exact result: key E' and value S' (cell frame, Mandel), tangent `c` (6×6 column-major).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(super) struct Entry {
@@ -63,8 +72,43 @@ impl Store {
         s
     }
 
+    /// The bytes the store holds on the heap: its slots with their tangents, the eviction
+    /// order, the kd-trees (leaves counted three-quarters full, as kiddo's splits leave them
+    /// between half and full), the branches with their markers and the error samples.
+    pub fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        // every entry's tangent is 6×6 (counted, not walked: the store holds up to its
+        // capacity, and this is asked after every step)
+        let tangents = 8 * 36 * self.order.len();
+        // a leaf: BUCKET points of six coordinates and BUCKET items
+        let leaf = BUCKET * (6 * 8 + 8) + 16;
+        let trees: usize = self
+            .trees
+            .values()
+            .map(|t| {
+                size_of::<KdTree<f64, 6>>()
+                    + leaf * (4 * t.size() as usize).div_ceil(3 * BUCKET).max(1)
+            })
+            .sum();
+        let map_slot = size_of::<BranchKey>() + 8;
+        let branches: usize = self
+            .branches
+            .values()
+            .map(|b| map_slot + size_of::<BranchInfo>() + 48 * b.markers.capacity())
+            .sum();
+        let samples = 8 * (self.samples.recheck.capacity() + self.samples.recheck_event.capacity())
+            + 24 * self.samples.crossings.capacity();
+        self.entries.capacity() * size_of::<Option<Entry>>()
+            + tangents
+            + 8 * (self.free.capacity() + self.order.capacity())
+            + trees
+            + self.trees.len() * map_slot
+            + branches
+            + samples
+    }
+
     pub fn insert(&mut self, entry: Entry, capacity: usize) {
-        let tree = self.trees.entry(entry.branch).or_default();
+        let tree = self.trees.entry(entry.branch).or_insert_with(new_tree);
         // An identical key replaces the stored one (kd-trees dislike duplicates).
         if tree.size() > 0 {
             let nearest = tree.nearest_one::<SquaredEuclidean>(&entry.e);
@@ -90,6 +134,10 @@ impl Store {
             if let Some(e) = self.entries[old].take() {
                 if let Some(t) = self.trees.get_mut(&e.branch) {
                     t.remove(&e.e, old as u64);
+                    if t.size() == 0 {
+                        // An emptied branch holds no memory; the next entry makes a new tree.
+                        self.trees.remove(&e.branch);
+                    }
                 }
                 self.free.push(old);
                 self.stats.evicted += 1;
@@ -142,5 +190,45 @@ impl Store {
             self.order.retain(|&s| self.entries[s].is_some());
         }
         self.branches.remove(&key);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(branch: BranchKey, x: f64) -> Entry {
+        Entry {
+            branch,
+            e: [x, 0.0, 0.0, 0.0, 0.0, 0.0],
+            s: [0.0; 6],
+            c: vec![0.0; 36],
+            t: [0.0; 6],
+            b: [0.0; 6],
+        }
+    }
+
+    /// A branch's tree goes when eviction empties it, and the store's bytes with it; a
+    /// branch of one entry costs a leaf, not kiddo's default ten.
+    #[test]
+    fn evicted_branches_give_back_their_trees() {
+        let mut store = Store::default();
+        store.insert(entry((0, 0), 0.0), 2);
+        let one = store.bytes();
+        assert!(one < 8_000, "{one} bytes for one entry");
+        store.insert(entry((0, 7), 0.1), 2);
+        assert_eq!(store.trees.len(), 2);
+        // capacity 2: the first branch's only entry is evicted, and its tree with it
+        store.insert(entry((0, 8), 0.2), 2);
+        assert_eq!(store.trees.len(), 2);
+        assert!(!store.trees.contains_key(&(0, 0)));
+        assert_eq!(store.stats.evicted, 1);
+        let near =
+            store.trees[&(0, 8)].nearest_one::<SquaredEuclidean>(&[0.2, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(store.entry(near.item as usize).e[0], 0.2);
+        // a new entry on the emptied branch makes it a tree again
+        store.insert(entry((0, 0), 0.3), 2);
+        assert!(store.trees.contains_key(&(0, 0)));
+        assert_eq!(store.order.len(), 2);
     }
 }

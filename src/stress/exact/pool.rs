@@ -227,8 +227,8 @@ impl FactorPool {
     }
 
     /// The bytes `states` will keep between relaxations at most: with a budget the factors
-    /// and lists within it, and one factor per thread being made; otherwise the neighbour
-    /// list of every point.
+    /// and lists within it, a chunk's factors made before the room is applied and one per
+    /// thread being made; otherwise the neighbour list of every point.
     pub fn memory_estimate(&self, states: &[PointState], threads: usize) -> f64 {
         let Some(budget) = self.budget else {
             return states
@@ -241,7 +241,9 @@ impl FactorPool {
             .map(|s| kept_bytes_estimate(s.types.len()))
             .sum();
         let one = all / states.len().max(1) as f64;
-        all.min(budget + threads as f64 * one)
+        // Within a step a chunk of relaxations may make its factors before the room is
+        // applied (`relax_batch`), and each thread one more.
+        all.min(budget + (FACTOR_CHUNK + threads) as f64 * one)
     }
 }
 

@@ -20,6 +20,43 @@ pub struct LowerFactor {
     l: Vec<f32>,
 }
 
+/// Spent factors' buffers a thread keeps for its next factorisations. A relaxation that
+/// refactorises drops its old factor just after making the new one, so one spare per thread
+/// serves every refactorisation; a factor of 1.1 MB taken from the system each time
+/// (src/output/memory.rs gives large blocks back to it) costs its page faults.
+const SPARE_FACTORS: usize = 2;
+
+thread_local! {
+    static SPARE: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// An empty buffer with room for `len` values: a spare one of this thread's when it has one
+/// large enough, else a new one.
+fn buffer(len: usize) -> Vec<f32> {
+    let spare = SPARE.with(|s| {
+        let mut s = s.borrow_mut();
+        let at = s.iter().position(|b| b.capacity() >= len)?;
+        Some(s.swap_remove(at))
+    });
+    let mut b = spare.unwrap_or_default();
+    b.clear();
+    b.reserve_exact(len);
+    b
+}
+
+impl Drop for LowerFactor {
+    fn drop(&mut self) {
+        let l = std::mem::take(&mut self.l);
+        // (a thread being torn down has no spares left to keep)
+        let _ = SPARE.try_with(|s| {
+            let mut s = s.borrow_mut();
+            if s.len() < SPARE_FACTORS {
+                s.push(l);
+            }
+        });
+    }
+}
+
 impl LowerFactor {
     /// Factorise a symmetric matrix (f64, only its lower triangle is read) in single
     /// precision; `None` if it is not positive definite.
@@ -39,20 +76,22 @@ impl LowerFactor {
         let n = a.nrows();
         let par = faer::Par::Seq;
         let mut buf = MemBuffer::new(cholesky_in_place_scratch::<f32>(n, par, Default::default()));
-        cholesky_in_place(
+        let factorised = cholesky_in_place(
             a.as_mut(),
             LltRegularization::default(),
             par,
             MemStack::new(&mut buf),
             Default::default(),
-        )
-        .ok()?;
-        let mut l = Vec::with_capacity(n * (n + 1) / 2);
-        for j in 0..n {
-            l.extend_from_slice(&a.col_as_slice(j)[j..]);
-        }
-        let f = Self { n, l };
-        f.l.iter().all(|v| v.is_finite()).then_some(f)
+        );
+        let f = factorised.is_ok().then(|| {
+            let mut l = buffer(n * (n + 1) / 2);
+            for j in 0..n {
+                l.extend_from_slice(&a.col_as_slice(j)[j..]);
+            }
+            Self { n, l }
+        });
+        crate::atomistic::hessian::recycle_lower_f32(a);
+        f.filter(|f| f.l.iter().all(|v| v.is_finite()))
     }
 
     /// The order of the factorised matrix.
@@ -201,6 +240,24 @@ mod tests {
             for k in 0..n {
                 assert!((x[k] - expect[k]).abs() < 1e-5 * expect.amax(), "{k}");
             }
+        }
+    }
+
+    /// A factor made in a spent one's buffer (of its size, or of a larger one) is bitwise the
+    /// factor made in a new buffer, and holds only its own values.
+    #[test]
+    fn factors_in_spare_buffers_are_the_fresh_ones() {
+        let spd = |n: usize| {
+            let a = DMatrix::from_fn(n, n, |i, j| ((i * 5 + j * 11) % 7) as f64 - 3.0);
+            &a * a.transpose() + DMatrix::identity(n, n) * n as f64
+        };
+        let bits = |f: &LowerFactor| f.l.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let fresh = bits(&LowerFactor::factorise(&spd(40)).unwrap());
+        for first in [40, 60] {
+            drop(LowerFactor::factorise(&spd(first)).unwrap());
+            let again = LowerFactor::factorise(&spd(40)).unwrap();
+            assert_eq!(again.l.len(), 40 * 41 / 2, "after a factor of {first}");
+            assert_eq!(bits(&again), fresh, "after a factor of {first}");
         }
     }
 
