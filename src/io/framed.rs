@@ -80,12 +80,79 @@ pub fn save<T: Serialize>(
     value: &T,
 ) -> Result<(), FileError> {
     let p = || path.display().to_string();
-    let payload = rmp_serde::to_vec_named(value).map_err(|e| FileError::Decode {
-        path: p(),
-        message: format!("cannot encode: {e}"),
-    })?;
-    super::write_atomically(path, &frame(magic, version, &payload))
-        .map_err(|source| FileError::Io { path: p(), source })
+    let mut encode_error = None;
+    let written = crate::files::write_atomically_with(path, |file| {
+        use std::io::{Seek, SeekFrom, Write};
+        // the header's length and CRC are known once the payload is written: a placeholder
+        // first, the payload encoded straight into the file (never whole in memory), then
+        // the header
+        file.write_all(&[0; HEADER_LEN])?;
+        let (len, crc) = {
+            let mut sink = Checksummed {
+                out: std::io::BufWriter::new(&mut *file),
+                crc: crc32fast::Hasher::new(),
+                len: 0,
+                failed: None,
+            };
+            if let Err(e) = rmp_serde::encode::write_named(&mut sink, value) {
+                // a write that failed (a full disk) is said as the I/O error it was
+                if let Some(io) = sink.failed.take() {
+                    return Err(io);
+                }
+                let message = format!("cannot encode: {e}");
+                encode_error = Some(message.clone());
+                return Err(std::io::Error::other(message));
+            }
+            sink.out.flush()?;
+            (sink.len, sink.crc.finalize())
+        };
+        file.seek(SeekFrom::Start(0))?;
+        file.write_all(&header(magic, version, len, crc))
+    });
+    match (written, encode_error) {
+        (Ok(()), _) => Ok(()),
+        (Err(_), Some(message)) => Err(FileError::Decode { path: p(), message }),
+        (Err(source), None) => Err(FileError::Io { path: p(), source }),
+    }
+}
+
+/// A writer that counts and checksums what passes through it, and keeps the first error of
+/// the writer below (the encoder reports it as its own).
+struct Checksummed<W> {
+    out: W,
+    crc: crc32fast::Hasher,
+    len: u64,
+    failed: Option<std::io::Error>,
+}
+
+impl<W: std::io::Write> std::io::Write for Checksummed<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = match self.out.write(buf) {
+            Ok(n) => n,
+            Err(e) => {
+                let kind = e.kind();
+                self.failed.get_or_insert(e);
+                return Err(kind.into());
+            }
+        };
+        self.crc.update(&buf[..n]);
+        self.len += n as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// The frame's header for a payload of `len` bytes with CRC-32 `crc`.
+fn header(magic: &[u8; 8], version: u32, len: u64, crc: u32) -> [u8; HEADER_LEN] {
+    let mut h = [0u8; HEADER_LEN];
+    h[..8].copy_from_slice(magic);
+    h[8..12].copy_from_slice(&version.to_le_bytes());
+    h[12..20].copy_from_slice(&len.to_le_bytes());
+    h[20..24].copy_from_slice(&crc.to_le_bytes());
+    h
 }
 
 /// Reads `path`, checks its frame and decodes the payload.
@@ -127,10 +194,12 @@ pub fn load_versions<T: DeserializeOwned>(
 /// Frames `payload`.
 pub fn frame(magic: &[u8; 8], version: u32, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
-    out.extend_from_slice(magic);
-    out.extend_from_slice(&version.to_le_bytes());
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out.extend_from_slice(&header(
+        magic,
+        version,
+        payload.len() as u64,
+        crc32fast::hash(payload),
+    ));
     out.extend_from_slice(payload);
     out
 }

@@ -68,10 +68,9 @@ impl Observers {
                 factor_bytes as f64 / 1e6
             ));
         }
-        let mut points = run.points.local.clone();
-        if drop_factors {
-            FactorPool::without_factors(&mut points);
-        }
+        let points = (run.points.local.iter())
+            .map(|p| p.for_checkpoint(!drop_factors))
+            .collect();
         (points, drop_factors)
     }
 

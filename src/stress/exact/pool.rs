@@ -220,12 +220,6 @@ impl FactorPool {
         states.iter().map(|p| p.slots.relax.factor_bytes()).sum()
     }
 
-    /// Drops the factors of `states` (a checkpoint that leaves them out: the points
-    /// factorise afresh at their next relaxation).
-    pub fn without_factors(states: &mut [PointState]) {
-        states.iter_mut().for_each(|p| p.slots.relax.factor = None);
-    }
-
     /// The bytes `states` will keep between relaxations at most: with a budget the factors
     /// and lists within it, a chunk's factors made before the room is applied and one per
     /// thread being made; otherwise the neighbour list of every point.

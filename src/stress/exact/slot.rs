@@ -37,6 +37,19 @@ pub struct RelaxSlot {
 }
 
 impl RelaxSlot {
+    /// A copy without the kept neighbour list (which checkpoints do not hold), and without the
+    /// factor unless `factor`.
+    pub fn copy_without_list(&self, factor: bool) -> Self {
+        Self {
+            factor: if factor { self.factor.clone() } else { None },
+            mode: self.mode.clone(),
+            list: KeptList::default(),
+            no_new_factor: self.no_new_factor,
+            last_relaxed: self.last_relaxed,
+            dropped: self.dropped,
+        }
+    }
+
     /// Bytes of the kept Hessian factor (0 without one).
     pub fn factor_bytes(&self) -> usize {
         self.factor.as_ref().map_or(0, HessianFactor::bytes)
