@@ -129,6 +129,7 @@ impl<W: std::io::Write> std::io::Write for Checksummed<W> {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = match self.out.write(buf) {
             Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Err(e),
             Err(e) => {
                 let kind = e.kind();
                 self.failed.get_or_insert(e);
@@ -259,6 +260,27 @@ pub fn unframe_versions<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A saved file, encoded straight into it, is byte for byte the frame of the encoded
+    /// payload, and loads back.
+    #[test]
+    fn a_streamed_save_is_the_frame_of_its_payload() {
+        let dir = std::env::temp_dir().join(format!("mstz-framed-{}", std::process::id()));
+        let path = dir.join("value.bin");
+        let value: Vec<(String, Vec<f64>)> = (0..2000)
+            .map(|i| (format!("entry {i}"), vec![i as f64 / 7.0; 9]))
+            .collect();
+        save(&path, b"MSTZTEST", 5, &value).unwrap();
+        let payload = rmp_serde::to_vec_named(&value).unwrap();
+        assert!(payload.len() > 8192, "more than one buffer's worth");
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            frame(b"MSTZTEST", 5, &payload)
+        );
+        let back: Vec<(String, Vec<f64>)> = load(&path, b"MSTZTEST", 5, "test").unwrap();
+        assert_eq!(back, value);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn round_trip_and_every_corruption_is_caught() {

@@ -30,12 +30,13 @@ thread_local! {
     static SPARE: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// An empty buffer with room for `len` values: a spare one of this thread's when it has one
-/// large enough, else a new one.
+/// An empty buffer with room for exactly `len` values: a spare one of this thread's when it
+/// has one of that size (a larger one would hold memory the factor's `bytes` do not count),
+/// else a new one.
 fn buffer(len: usize) -> Vec<f32> {
     let spare = SPARE.with(|s| {
         let mut s = s.borrow_mut();
-        let at = s.iter().position(|b| b.capacity() >= len)?;
+        let at = s.iter().position(|b| b.capacity() == len)?;
         Some(s.swap_remove(at))
     });
     let mut b = spare.unwrap_or_default();
@@ -243,8 +244,8 @@ mod tests {
         }
     }
 
-    /// A factor made in a spent one's buffer (of its size, or of a larger one) is bitwise the
-    /// factor made in a new buffer, and holds only its own values.
+    /// A factor made in a spent one's buffer is bitwise the factor made in a new buffer and
+    /// holds only its own values; a spare of another size is not taken.
     #[test]
     fn factors_in_spare_buffers_are_the_fresh_ones() {
         let spd = |n: usize| {
@@ -257,6 +258,7 @@ mod tests {
             drop(LowerFactor::factorise(&spd(first)).unwrap());
             let again = LowerFactor::factorise(&spd(40)).unwrap();
             assert_eq!(again.l.len(), 40 * 41 / 2, "after a factor of {first}");
+            assert_eq!(again.l.capacity(), 40 * 41 / 2, "after a factor of {first}");
             assert_eq!(bits(&again), fresh, "after a factor of {first}");
         }
     }
