@@ -126,21 +126,12 @@ impl PointState {
     /// factor unless `factor` (no list is copied only to be left out of the file).
     pub fn for_checkpoint(&self, factor: bool) -> Self {
         Self {
-            point: self.point,
-            cell_id: self.cell_id,
-            orientation: self.orientation,
-            h0: self.h0,
-            types: Arc::clone(&self.types),
-            scaled: self.scaled.clone(),
-            last_f: self.last_f,
-            last_p: self.last_p,
-            energy_per_atom: self.energy_per_atom,
-            counters: self.counters,
             previous: self.previous.clone(),
             slots: Slots {
                 relax: self.slots.relax.copy_without_list(factor),
                 cache: self.slots.cache.clone(),
             },
+            ..self.detached()
         }
     }
 
